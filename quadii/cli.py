@@ -1,0 +1,124 @@
+"""The ``quadii`` command line.
+
+Subcommands:
+    simulate SCENARIO.yaml   the closed loop in-process (no MAVLink), scored.
+
+Every error a user can cause ends in one line on stderr and an exit code from
+:mod:`quadii.exitcodes`, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+from collections.abc import Sequence
+
+from quadii import __version__, exitcodes
+from quadii.errors import ConfigError, LinkError, QuadiiError
+
+log = logging.getLogger("quadii")
+
+#: --controller NAME -> (position law, attitude law): the paper's pairs.
+CONTROLLER_PAIRS = {"ii": ("ii", "do"), "nominal": ("nominal", "nominal")}
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from quadii.sim.closed_loop import ClosedLoopSim
+    from quadii.sim.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, seed=args.seed, duration_s=args.duration)
+    if args.controller:
+        pos_law, att_law = CONTROLLER_PAIRS[args.controller]
+        scenario = scenario.with_laws(pos_law, att_law)
+    result = ClosedLoopSim(scenario).run()
+    summary = {
+        "scenario": scenario.name,
+        "position_law": scenario.controller.position_law,
+        "attitude_law": scenario.controller.attitude_law,
+        "seed": scenario.seed,
+        "score_after_s": scenario.score_after_s,
+        **result.summary(),
+    }
+    if args.json:
+        print(json.dumps(summary, allow_nan=True))
+    else:
+        _print_table(summary)
+    return exitcodes.RUN_FAILED if result.diverged else exitcodes.OK
+
+
+def _fmt_cm(values: object) -> str:
+    if not isinstance(values, list):
+        return "-"
+    return "  ".join(f"{100.0 * float(v):7.2f}" for v in values)
+
+
+def _print_table(s: dict[str, object]) -> None:
+    mb_est = s["mb_estimate"]
+    mb_true = s["mb_true"]
+    assert isinstance(mb_est, float) and isinstance(mb_true, float)
+    lines = [
+        f"scenario {s['scenario']}  position law {s['position_law']}  attitude law {s['attitude_law']}"
+        f"  seed {s['seed']}",
+        f"scored after {s['score_after_s']} s          x        y        z",
+        f"  RMS error (cm)       {_fmt_cm(s['rms_error_m'])}",
+        f"  max error (cm)       {_fmt_cm(s['max_error_m'])}",
+        f"  m/b estimate         {mb_est:.4g}  (true {mb_true:.4g}, "
+        f"{100.0 * (mb_est / mb_true - 1.0):+.1f} %)" if math.isfinite(mb_est) else "  m/b estimate -",
+        f"  simulated {s['sim_seconds']:.1f} s in {s['wall_seconds']:.2f} s wall "
+        f"({s['realtime_factor']:.0f}x real time)",
+    ]
+    if s["diverged"]:
+        lines.append(f"  DIVERGED: {s['diverged_reason']}")
+    print("\n".join(lines))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="quadii",
+        description="Ground-station offboard flight controller for micro quadrotors "
+                    "(robust I&I adaptive position control over MAVLink).")
+    parser.add_argument("--version", action="version", version=f"quadii {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    sim = sub.add_parser("simulate", help="run a scenario's closed loop in-process and score it")
+    sim.add_argument("scenario", help="scenario YAML file (see configs/scenarios/)")
+    sim.add_argument("--controller", choices=sorted(CONTROLLER_PAIRS),
+                     help="ii: I&I position + DO attitude (the paper's); nominal: eq. (47) + eq. (32)")
+    sim.add_argument("--duration", type=float, help="simulated seconds (overrides the scenario)")
+    sim.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
+    sim.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    sim.set_defaults(func=_simulate)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return exitcodes.BAD_INPUT
+    try:
+        code: int = args.func(args)
+        return code
+    except ConfigError as err:
+        print(f"quadii: config error: {err}", file=sys.stderr)
+        return exitcodes.BAD_INPUT
+    except LinkError as err:
+        print(f"quadii: link error: {err}", file=sys.stderr)
+        return exitcodes.LINK_ERROR
+    except QuadiiError as err:
+        print(f"quadii: {err}", file=sys.stderr)
+        return exitcodes.RUN_FAILED
+    except KeyboardInterrupt:
+        print("quadii: interrupted", file=sys.stderr)
+        return exitcodes.INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Controller parameters (section V of the paper by default) and their YAML loader.
+
+The file format is ``configs/controllers/paper-section5.yaml``: three mappings,
+``position`` (eqs. 17-19 / 47), ``setpoint`` (eq. 13 and limits) and ``attitude``
+(eqs. 29-36 / 32). Gains are per axis (x, y, z) or (roll, pitch, yaw).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadii.configio import ConfigNode
+from quadii.types import Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class PositionGains:
+    """Gains of the position laws (17)-(19) and (47); section V values by default.
+
+    Attributes:
+        k_P, k_I, k_D: PID gains per axis, 1/s^2, 1/s^3, 1/s.
+        gamma_1: adaptation gain of the damping estimate theta_hat_1 (K/m).
+        gamma_2: adaptation gain of the m/b estimate theta_hat_2 (gamma_23 = 100 in section V).
+        sigma_1, sigma_2: sigma-modification (sigma_xi1 = 0.01, sigma_xi2 = 0).
+        mb_estimator: "single" (Remark 4: theta_hat_23 + beta_23 for all axes) or "per_axis".
+        theta_hat_1_initial: initial K/m estimate, 1/s.
+        theta_hat_2_initial: initial m/b estimate, kg rad^2/(N s^2) (1.155e5 in section V).
+        mb_bounds_ratio: the m/b estimate is kept within [lo, hi] x nominal m_N/b_N.
+        damping_bounds_per_s: the K/m estimate is kept within [lo, hi], 1/s.
+        integral_limit_m_s: |e_I| limit per axis, m s (anti-windup).
+    """
+
+    k_P: Vec3 = (4.0, 4.0, 50.0)
+    k_I: Vec3 = (2.0, 2.0, 30.0)
+    k_D: Vec3 = (4.0, 4.0, 20.0)
+    gamma_1: Vec3 = (1.0, 1.0, 1.0)
+    gamma_2: Vec3 = (100.0, 100.0, 100.0)
+    sigma_1: Vec3 = (0.01, 0.01, 0.01)
+    sigma_2: Vec3 = (0.0, 0.0, 0.0)
+    mb_estimator: str = "single"
+    theta_hat_1_initial: Vec3 = (0.0, 0.0, 0.0)
+    theta_hat_2_initial: float = 1.155e5
+    mb_bounds_ratio: tuple[float, float] = (0.5, 3.0)
+    damping_bounds_per_s: tuple[float, float] = (0.0, 5.0)
+    integral_limit_m_s: Vec3 = (1.0, 1.0, 0.5)
+
+
+@dataclass(frozen=True, slots=True)
+class SetpointLimits:
+    """Limits applied when u becomes a collective and an attitude (eq. 13).
+
+    Attributes:
+        tilt_max_rad: largest angle between the desired body z axis and vertical.
+        thrust_min, thrust_max: normalized collective thrust limits, 0..1.
+        rate_feedforward_filter_s: time constant of the filtered derivative of Theta_d
+            that gives Omega_d (erratum 8), s; 0 disables the feed-forward.
+    """
+
+    tilt_max_rad: float = math.radians(35.0)
+    thrust_min: float = 0.05
+    thrust_max: float = 0.95
+    rate_feedforward_filter_s: float = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeGains:
+    """Gains of the onboard laws (29)-(36) and (32); section V values by default.
+
+    Attributes:
+        Lambda: sliding-surface slope of eq. (29), 1/s.
+        k_s: reaching gain of eq. (32), 1/s.
+        l_Omega: disturbance-observer gain of eq. (35), 1/s.
+        gamma_eta, sigma_eta: adaptive bounding law (34).
+        epsilon: tanh boundary-layer width of eq. (34)/(36), rad/s.
+        eta_max: bound on each eta_hat, rad/s^2 (keeps the bounding estimate finite).
+        disturbance_max: bound on each D_hat, rad/s^2.
+    """
+
+    Lambda: Vec3 = (5.0, 5.0, 5.0)
+    k_s: Vec3 = (80.0, 80.0, 80.0)
+    l_Omega: Vec3 = (2.0, 2.0, 5.0)
+    gamma_eta: Vec3 = (1.0, 1.0, 1.0)
+    sigma_eta: Vec3 = (0.1, 0.1, 0.1)
+    epsilon: float = 0.1
+    eta_max: float = 200.0
+    disturbance_max: float = 500.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerConfig:
+    """Everything the controller file sets: which laws, and their parameters."""
+
+    position_law: str = "ii"
+    attitude_law: str = "do"
+    position: PositionGains = PositionGains()
+    setpoint: SetpointLimits = SetpointLimits()
+    attitude: AttitudeGains = AttitudeGains()
+
+
+POSITION_LAWS = ("ii", "nominal")
+ATTITUDE_LAWS = ("do", "nominal")
+
+
+def _v3(values: tuple[float, ...]) -> Vec3:
+    return (values[0], values[1], values[2])
+
+
+def _gain(node: ConfigNode, key: str, default: Vec3, unit: str, positive: bool = True) -> Vec3:
+    """A per-axis gain (a list of 3, or one number for all), > 0 or >= 0."""
+    return _v3(node.vector(key, 3, default, minimum=0.0, exclusive_min=positive, unit=unit,
+                           allow_scalar=True))
+
+
+def position_gains_from_config(node: ConfigNode) -> PositionGains:
+    d = PositionGains()
+    mb_bounds = node.vector("mb_bounds_ratio", 2, d.mb_bounds_ratio, minimum=0.0, exclusive_min=True)
+    if mb_bounds[0] >= mb_bounds[1]:
+        raise node.error("mb_bounds_ratio", list(mb_bounds), "[lo, hi] with lo < hi")
+    damp = node.vector("damping_bounds_per_s", 2, d.damping_bounds_per_s, unit="1/s")
+    if damp[0] > damp[1]:
+        raise node.error("damping_bounds_per_s", list(damp), "[lo, hi] with lo <= hi")
+    gains = PositionGains(
+        k_P=_gain(node, "k_p", d.k_P, "1/s^2"),
+        k_I=_gain(node, "k_i", d.k_I, "1/s^3"),
+        k_D=_gain(node, "k_d", d.k_D, "1/s"),
+        gamma_1=_gain(node, "gamma_1", d.gamma_1, "", positive=False),
+        gamma_2=_gain(node, "gamma_2", d.gamma_2, "", positive=False),
+        sigma_1=_gain(node, "sigma_1", d.sigma_1, "", positive=False),
+        sigma_2=_gain(node, "sigma_2", d.sigma_2, "", positive=False),
+        mb_estimator=node.string("mb_estimator", d.mb_estimator, choices=("single", "per_axis")),
+        theta_hat_1_initial=_v3(node.vector("theta_hat_1_initial", 3, d.theta_hat_1_initial,
+                                            unit="1/s", allow_scalar=True)),
+        theta_hat_2_initial=node.number("theta_hat_2_initial", d.theta_hat_2_initial,
+                                        minimum=0.0, exclusive_min=True, unit="kg rad^2/(N s^2)"),
+        mb_bounds_ratio=(mb_bounds[0], mb_bounds[1]),
+        damping_bounds_per_s=(damp[0], damp[1]),
+        integral_limit_m_s=_gain(node, "integral_limit_m_s", d.integral_limit_m_s, "m s"),
+    )
+    return gains
+
+
+def setpoint_limits_from_config(node: ConfigNode) -> SetpointLimits:
+    d = SetpointLimits()
+    tilt = node.number("tilt_max_deg", math.degrees(d.tilt_max_rad), minimum=1.0, maximum=80.0,
+                       unit="deg")
+    tmin = node.number("thrust_min", d.thrust_min, minimum=0.0, maximum=1.0)
+    tmax = node.number("thrust_max", d.thrust_max, minimum=0.0, maximum=1.0)
+    if tmin >= tmax:
+        raise node.error("thrust_min", tmin, f"a value below thrust_max = {tmax:g}")
+    limits = SetpointLimits(
+        tilt_max_rad=math.radians(tilt), thrust_min=tmin, thrust_max=tmax,
+        rate_feedforward_filter_s=node.number("rate_feedforward_filter_s",
+                                              d.rate_feedforward_filter_s, minimum=0.0,
+                                              maximum=1.0, unit="s"),
+    )
+    node.finish()
+    return limits
+
+
+def attitude_gains_from_config(node: ConfigNode) -> AttitudeGains:
+    d = AttitudeGains()
+    gains = AttitudeGains(
+        Lambda=_gain(node, "lambda", d.Lambda, "1/s"),
+        k_s=_gain(node, "k_s", d.k_s, "1/s"),
+        l_Omega=_gain(node, "l_omega", d.l_Omega, "1/s"),
+        gamma_eta=_gain(node, "gamma_eta", d.gamma_eta, ""),
+        sigma_eta=_v3(node.vector("sigma_eta", 3, d.sigma_eta, minimum=0.0, allow_scalar=True)),
+        epsilon=node.number("epsilon", d.epsilon, minimum=0.0, exclusive_min=True, unit="rad/s"),
+        eta_max=node.number("eta_max", d.eta_max, minimum=0.0, exclusive_min=True, unit="rad/s^2"),
+        disturbance_max=node.number("disturbance_max", d.disturbance_max, minimum=0.0,
+                                    exclusive_min=True, unit="rad/s^2"),
+    )
+    return gains
+
+
+def controller_config_from_config(node: ConfigNode) -> ControllerConfig:
+    """Validate a controller file (keys ``position``, ``setpoint``, ``attitude``)."""
+    pos_node = node.child("position", default_empty=True)
+    position_law = pos_node.string("law", "ii", choices=POSITION_LAWS)
+    position = position_gains_from_config(pos_node)
+    pos_node.finish()
+    setpoint = setpoint_limits_from_config(node.child("setpoint", default_empty=True))
+    att_node = node.child("attitude", default_empty=True)
+    attitude_law = att_node.string("law", "do", choices=ATTITUDE_LAWS)
+    attitude = attitude_gains_from_config(att_node)
+    att_node.finish()
+    node.finish()
+    return ControllerConfig(position_law, attitude_law, position, setpoint, attitude)
+
+
+def load_controller_config(path: str | Path) -> ControllerConfig:
+    return controller_config_from_config(ConfigNode.load(path))

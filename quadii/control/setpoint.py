@@ -1,0 +1,103 @@
+"""From the position law's u to the attitude loop's setpoint: eq. (13), limits, Omega_d.
+
+Erratum 7: ``u = f_bar R_d e3``, so the collective is ``f_bar = |u|`` and the
+desired body z axis is ``u / |u|``. Then, with psi_d from the trajectory,
+
+    phi_d   = asin(u_x s_psi - u_y c_psi)                              eq. (13)
+    theta_d = atan2(u_x c_psi + u_y s_psi, u_z)
+
+(the second is eq. (13)'s ``asin((u_x - s_phi s_psi)/(c_phi c_psi))`` rewritten
+with atan2: the same angle for |theta| < pi/2, without the division by cos psi_d
+that fails at psi_d = +-90 deg.)
+
+Limits, in order: the vertical component is kept at least the minimum thrust
+(the vehicle never commands itself upside down), the tilt is limited by
+shrinking the horizontal part (height is kept first), and the collective is
+limited to [thrust_min, thrust_max] of the full-throttle collective 4 w_max^2.
+
+Erratum 8: the attitude error dynamics (28) need Omega_d consistent with
+``Theta_dot_d = T(Theta_d) Omega_d``. Theta_dot_d is the filtered finite
+difference of Theta_d between successive setpoints (psi_dot_d comes from the
+trajectory exactly), and ``Omega_d = T(Theta_d)^-1 Theta_dot_d`` is sent as the
+body-rate feed-forward of SET_ATTITUDE_TARGET. The onboard loop propagates
+Theta_d with it between setpoints and takes Omega_dot_d = 0 (its disturbance
+observer absorbs the residual, see :mod:`quadii.onboard`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from quadii.control.base import Clock, require_finite
+from quadii.control.gains import SetpointLimits
+from quadii.model.params import VehicleParams
+from quadii.rotation import body_rates_from_euler_rates, quat_from_euler, wrap_pi
+from quadii.types import AttitudeThrustSetpoint, Vec3
+
+
+class ThrustAttitudeMapper:
+    """u (world ENU, rad^2/s^2) + psi_d -> AttitudeThrustSetpoint, with limits and Omega_d.
+
+    Args:
+        nominal: nominal vehicle (for the normalized-thrust scale 4 w_max^2).
+        limits: tilt and thrust limits, feed-forward filter.
+    """
+
+    def __init__(self, nominal: VehicleParams, limits: SetpointLimits) -> None:
+        self.nominal = nominal
+        self.limits = limits
+        self._f_full = nominal.max_collective
+        self._f_min = limits.thrust_min * self._f_full
+        self._f_max = limits.thrust_max * self._f_full
+        self._tan_tilt = math.tan(limits.tilt_max_rad)
+        self.reset()
+
+    def reset(self) -> None:
+        self._clock = Clock()
+        self._prev_euler: tuple[float, float] | None = None
+        self._rates = [0.0, 0.0]   # filtered phi_dot_d, theta_dot_d, rad/s
+        self.tilt_limited = False
+        self.thrust_limited = False
+
+    def update(self, t: float, u: Vec3, yaw: float, yaw_rate: float = 0.0) -> AttitudeThrustSetpoint:
+        """The setpoint for vehicle time t (s)."""
+        require_finite("position-law output u", u, (yaw, yaw_rate))
+        dt = self._clock.advance(t)
+        lim = self.limits
+        ux, uy, uz = u
+        # keep the thrust pointing up with at least the minimum collective
+        uz_eff = max(uz, self._f_min * math.cos(lim.tilt_max_rad))
+        horizontal = math.hypot(ux, uy)
+        h_max = uz_eff * self._tan_tilt
+        self.tilt_limited = horizontal > h_max or uz_eff != uz
+        if horizontal > h_max:
+            scale = h_max / horizontal
+            ux, uy = ux * scale, uy * scale
+        f_bar = math.sqrt(ux * ux + uy * uy + uz_eff * uz_eff)
+        zx, zy, zz = ux / f_bar, uy / f_bar, uz_eff / f_bar    # desired body z axis R_d e3
+        f_limited = min(max(f_bar, self._f_min), self._f_max)
+        self.thrust_limited = f_limited != f_bar
+        sp, cp = math.sin(yaw), math.cos(yaw)
+        phi_d = math.asin(max(-1.0, min(1.0, zx * sp - zy * cp)))      # eq. (13)
+        theta_d = math.atan2(zx * cp + zy * sp, zz)                   # eq. (13), atan2 form
+        psi_d = wrap_pi(yaw)
+
+        # Omega_d = T(Theta_d)^-1 Theta_dot_d (erratum 8)
+        tau = lim.rate_feedforward_filter_s
+        if tau > 0.0 and self._prev_euler is not None and dt > 0.0:
+            alpha = dt / (tau + dt)
+            self._rates[0] += alpha * ((phi_d - self._prev_euler[0]) / dt - self._rates[0])
+            self._rates[1] += alpha * ((theta_d - self._prev_euler[1]) / dt - self._rates[1])
+        self._prev_euler = (phi_d, theta_d)
+        if tau > 0.0:
+            omega_d = body_rates_from_euler_rates(phi_d, theta_d,
+                                                  (self._rates[0], self._rates[1], yaw_rate))
+        else:
+            omega_d = (0.0, 0.0, 0.0)
+        return AttitudeThrustSetpoint(
+            t=t,
+            attitude=quat_from_euler(phi_d, theta_d, psi_d),
+            body_rates=omega_d,
+            thrust=f_limited / self._f_full,
+            collective=f_limited,
+        )

@@ -1,0 +1,1 @@
+"""The micro-quadrotor model: parameters, mixer, rigid-body dynamics, disturbances, sensing."""

@@ -1,0 +1,82 @@
+"""X-configuration mixer: collective f_bar and torque inputs tau_bar <-> squared rotor speeds.
+
+With ``w_i = omega_i^2`` (rad^2/s^2), eqs. (7), (10) and (28) define
+
+    f_bar   =  w1 + w2 + w3 + w4
+    tau_b1  = -w1 - w2 + w3 + w4        (roll,  torque = sqrt(2)/2 b l tau_b1)
+    tau_b2  = -w1 + w2 + w3 - w4        (pitch, torque = sqrt(2)/2 b l tau_b2)
+    tau_b3  =  w1 - w2 + w3 - w4        (yaw,   torque = c_d tau_b3)
+
+The rows of that matrix M are orthogonal with norm^2 = 4, so M^-1 = M^T / 4.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from quadii.types import Vec3
+
+Rotor4 = tuple[float, float, float, float]
+
+
+def mix(collective: float, tau_bar: Vec3) -> Rotor4:
+    """Squared rotor speeds (rad^2/s^2) for f_bar and tau_bar, no limits: M^-1 [f, tau]."""
+    t1, t2, t3 = tau_bar
+    f = collective
+    return (
+        0.25 * (f - t1 - t2 + t3),
+        0.25 * (f - t1 + t2 - t3),
+        0.25 * (f + t1 + t2 + t3),
+        0.25 * (f + t1 - t2 - t3),
+    )
+
+
+def unmix(w: Rotor4) -> tuple[float, Vec3]:
+    """(f_bar, tau_bar) of squared rotor speeds: M w."""
+    w1, w2, w3, w4 = w
+    return (w1 + w2 + w3 + w4, (-w1 - w2 + w3 + w4, -w1 + w2 + w3 - w4, w1 - w2 + w3 - w4))
+
+
+class MixerResult(NamedTuple):
+    """Squared rotor speeds within limits, and whether any limit changed the demand."""
+
+    omega_squared: Rotor4
+    saturated: bool
+
+
+def mix_with_limits(collective: float, tau_bar: Vec3, w_min: float, w_max: float) -> MixerResult:
+    """Mix, then fit the squared speeds into [w_min, w_max] with roll/pitch priority.
+
+    Order of concessions when the demand does not fit (as most autopilot mixers do):
+    1. scale the yaw demand down (yaw authority is smallest and least urgent);
+    2. shift the collective so the roll/pitch differential fits;
+    3. clip what still does not fit.
+    """
+    w = mix(collective, tau_bar)
+    if min(w) >= w_min and max(w) <= w_max:
+        return MixerResult(w, False)
+    t1, t2, t3 = tau_bar
+    # 1. the yaw demand that fits, by bisection on its scale (monotone in the violation)
+    lo, hi = 0.0, 1.0
+    for _ in range(20):
+        mid = 0.5 * (lo + hi)
+        wm = mix(collective, (t1, t2, mid * t3))
+        if min(wm) >= w_min and max(wm) <= w_max:
+            lo = mid
+        else:
+            hi = mid
+    w = mix(collective, (t1, t2, lo * t3))
+    if min(w) >= w_min and max(w) <= w_max:
+        return MixerResult(w, True)
+    # 2. shift the collective to centre the differential inside the range, if it fits
+    span = max(w) - min(w)
+    if span <= w_max - w_min:
+        if max(w) > w_max:
+            shift = w_max - max(w)
+        else:
+            shift = w_min - min(w)
+        w = (w[0] + shift, w[1] + shift, w[2] + shift, w[3] + shift)
+        return MixerResult(w, True)
+    # 3. clip
+    clipped = tuple(min(max(wi, w_min), w_max) for wi in w)
+    return MixerResult((clipped[0], clipped[1], clipped[2], clipped[3]), True)

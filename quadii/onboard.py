@@ -1,0 +1,103 @@
+"""The vehicle's onboard attitude loop: what the micro quadrotor's firmware runs.
+
+Inputs: the latest offboard setpoint (attitude quaternion, body-rate
+feed-forward Omega_d, normalized thrust) and the onboard attitude estimate.
+Output: rotor-speed commands at the onboard rate (1 kHz by default).
+
+Between setpoints (they arrive at 100 Hz) Theta_d is propagated with the
+feed-forward, ``Theta_d_dot = T(Theta_d) Omega_d`` (erratum 8), so the attitude
+reference is continuous. Omega_dot_d is taken as zero: the disturbance observer
+of eq. (35) absorbs it with the rest of the lumped disturbance.
+
+The thrust scale is the firmware's own: f_bar = thrust * 4 omega_max^2 of the
+parameters the firmware was built with (the nominal vehicle).
+"""
+
+from __future__ import annotations
+
+import math
+
+from quadii.control.base import AttitudeMeasurement, AttitudeReference, Controller, TorqueCommand
+from quadii.control.do_attitude import DOAttitudeController
+from quadii.control.gains import AttitudeGains
+from quadii.control.nominal_attitude import NominalAttitudeController
+from quadii.model.mixer import mix_with_limits
+from quadii.model.params import ROTOR_SPIN, VehicleParams
+from quadii.rotation import euler_from_quat, euler_rates, wrap_pi
+from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
+
+Rotor4 = tuple[float, float, float, float]
+AttitudeController = Controller[AttitudeMeasurement, AttitudeReference, TorqueCommand]
+
+
+def make_attitude_controller(law: str, nominal: VehicleParams, gains: AttitudeGains) -> AttitudeController:
+    """The onboard law by name: "do" (eqs. 29-36) or "nominal" (eq. 32)."""
+    if law == "do":
+        return DOAttitudeController(nominal, gains)
+    if law == "nominal":
+        return NominalAttitudeController(nominal, gains)
+    raise ValueError(f"attitude law {law!r}: expected 'do' or 'nominal'")
+
+
+class OnboardAttitudeLoop:
+    """Setpoint hold and propagation, attitude law, mixer. Pure: time is an argument."""
+
+    def __init__(self, nominal: VehicleParams, gains: AttitudeGains, law: str = "do") -> None:
+        self.nominal = nominal
+        self.controller = make_attitude_controller(law, nominal, gains)
+        self._w_min = nominal.motor.omega_min_radps ** 2
+        self._w_max = nominal.motor.omega_max_radps ** 2
+        self.reset()
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.setpoint: AttitudeThrustSetpoint | None = None
+        self._theta_d: list[float] = [0.0, 0.0, 0.0]
+        self._t_prop: float | None = None
+        self.last_command: Rotor4 = (0.0, 0.0, 0.0, 0.0)
+        self.saturated = False
+
+    def set_setpoint(self, setpoint: AttitudeThrustSetpoint) -> None:
+        """Accept a new offboard setpoint (already validated by whoever decoded it)."""
+        self.setpoint = setpoint
+        self._theta_d = list(euler_from_quat(setpoint.attitude))
+        self._t_prop = None
+
+    def attitude_reference(self, t: float) -> AttitudeReference | None:
+        """Theta_d propagated to time t with the feed-forward Omega_d, and Omega_d."""
+        sp = self.setpoint
+        if sp is None:
+            return None
+        th = self._theta_d
+        if self._t_prop is not None and t > self._t_prop:
+            dt = t - self._t_prop
+            d_phi, d_theta, d_psi = euler_rates(th[0], th[1], sp.body_rates)   # eq. (2)
+            th[0] += dt * d_phi
+            th[1] += dt * d_theta
+            th[2] = wrap_pi(th[2] + dt * d_psi)
+        self._t_prop = t
+        return AttitudeReference((th[0], th[1], th[2]), sp.body_rates)
+
+    def step(self, t: float, attitude: Quat, body_rates: Vec3, rotor_speeds: Rotor4) -> Rotor4:
+        """Rotor-speed commands (rad/s) for onboard time t (s) and the onboard estimate.
+
+        Args:
+            attitude: onboard attitude estimate, body FLU -> world ENU.
+            body_rates: gyro, body FLU, rad/s.
+            rotor_speeds: the rotor speeds for the gyroscopic term (commanded or measured), rad/s.
+        """
+        ref = self.attitude_reference(t)
+        if ref is None or self.setpoint is None:
+            self.last_command = (0.0, 0.0, 0.0, 0.0)
+            return self.last_command
+        s1, s2, s3, s4 = ROTOR_SPIN
+        omega_r = s1 * rotor_speeds[0] + s2 * rotor_speeds[1] + s3 * rotor_speeds[2] + s4 * rotor_speeds[3]
+        meas = AttitudeMeasurement(euler=euler_from_quat(attitude), body_rates=body_rates,
+                                   rotor_rate_sum=omega_r)
+        tau = self.controller.update(t, meas, ref).tau_bar
+        collective = self.nominal.normalized_to_collective(self.setpoint.thrust)
+        result = mix_with_limits(collective, tau, self._w_min, self._w_max)
+        self.saturated = result.saturated
+        w = result.omega_squared
+        self.last_command = (math.sqrt(w[0]), math.sqrt(w[1]), math.sqrt(w[2]), math.sqrt(w[3]))
+        return self.last_command

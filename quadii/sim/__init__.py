@@ -1,0 +1,1 @@
+"""In-process closed-loop simulation: scenarios, the loop, and its scores."""

@@ -1,0 +1,220 @@
+"""The whole closed loop in one process, without MAVLink: world, onboard loop, ground loop.
+
+Per physics step (1/physics_hz):
+
+1. every ``position_every`` steps, the ground loop takes the newest telemetry
+   sample (noisy, ``delay_s`` old, stamped with its vehicle time), samples the
+   trajectory at that time, runs the position law and eq. (13), and hands the
+   setpoint to the onboard loop;
+2. every ``attitude_every`` steps, the onboard loop turns the setpoint and its
+   attitude estimate into rotor-speed commands;
+3. the world integrates the rigid body (RK4) under the disturbances.
+
+The loop is deterministic for a given scenario and seed. It is the reference
+the MAVLink closed loop is compared with.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.setpoint import ThrustAttitudeMapper
+from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState, hover_state
+from quadii.model.sensing import TelemetrySensor, noisy_attitude
+from quadii.onboard import OnboardAttitudeLoop
+from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.sim.scenario import Scenario
+from quadii.types import ReferenceSample, VehicleState
+
+#: A flight counts as diverged past these (position error m, tilt rad).
+DIVERGED_POSITION_ERROR_M = 5.0
+DIVERGED_TILT_RAD = math.radians(80.0)
+
+
+@dataclass
+class Trace:
+    """Time series at the ground-loop rate (arrays after :meth:`finish`)."""
+
+    t: list[float] = field(default_factory=list)
+    position: list[tuple[float, float, float]] = field(default_factory=list)
+    reference: list[tuple[float, float, float]] = field(default_factory=list)
+    euler: list[tuple[float, float, float]] = field(default_factory=list)
+    euler_d: list[tuple[float, float, float]] = field(default_factory=list)
+    mb_estimate: list[float] = field(default_factory=list)
+    thrust: list[float] = field(default_factory=list)
+    D_hat: list[tuple[float, ...]] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Scores of one run. Errors are true position minus reference, world ENU, m."""
+
+    rms_error_m: tuple[float, float, float]
+    max_error_m: tuple[float, float, float]
+    mb_estimate: float
+    mb_true: float
+    sim_seconds: float
+    wall_seconds: float
+    diverged: bool
+    diverged_reason: str
+    trace: dict[str, np.ndarray]
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
+
+    def summary(self) -> dict[str, object]:
+        """The ``--json`` keys of ``quadii simulate``."""
+        return {
+            "rms_error_m": list(self.rms_error_m),
+            "max_error_m": list(self.max_error_m),
+            "mb_estimate": self.mb_estimate,
+            "mb_true": self.mb_true,
+            "mb_error_ratio": self.mb_estimate / self.mb_true - 1.0,
+            "sim_seconds": self.sim_seconds,
+            "wall_seconds": self.wall_seconds,
+            "realtime_factor": self.realtime_factor,
+            "diverged": self.diverged,
+            "diverged_reason": self.diverged_reason,
+        }
+
+
+def initial_world_state(scenario: Scenario) -> RigidBodyState:
+    """At rest on the ground (rotors stopped), or hovering at the initial position."""
+    init = scenario.initial
+    if init.on_ground:
+        return RigidBodyState(position=init.position, attitude=quat_from_euler(0.0, 0.0, init.yaw),
+                              on_ground=True)
+    return hover_state(scenario.true, init.position, init.yaw)
+
+
+class ClosedLoopSim:
+    """One scenario's closed loop. ``run()`` returns a :class:`SimResult`."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        c = scenario.controller
+        self.world = QuadrotorDynamics(scenario.true)
+        self.position_controller: PositionController = make_position_controller(
+            c.position_law, scenario.nominal, c.position)
+        self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
+        self.onboard = OnboardAttitudeLoop(scenario.nominal, c.attitude, c.attitude_law)
+        self._rng = np.random.default_rng(scenario.seed)
+        self.sensor = TelemetrySensor(scenario.sensing, np.random.default_rng(scenario.seed + 1))
+        self.state = initial_world_state(scenario)
+
+    def ground_step(self, meas: VehicleState) -> ReferenceSample:
+        """The ground's position loop on one telemetry sample; hands the setpoint onboard."""
+        ref = self.scenario.trajectory.sample(meas.t)
+        cmd = self.position_controller.update(meas.t, meas, ref)
+        sp = self.mapper.update(meas.t, cmd.u, ref.yaw, ref.yaw_rate)
+        self.onboard.set_setpoint(sp)
+        return ref
+
+    def run(self, duration_s: float | None = None) -> SimResult:
+        sc = self.scenario
+        duration = sc.duration_s if duration_s is None else duration_s
+        dt = 1.0 / sc.rates.physics_hz
+        n_steps = int(round(duration * sc.rates.physics_hz))
+        att_every, pos_every = sc.rates.attitude_every, sc.rates.position_every
+        onboard_att_sigma = sc.sensing.onboard_attitude_noise_rad
+        onboard_rate_sigma = sc.sensing.onboard_rate_noise_radps
+        trace = Trace()
+        world, onboard, sensor, dist = self.world, self.onboard, self.sensor, sc.disturbance
+        state = self.state
+        omega_cmd = state.rotor_speeds
+        diverged, reason = False, ""
+        sensor.record(0.0, state)
+        wall0 = time.perf_counter()
+        k = 0
+        for k in range(n_steps):
+            t = k * dt
+            ground_tick = k % pos_every == 0
+            if ground_tick:
+                meas = sensor.sample(t)
+                if meas is not None:
+                    self.ground_step(meas)
+                ref_now = sc.trajectory.sample(t)
+                self._record(trace, state, ref_now)
+                reason = self._divergence(state, ref_now)
+                if reason:
+                    diverged = True
+                    break
+            if k % att_every == 0:
+                att, rates = state.attitude, state.body_rates
+                if onboard_att_sigma > 0.0:
+                    att = noisy_attitude(att, onboard_att_sigma, self._rng)
+                if onboard_rate_sigma > 0.0:
+                    n = self._rng.normal(0.0, onboard_rate_sigma, 3)
+                    rates = (rates[0] + float(n[0]), rates[1] + float(n[1]), rates[2] + float(n[2]))
+                omega_cmd = onboard.step(t, att, rates, omega_cmd)
+            torque, force = dist.evaluate(t)
+            state = world.step(state, omega_cmd, dt, torque, force)
+            sensor.record(t + dt, state)
+        wall = time.perf_counter() - wall0
+        self.state = state
+        sim_seconds = (k + 1) * dt if n_steps else 0.0
+        return self._score(trace, sim_seconds, wall, diverged, reason)
+
+    def _record(self, trace: Trace, state: RigidBodyState, ref_now: ReferenceSample) -> None:
+        """Store the TRUE state at time t against the reference at t (scores are honest about delay)."""
+        t = ref_now.t
+        internals = self.position_controller.internals()
+        sp = self.onboard.setpoint
+        trace.t.append(t)
+        trace.position.append(state.position)
+        trace.reference.append(ref_now.position)
+        trace.euler.append(euler_from_quat(state.attitude))
+        trace.euler_d.append(euler_from_quat(sp.attitude) if sp else (0.0, 0.0, 0.0))
+        mb = internals.get("mb_estimate", math.nan)
+        trace.mb_estimate.append(float(mb) if isinstance(mb, float) else math.nan)
+        trace.thrust.append(sp.thrust if sp else 0.0)
+        d_hat = self.onboard.controller.internals().get("D_hat", (0.0, 0.0, 0.0))
+        trace.D_hat.append(d_hat if isinstance(d_hat, tuple) else (0.0, 0.0, 0.0))
+
+    def _divergence(self, state: RigidBodyState, ref_now: ReferenceSample) -> str:
+        t = ref_now.t
+        if not state.is_finite():
+            return f"non-finite state at t = {t:.3f} s"
+        err = math.dist(state.position, ref_now.position)
+        if err > DIVERGED_POSITION_ERROR_M:
+            return f"position error {err:.2f} m > {DIVERGED_POSITION_ERROR_M} m at t = {t:.3f} s"
+        w, x, y, _ = state.attitude
+        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+        if tilt > DIVERGED_TILT_RAD:
+            return f"tilt {math.degrees(tilt):.0f} deg > 80 deg at t = {t:.3f} s"
+        return ""
+
+    def _score(self, trace: Trace, sim_seconds: float, wall: float, diverged: bool,
+               reason: str) -> SimResult:
+        arrays = trace.arrays()
+        t = arrays["t"]
+        mb_true = self.scenario.true.mass_over_thrust
+        mb_series = arrays["mb_estimate"]
+        mb_final = float(mb_series[-1]) if mb_series.size else math.nan
+        mask = t >= self.scenario.score_after_s
+        if t.size == 0 or not mask.any():
+            nan3 = (math.nan, math.nan, math.nan)
+            return SimResult(nan3, nan3, mb_final, mb_true, sim_seconds, wall, diverged, reason, arrays)
+        err = arrays["position"][mask] - arrays["reference"][mask]
+        rms = np.sqrt(np.mean(err**2, axis=0))
+        mx = np.max(np.abs(err), axis=0)
+        return SimResult(
+            rms_error_m=(float(rms[0]), float(rms[1]), float(rms[2])),
+            max_error_m=(float(mx[0]), float(mx[1]), float(mx[2])),
+            mb_estimate=mb_final, mb_true=mb_true, sim_seconds=sim_seconds,
+            wall_seconds=wall, diverged=diverged, diverged_reason=reason, trace=arrays,
+        )
+
+
+def simulate(scenario: Scenario) -> SimResult:
+    """Run a scenario's closed loop to its duration."""
+    return ClosedLoopSim(scenario).run()

@@ -1,0 +1,170 @@
+"""Scenario files: what to simulate, validated into a frozen :class:`Scenario`.
+
+A scenario names the nominal vehicle (what the controllers are told), the true
+parameter overrides (what the simulated world uses), the controller file, the
+trajectory, the disturbances, the sensing and latency, the loop rates, the
+duration and when scoring starts. Paths are relative to the scenario file.
+The format is documented in the README ("Scenario files").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from quadii.configio import ConfigNode
+from quadii.control.gains import ControllerConfig, load_controller_config
+from quadii.errors import ConfigError
+from quadii.model.disturbances import DisturbanceModel, disturbance_from_config
+from quadii.model.params import (
+    VehicleParams,
+    apply_overrides,
+    load_vehicle_mapping,
+    vehicle_from_config,
+)
+from quadii.model.sensing import SensingParams, sensing_from_config
+from quadii.trajectory import StartFromState, Trajectory, trajectory_from_config
+from quadii.types import Vec3
+
+#: Where the shipped configs live (used when a scenario names a bare file).
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+
+
+@dataclass(frozen=True, slots=True)
+class LoopRates:
+    """physics_hz: integration step 1/physics_hz; attitude_hz: onboard loop; position_hz: ground loop."""
+
+    physics_hz: float = 1000.0
+    attitude_hz: float = 1000.0
+    position_hz: float = 100.0
+
+    @property
+    def attitude_every(self) -> int:
+        return int(round(self.physics_hz / self.attitude_hz))
+
+    @property
+    def position_every(self) -> int:
+        return int(round(self.physics_hz / self.position_hz))
+
+
+@dataclass(frozen=True, slots=True)
+class InitialState:
+    """Where the vehicle starts: world ENU position (m) and yaw (rad); z = 0 is on the ground."""
+
+    position: Vec3 = (0.0, 0.0, 0.0)
+    yaw: float = 0.0
+
+    @property
+    def on_ground(self) -> bool:
+        return self.position[2] <= 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A validated scenario. ``trajectory`` already starts from the initial state if asked."""
+
+    name: str
+    source: str
+    nominal: VehicleParams
+    true: VehicleParams
+    controller: ControllerConfig
+    trajectory: Trajectory
+    initial: InitialState
+    disturbance: DisturbanceModel
+    sensing: SensingParams
+    rates: LoopRates
+    duration_s: float
+    score_after_s: float
+    seed: int
+    start_from_state: bool
+
+    def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
+        """The same scenario flown with other control laws."""
+        c = self.controller
+        c = replace(c, position_law=position_law or c.position_law,
+                    attitude_law=attitude_law or c.attitude_law)
+        return replace(self, controller=c)
+
+
+def _resolve(base: Path, ref: str, kind: str) -> Path:
+    """A path relative to the scenario file, or a bare name under configs/<kind>/."""
+    p = (base / ref)
+    if p.exists():
+        return p
+    shipped = CONFIG_DIR / kind / ref
+    if shipped.exists():
+        return shipped
+    if not ref.endswith(".yaml") and (CONFIG_DIR / kind / f"{ref}.yaml").exists():
+        return CONFIG_DIR / kind / f"{ref}.yaml"
+    return p
+
+
+def load_scenario(path: str | Path, *, seed: int | None = None,
+                  duration_s: float | None = None) -> Scenario:
+    """Load and validate a scenario file; ``seed``/``duration_s`` override the file's values."""
+    node = ConfigNode.load(path)
+    base = node.path.parent
+    name = node.string("name", node.path.stem)
+
+    vehicle_ref = node.string("vehicle", "paper-table1.yaml")
+    vehicle_path = _resolve(base, vehicle_ref, "vehicles")
+    nominal_raw = load_vehicle_mapping(vehicle_path)
+    nominal = vehicle_from_config(ConfigNode(nominal_raw, str(vehicle_path)))
+    overrides = node.child("true_vehicle", default_empty=True)
+    true_raw = apply_overrides(nominal_raw, overrides)
+    true = vehicle_from_config(ConfigNode(true_raw, f"{node.source} (true_vehicle over {vehicle_path})"))
+
+    controller_ref = node.string("controller", "paper-section5.yaml")
+    controller = load_controller_config(_resolve(base, controller_ref, "controllers"))
+
+    init_node = node.child("initial_state", default_empty=True)
+    pos = init_node.vector("position_m", 3, (0.0, 0.0, 0.0), unit="m")
+    initial = InitialState(position=(pos[0], pos[1], max(pos[2], 0.0)),
+                           yaw=math.radians(init_node.number("yaw_deg", 0.0, unit="deg")))
+    init_node.finish()
+
+    traj_node = node.child("trajectory")
+    inner = trajectory_from_config(traj_node, base)
+    start_from_state = node.boolean("start_from_state", True)
+    blend_s = node.number("blend_s", 3.0, minimum=0.0, exclusive_min=True, unit="s")
+    trajectory: Trajectory = (StartFromState(inner, initial.position, (0.0, 0.0, 0.0),
+                                             initial.yaw, blend_s)
+                              if start_from_state else inner)
+
+    seed_value = node.integer("seed", 0, minimum=0)
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError(f"--seed {seed}: expected an integer >= 0")
+        seed_value = seed
+    rng = np.random.default_rng(seed_value)
+    disturbance = disturbance_from_config(node.child("disturbance", default_empty=True), rng)
+    sensing = sensing_from_config(node.child("sensing", default_empty=True))
+
+    rates_node = node.child("rates", default_empty=True)
+    rates = LoopRates(
+        physics_hz=rates_node.number("physics_hz", 1000.0, minimum=10.0, maximum=100000.0, unit="Hz"),
+        attitude_hz=rates_node.number("attitude_hz", 1000.0, minimum=10.0, unit="Hz"),
+        position_hz=rates_node.number("position_hz", 100.0, minimum=1.0, unit="Hz"),
+    )
+    for key, hz in (("attitude_hz", rates.attitude_hz), ("position_hz", rates.position_hz)):
+        ratio = rates.physics_hz / hz
+        if hz > rates.physics_hz or abs(ratio - round(ratio)) > 1e-9:
+            raise rates_node.error(key, hz, f"a rate that divides physics_hz = {rates.physics_hz:g} Hz")
+    rates_node.finish()
+
+    duration = node.number("duration_s", 30.0, minimum=0.0, exclusive_min=True, unit="s")
+    if duration_s is not None:
+        if not duration_s > 0.0:
+            raise ConfigError(f"--duration {duration_s!r}: expected a number of seconds > 0")
+        duration = duration_s
+    score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
+    node.finish()
+    return Scenario(
+        name=name, source=node.source, nominal=nominal, true=true, controller=controller,
+        trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
+        rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
+        start_from_state=start_from_state,
+    )
