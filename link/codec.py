@@ -23,8 +23,9 @@ Design decisions, and the pymavlink traps they avoid:
   restarts the search one byte after the failed start, so every intact frame behind a
   corrupted one is recovered. A frame whose id is not in the dialect cannot be CRC
   checked; it is accepted (as :class:`link.messages.Unknown`) only when it starts right
-  where a verified frame ended, otherwise it is treated as noise: while resynchronising,
-  a random ``0xFD`` would almost always claim an unknown 24-bit id and eat real frames.
+  where a verified frame ended *and* the byte after it starts another frame (it is held
+  until that byte arrives); otherwise it is treated as noise: a random ``0xFD`` almost
+  always claims an unknown 24-bit id and would eat the real frames behind it.
   The price of restarting inside a corrupted frame: a false start whose claimed length
   runs past the end of the buffered data holds the frames behind it until enough bytes
   arrive to refute it (at most 279 bytes, i.e. one telemetry burst later).
@@ -984,9 +985,16 @@ class MavlinkCodec:
             frame = bytes(buf[pos : pos + total])
             cls = _MAP.get(msg_id)
             if cls is None:
+                # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where a
+                # verified frame ended and the next frame starts right after it (wait for
+                # that byte). While hunting for sync, a 0xFD almost always claims an
+                # unknown 24-bit id; accepting it would eat the real frames behind it.
                 if not self._in_sync:
-                    # Cannot verify without CRC_EXTRA; while hunting for sync this is
-                    # almost certainly a false start (see module docstring).
+                    self._skip(1)
+                    continue
+                if avail == total:
+                    break
+                if buf[pos + total] not in (_STX_V2, _STX_V1):
                     self._skip(1)
                     continue
             else:

@@ -1,4 +1,4 @@
-"""Tests of quadii.trajectory: exact derivatives (Assumption 2), holds, blends, waypoints, config."""
+"""Tests of quadii.trajectory: exact derivatives (Assumption 2), blends, waypoints, config."""
 
 from __future__ import annotations
 
@@ -40,6 +40,7 @@ from quadii.trajectory.polynomial import (
     quintic_coefficients,
     septic_step,
 )
+from quadii.trajectory.waypoints import MIN_SEGMENT_S
 from quadii.types import ReferenceSample, VehicleState
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "trajectories"
@@ -95,9 +96,12 @@ TIMED = [Waypoint((0.0, 0.0, 0.0), 0.0, 0.0), Waypoint((0.3, 0.1, 0.5), None, 1.
 
 def _cases() -> dict[str, tuple[Callable[[], Trajectory], Callable[[Trajectory], list[float]]]]:
     """name -> (factory, breakpoints of the built trajectory)."""
-    none: Callable[[Trajectory], list[float]] = lambda tr: []  # noqa: E731
-    waypoint_knots: Callable[[Trajectory], list[float]] = (
-        lambda tr: list(tr.times) if isinstance(tr, Waypoints) else [])
+    def none(tr: Trajectory) -> list[float]:
+        return []
+
+    def waypoint_knots(tr: Trajectory) -> list[float]:
+        return list(tr.times) if isinstance(tr, Waypoints) else []
+
     return {
         "hover": (lambda: Hover((0.3, -0.2, 1.0), 0.4), none),
         "goto-smooth": (lambda: GoTo((0, 0, 0), (1, 1, 1), 5.0), lambda tr: [5.0]),
@@ -369,6 +373,14 @@ def test_derived_times_respect_speed_and_yaw_rate_limits(stop: bool) -> None:
     rate = max(abs(s.yaw_rate) for s in samples)
     assert speed <= 0.4 * (1 + 1e-6) and rate <= 0.8 * (1 + 1e-6)
     assert max(speed / 0.4, rate / 0.8) == pytest.approx(1.0, rel=1e-3)
+
+
+def test_tiny_hops_get_a_minimum_segment_time() -> None:
+    tr = Waypoints([Waypoint((0, 0, 1)), Waypoint((0, 0, 1.0005))])
+    assert tr.duration == pytest.approx(MIN_SEGMENT_S)
+    spline = Waypoints([Waypoint((0, 0, 1)), Waypoint((2, 0, 1)), Waypoint((2, 0, 1.0000021))])
+    spans = [b - a for a, b in zip(spline.times, spline.times[1:], strict=False)]
+    assert min(spans) >= MIN_SEGMENT_S * (1 - 1e-9)
 
 
 def test_waypoint_errors_name_the_waypoint() -> None:

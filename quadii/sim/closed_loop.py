@@ -25,7 +25,7 @@ import numpy as np
 from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState, hover_state
-from quadii.model.sensing import TelemetrySensor, noisy_attitude
+from quadii.model.sensing import GaussianNoise, TelemetrySensor, noisy_attitude
 from quadii.onboard import OnboardAttitudeLoop
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.scenario import Scenario
@@ -125,8 +125,9 @@ class ClosedLoopSim:
         dt = 1.0 / sc.rates.physics_hz
         n_steps = int(round(duration * sc.rates.physics_hz))
         att_every, pos_every = sc.rates.attitude_every, sc.rates.position_every
-        onboard_att_sigma = sc.sensing.onboard_attitude_noise_rad
-        onboard_rate_sigma = sc.sensing.onboard_rate_noise_radps
+        att_noise = GaussianNoise(sc.sensing.onboard_attitude_noise_rad, self._rng)
+        rate_noise = GaussianNoise(sc.sensing.onboard_rate_noise_radps, self._rng)
+        noisy_onboard = att_noise.sigma > 0.0 or rate_noise.sigma > 0.0
         trace = Trace()
         world, onboard, sensor, dist = self.world, self.onboard, self.sensor, sc.disturbance
         state = self.state
@@ -150,11 +151,11 @@ class ClosedLoopSim:
                     break
             if k % att_every == 0:
                 att, rates = state.attitude, state.body_rates
-                if onboard_att_sigma > 0.0:
-                    att = noisy_attitude(att, onboard_att_sigma, self._rng)
-                if onboard_rate_sigma > 0.0:
-                    n = self._rng.normal(0.0, onboard_rate_sigma, 3)
-                    rates = (rates[0] + float(n[0]), rates[1] + float(n[1]), rates[2] + float(n[2]))
+                if noisy_onboard:
+                    att = noisy_attitude(att, att_noise)
+                    if rate_noise.sigma > 0.0:
+                        n = rate_noise.draw()
+                        rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
                 omega_cmd = onboard.step(t, att, rates, omega_cmd)
             torque, force = dist.evaluate(t)
             state = world.step(state, omega_cmd, dt, torque, force)

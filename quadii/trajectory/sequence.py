@@ -28,7 +28,8 @@ class Concat(TrajectoryBase):
     (s, > 0) every piece after the first is wrapped in
     :class:`~quadii.trajectory.blend.StartFromState` from the previous piece's held end
     (its end position and yaw, zero velocity and acceleration), so the joined reference
-    is continuous up to acceleration, with bounded jerk.
+    is continuous up to acceleration, with bounded jerk; a piece shorter than ``blend_s``
+    then lasts ``blend_s`` (the blend outlives it).
     """
 
     __slots__ = ("_pieces", "_starts")

@@ -26,6 +26,8 @@ equals the limit exactly; with ``stop_at_waypoints`` each segment gets
 ``1.875 * max(length / max_speed, |yaw change| / max_yaw_rate)`` (1.875 is the
 peak of the minimum-jerk step's slope). Consecutive identical waypoints need
 explicit times (closer than 1 um and turning less than 1 urad counts as identical).
+Derived segment times are at least ``MIN_SEGMENT_S`` = 0.1 s and at least 1 % of
+the longest segment's (slower than the limit there, never faster).
 
 CSV format
 ----------
@@ -64,7 +66,6 @@ import math
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
-from itertools import pairwise
 from pathlib import Path
 
 from quadii.configio import ConfigNode
@@ -93,6 +94,8 @@ _REST_TO_REST_PEAK = 1.875  # max of d/ds (10 s^3 - 15 s^4 + 6 s^5)
 _SAME_POINT_M = 1e-6  # consecutive waypoints closer than this (and turning less than
 _SAME_YAW_RAD = 1e-6  # this) are the same point: they need explicit times
 _MIN_SPAN = 1e-2  # derived segment times are at least this fraction of the longest one
+MIN_SEGMENT_S = 0.1
+"""Shortest derived segment time, s (a 1 mm hop must not become a jerk spike)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,20 +219,28 @@ class Waypoints(TrajectoryBase):
                                     "a point different from the previous waypoint's "
                                     "(or give times to wait at a point)")
             spans.append(h * _REST_TO_REST_PEAK if self._stop else h)
-        if not self._stop:
-            # keep very short segments from dominating the spline (peaks are rescaled below)
-            floor = _MIN_SPAN * max(spans)
-            spans = [max(h, floor) for h in spans]
-        times = _cumulative(spans)
+        # keep very short segments from dominating (the spline's peaks are rescaled below)
+        floor = _MIN_SPAN * max(spans)
+        spans = [max(h, floor) for h in spans]
         if not self._stop:
             # the spline's speeds scale exactly as 1/k when every time is scaled by k
-            coeffs = self._fit(times, channels)
-            durations = [b - a for a, b in pairwise(times)]
-            speed = peak_speed([c[:3] for c in coeffs], durations)
-            rate = peak_abs_rate([c[3] for c in coeffs], durations)
-            k = max(speed / vmax, rate / rmax)
-            times = _cumulative([h * k for h in spans])
-        return times
+            k = self._peak_ratio(spans, channels, vmax, rmax)
+            spans = [h * k for h in spans]
+        if min(spans) < MIN_SEGMENT_S:
+            spans = [max(h, MIN_SEGMENT_S) for h in spans]
+            if not self._stop:  # lengthening segments rarely raises a peak; if it did, rescale
+                k = self._peak_ratio(spans, channels, vmax, rmax)
+                if k > 1.0:
+                    spans = [h * k for h in spans]
+        return _cumulative(spans)
+
+    def _peak_ratio(self, spans: list[float], channels: list[list[float]], vmax: float,
+                    rmax: float) -> float:
+        """max(peak speed / vmax, peak yaw rate / rmax) of the spline timed by ``spans``."""
+        coeffs = self._fit(_cumulative(spans), channels)
+        speed = peak_speed([c[:3] for c in coeffs], spans)
+        rate = peak_abs_rate([c[3] for c in coeffs], spans)
+        return max(speed / vmax, rate / rmax)
 
     def _fit(self, times: Sequence[float], channels: list[list[float]]) -> list[list[Quintic]]:
         """Per segment, the quintic of each channel (x, y, z, yaw)."""
