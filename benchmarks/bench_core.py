@@ -148,6 +148,7 @@ class RtfResult:
 
 
 def bench_rtf(path: Path, duration: float, repeat: int) -> RtfResult:
+    ClosedLoopSim(load_scenario(path, duration_s=2.0)).run()  # warm-up, not timed
     walls: list[float] = []
     inner: list[float] = []
     results: list[SimResult] = []
@@ -527,6 +528,95 @@ def bench_micro(scenario: Scenario, calls: int, repeat: int, overhead_ns: int) -
 
 
 # --------------------------------------------------------------------------------------
+# [2b] the same pieces timed inside the real loop
+# --------------------------------------------------------------------------------------
+@dataclass
+class InSituRow:
+    name: str
+    calls_per_sim_s: float
+    median_us: float
+    mean_us: float
+    nested: bool
+
+    @property
+    def ms_per_sim_s(self) -> float:
+        """Mean x calls: the wall time the piece really took per simulated second."""
+        return self.mean_us * self.calls_per_sim_s / 1000.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "calls_per_sim_s": self.calls_per_sim_s,
+                "median_us": self.median_us, "mean_us": self.mean_us,
+                "ms_per_sim_s": self.ms_per_sim_s, "nested": self.nested}
+
+
+@dataclass
+class InSitu:
+    rows: list[InSituRow]
+    wall_ms_per_sim_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"rows": [r.as_dict() for r in self.rows],
+                "instrumented_wall_ms_per_sim_s": self.wall_ms_per_sim_s}
+
+
+def _timed(acc: dict[str, list[int]], label: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+    slot = acc.setdefault(label, [])
+    add = slot.append
+    pc = time.perf_counter_ns
+
+    def wrapper(*args: Any) -> Any:
+        t0 = pc()
+        out = fn(*args)
+        add(pc() - t0)
+        return out
+    return wrapper
+
+
+#: (label, object attribute path on ClosedLoopSim, method, nested in another row)
+IN_SITU_PIECES = (
+    ("QuadrotorDynamics.step", "world", "step", False),
+    ("OnboardAttitudeLoop.step", "onboard", "step", False),
+    ("  of which DOAttitudeController.update", "onboard.controller", "update", True),
+    ("ClosedLoopSim.ground_step", "", "ground_step", False),
+    ("  of which IIAdaptivePositionController.update", "position_controller", "update", True),
+    ("  of which ThrustAttitudeMapper.update", "mapper", "update", True),
+    ("TelemetrySensor.record", "sensor", "record", False),
+    ("TelemetrySensor.sample", "sensor", "sample", False),
+    ("ClosedLoopSim._record (trace)", "", "_record", False),
+    ("ClosedLoopSim._divergence", "", "_divergence", False),
+)
+
+
+def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int) -> InSitu:
+    """Wrap each piece of a real ClosedLoopSim in a timer; keep the fastest of ``repeat`` runs."""
+    best: InSitu | None = None
+    for _ in range(repeat):
+        scenario = load_scenario(path, duration_s=duration)
+        sim = ClosedLoopSim(scenario)
+        acc: dict[str, list[int]] = {}
+        for label, owner_path, method, _nested in IN_SITU_PIECES:
+            owner: Any = sim
+            for part in filter(None, owner_path.split(".")):
+                owner = getattr(owner, part)
+            setattr(owner, method, _timed(acc, label, getattr(owner, method)))
+        t0 = time.perf_counter()
+        result = sim.run()
+        wall = time.perf_counter() - t0
+        rows = []
+        for label, _, _, nested in IN_SITU_PIECES:
+            samples = acc[label]
+            n = len(samples)
+            med = (statistics.median(samples) - overhead_ns) / 1000.0 if n else 0.0
+            mean = (sum(samples) / n - overhead_ns) / 1000.0 if n else 0.0
+            rows.append(InSituRow(label, n / result.sim_seconds, med, mean, nested))
+        run = InSitu(rows, 1000.0 * wall / result.sim_seconds)
+        if best is None or run.wall_ms_per_sim_s < best.wall_ms_per_sim_s:
+            best = run
+    assert best is not None
+    return best
+
+
+# --------------------------------------------------------------------------------------
 # [3] rotorpy SE3Control on the same path
 # --------------------------------------------------------------------------------------
 class TwoSineFlatTrajectory:
@@ -667,14 +757,14 @@ def bench_rotorpy(duration: float, repeat: int, control_hz: float) -> RotorpyRes
 # printing
 # --------------------------------------------------------------------------------------
 def _cm(v: tuple[float, float, float]) -> str:
-    return "  ".join(f"{100.0 * x:6.2f}" for x in v)
+    return " ".join(f"{100.0 * x:6.3f}" for x in v)
 
 
 def print_rtf(rows: list[RtfResult], repeat: int) -> None:
     print(f"[1] real-time factor of quadii simulate (ClosedLoopSim.run), best of {repeat} runs"
           f" (shared machine: best-of-N is the speed, the median shows the noise)")
     head = (f"{'scenario':<24}{'sim s':>7}{'wall best':>11}{'wall med':>10}{'RTF best':>10}"
-            f"{'RTF med':>9}{'target':>8}  {'verdict':<8}{'RMS x    y    z (cm)':>22}")
+            f"{'RTF med':>9}{'target':>8}  {'verdict':<8}{'RMS x     y     z (cm)':>22}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -686,6 +776,17 @@ def print_rtf(rows: list[RtfResult], repeat: int) -> None:
         if not r.deterministic:
             print("    note: RMS errors differed between repeats (the loop is meant to be"
                   " deterministic)")
+    for r in rows:
+        need = 1000.0 * r.wall_best / r.sim_seconds - BUDGET_MS_PER_SIM_S
+        if r.verdict == "MISS":
+            print(f"{r.scenario}: MISS, {r.rtf_best:.1f}x best; reaching {TARGET_RTF:g}x needs"
+                  f" {TARGET_RTF / r.rtf_best:.2f}x the speed ({need:.1f} ms less wall per"
+                  " simulated second)")
+        else:
+            print(f"{r.scenario}: PASS, {r.rtf_best:.1f}x best ({-need:.1f} ms per simulated"
+                  " second to spare)")
+    print("(wall: ClosedLoopSim(scenario).run() incl. construction and scoring; the scenario"
+          " file is loaded outside the timer; one untimed 2 s warm-up run first)")
     print()
 
 
@@ -709,13 +810,42 @@ def print_micro(name: str, rows: list[MicroRow], calls: int, repeat: int, overhe
     print(f"{'sum of the loop pieces (rows without parentheses)':<74}{total:>10.2f}"
           f"{100.0 * total / BUDGET_MS_PER_SIM_S:>9.1f}%")
     if wall_per_sim_s_ms is not None:
-        rest = wall_per_sim_s_ms - total
-        print(f"{'measured ClosedLoopSim.run, best of [1]':<74}{wall_per_sim_s_ms:>10.2f}"
+        print(f"{'ClosedLoopSim.run measured in [1] (best)':<74}{wall_per_sim_s_ms:>10.2f}"
               f"{100.0 * wall_per_sim_s_ms / BUDGET_MS_PER_SIM_S:>9.1f}%")
-        print(f"{'rest (loop body, trace, divergence check, noise, disturbance)':<74}{rest:>10.2f}"
-              f"{100.0 * rest / BUDGET_MS_PER_SIM_S:>9.1f}%")
     print(f"(budget: {BUDGET_MS_PER_SIM_S:g} ms of wall time per simulated second = "
           f"{TARGET_RTF:g}x real time; nominal laws replay the I&I/DO flight's inputs)")
+    print()
+
+
+def print_in_situ(name: str, ins: InSitu, micro: list[MicroRow], repeat: int,
+                  plain_ms_per_sim_s: float) -> None:
+    iso = {r.name.split(" ")[0]: r.median_us for r in micro}
+    print(f"[2b] the same pieces timed inside the real loop ({name}, every call wrapped in a"
+          f" timer, fastest of {repeat} runs)")
+    head = (f"{'component':<48}{'median us':>10}{'mean us':>9}{'isolated':>10}{'calls/sim-s':>13}"
+            f"{'ms/sim-s':>10}{'% budget':>10}")
+    print(head)
+    print("-" * len(head))
+    total = 0.0
+    for r in ins.rows:
+        if not r.nested:
+            total += r.ms_per_sim_s
+        key = r.name.strip().removeprefix("of which ").split(" ")[0]
+        alone = f"{iso[key]:>10.2f}" if key in iso else f"{'':>10}"
+        pct = 100.0 * r.ms_per_sim_s / BUDGET_MS_PER_SIM_S
+        budget = f"{'(' + f'{pct:.1f}%' + ')':>10}" if r.nested else f"{pct:>9.1f}%"
+        print(f"{r.name:<48}{r.median_us:>10.2f}{r.mean_us:>9.2f}{alone}{r.calls_per_sim_s:>13.0f}"
+              f"{r.ms_per_sim_s:>10.2f}{budget}")
+    rest = ins.wall_ms_per_sim_s - total
+    print(f"{'sum of the pieces (rows without parentheses)':<90}{total:>10.2f}"
+          f"{100.0 * total / BUDGET_MS_PER_SIM_S:>9.1f}%")
+    print(f"{'rest: the loop body of ClosedLoopSim.run (and the timer wrappers)':<90}{rest:>10.2f}"
+          f"{100.0 * rest / BUDGET_MS_PER_SIM_S:>9.1f}%")
+    label = f"instrumented run (uninstrumented best in [1]: {plain_ms_per_sim_s:.2f})"
+    wall = ins.wall_ms_per_sim_s
+    print(f"{label:<90}{wall:>10.2f}{100.0 * wall / BUDGET_MS_PER_SIM_S:>9.1f}%")
+    print("(ms/sim-s here is mean x calls; isolated: the median of table [2], each piece alone in"
+          " a tight loop on the recorded inputs)")
     print()
 
 
@@ -723,7 +853,7 @@ def print_comparison(rtf: list[RtfResult], rp: RotorpyResult, duration: float,
                      repeat: int, rp_repeat: int) -> None:
     print(f"[3] the case-1 two-sinusoid path, {duration:g} s, RMS scored from {SCORE_AFTER_S:g} s")
     head = (f"{'simulator + controller':<44}{'physics':>17}{'control':>24}{'RTF best':>10}"
-            f"{'RMS x    y    z (cm)':>22}")
+            f"{'RMS x     y     z (cm)':>22}")
     print(head)
     print("-" * len(head))
     for r in rtf:
@@ -775,12 +905,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     overhead = timer_overhead_ns()
     micro: dict[str, list[MicroRow]] = {}
+    in_situ: dict[str, InSitu] = {}
     for path, r in zip(SCENARIOS, rtf, strict=True):
         sc = load_scenario(path)
         rows = bench_micro(sc, args.calls, args.repeat, overhead)
         micro[sc.name] = rows
-        print_micro(sc.name, rows, args.calls, args.repeat, overhead,
-                    1000.0 * r.wall_best / r.sim_seconds)
+        plain = 1000.0 * r.wall_best / r.sim_seconds
+        print_micro(sc.name, rows, args.calls, args.repeat, overhead, plain)
+        ins = bench_in_situ(path, min(args.duration, 30.0), args.repeat, overhead)
+        in_situ[sc.name] = ins
+        print_in_situ(sc.name, ins, rows, args.repeat, plain)
 
     path_error = check_path_matches(load_scenario(SCENARIOS[0]))
     if path_error > 1e-9:
@@ -806,6 +940,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "target_rtf": TARGET_RTF,
             "realtime": [r.as_dict() for r in rtf],
             "micro": {k: [row.as_dict() for row in v] for k, v in micro.items()},
+            "in_situ": {k: v.as_dict() for k, v in in_situ.items()},
             "rotorpy": rp.as_dict(), "rotorpy_path_max_mismatch": path_error,
             "total_wall_s": total,
         }

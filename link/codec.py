@@ -42,6 +42,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import re
 import struct
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -125,6 +126,7 @@ _SIGNING_EPOCH_UNIX = 1_420_070_400
 _NEW_STREAM_WINDOW = 60 * 100_000
 
 _MAP: dict[int, Any] = dict(_dialect.mavlink_map)
+_STX_RE = re.compile(b"[\xfd\xfe]")
 
 
 class CodecError(QuadiiError, ValueError):
@@ -951,10 +953,10 @@ class MavlinkCodec:
                 break
             stx = buf[pos]
             if stx != _STX_V2 and stx != _STX_V1:
-                i2 = buf.find(b"\xfd", pos)
-                i1 = buf.find(b"\xfe", pos)
-                cands = [i for i in (i1, i2) if i >= 0]
-                nxt = min(cands) if cands else len(buf)
+                # One scan to the nearest start byte (two find() calls could each run to
+                # the end of a large buffer: quadratic on long garbage).
+                match = _STX_RE.search(buf, pos)
+                nxt = match.start() if match is not None else len(buf)
                 self._skip(nxt - pos)
                 continue
             if stx == _STX_V2:

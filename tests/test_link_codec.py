@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import random
 import struct
@@ -28,6 +29,7 @@ from link.messages import (
     Attitude,
     AttitudeQuaternion,
     AttitudeTarget,
+    AttitudeTargetMask,
     AutopilotVersion,
     CommandAck,
     CommandLong,
@@ -39,6 +41,7 @@ from link.messages import (
     LandedState,
     LocalPosition,
     MavAutopilot,
+    MavCmd,
     MavModeFlag,
     MavResult,
     MavSeverity,
@@ -86,8 +89,14 @@ SAMPLES: list[Message] = [
         type_mask=0,
     ),
     CommandLong(1, 1, 400, 2, 1.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 7.0),
-    CommandAck(command=176, result=MavResult.IN_PROGRESS, progress=40, result_param2=-5,
-               target_system=255, target_component=190),
+    CommandAck(
+        command=176,
+        result=MavResult.IN_PROGRESS,
+        progress=40,
+        result_param2=-5,
+        target_system=255,
+        target_component=190,
+    ),
     StatusText(severity=MavSeverity.WARNING, text="Preflight Fail: baro 25 °C"),
     StatusText(severity=6, text="x" * 50, id=7, chunk_seq=3),
     Timesync(tc1=0, ts1=1_700_000_000_123_456_789),
@@ -151,7 +160,7 @@ def assert_close(a: Any, b: Any, path: str = "") -> None:
             assert_close(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
     elif isinstance(a, tuple):
         assert isinstance(b, tuple) and len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             assert_close(x, y, f"{path}[{i}]")
     else:
         assert a == b, path
@@ -196,7 +205,7 @@ def test_every_typed_message_class_has_a_sample() -> None:
 
 
 def test_enum_values_match_the_dialect() -> None:
-    for enum_cls, prefix in [
+    enums: list[tuple[type[enum.IntEnum] | type[enum.IntFlag], str]] = [
         (MavResult, "MAV_RESULT_"),
         (MavSeverity, "MAV_SEVERITY_"),
         (LandedState, "MAV_LANDED_STATE_"),
@@ -204,7 +213,10 @@ def test_enum_values_match_the_dialect() -> None:
         (MavType, "MAV_TYPE_"),
         (MavAutopilot, "MAV_AUTOPILOT_"),
         (MavModeFlag, "MAV_MODE_FLAG_"),
-    ]:
+        (MavCmd, "MAV_CMD_"),
+        (AttitudeTargetMask, "ATTITUDE_TARGET_TYPEMASK_"),
+    ]
+    for enum_cls, prefix in enums:
         for member in enum_cls:
             name = prefix + str(member.name)
             if hasattr(dialect, name):  # CANCELLED is newer than pymavlink 2.4.50
@@ -218,7 +230,7 @@ def test_time_boot_ms_is_recovered_exactly() -> None:
 
 
 def test_sys_status_units() -> None:
-    ground, vehicle = ground_and_vehicle()
+    ground = MavlinkCodec(255, 190)
     raw = dialect.MAVLink_sys_status_message(1, 1, 1, 500, 3912, 125, 87, 123, 4, 0, 0, 0, 0)
     (rx,) = ground.feed(raw.pack(dialect.MAVLink(None, 1, 1)))
     m = rx.message
@@ -234,8 +246,9 @@ def test_sys_status_units() -> None:
 
 
 def test_set_attitude_target_from_setpoint() -> None:
-    sp = AttitudeThrustSetpoint(t=1.0, attitude=Q, body_rates=(0.1, 0.2, 0.3), thrust=0.48,
-                                collective=1.0e6)
+    sp = AttitudeThrustSetpoint(
+        t=1.0, attitude=Q, body_rates=(0.1, 0.2, 0.3), thrust=0.48, collective=1.0e6
+    )
     m = SetAttitudeTarget.from_setpoint(sp, 1)
     assert (m.target_system, m.target_component, m.type_mask) == (1, 1, 0)
     assert m.body_rates == sp.body_rates and m.thrust == 0.48 and m.attitude == Q
@@ -244,7 +257,7 @@ def test_set_attitude_target_from_setpoint() -> None:
 
 
 def test_onboard_estimates_wire_encoding_is_documented_frd_debug_vect() -> None:
-    ground, vehicle = ground_and_vehicle()
+    vehicle = MavlinkCodec(1, 1)
     wire = vehicle.encode(DisturbanceEstimate(t=1.5, d_hat=(1.0, 2.0, 3.0)))
     raw = dialect.MAVLink(None).decode(bytearray(wire))
     assert raw.get_type() == "DEBUG_VECT" and raw.name == "DOBS"
@@ -265,8 +278,9 @@ def test_known_but_untyped_message_is_unknown_with_its_name() -> None:
 
 def v2_frame(msg_id: int, payload: bytes, seq: int = 0, sysid: int = 1, compid: int = 1) -> bytes:
     """A MAVLink 2 frame with a CRC computed without CRC_EXTRA (ok for unknown ids)."""
-    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, sysid, compid,
-                         msg_id & 0xFFFF, msg_id >> 16)
+    header = struct.pack(
+        "<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF, msg_id >> 16
+    )
     crc = dialect.x25crc(header[1:] + payload).crc
     return header + payload + struct.pack("<H", crc)
 
@@ -378,7 +392,7 @@ def test_mavlink1_frames_are_decoded() -> None:
     (rx,) = ground.feed(raw)
     assert rx.mavlink_version == 1
     assert rx.message == Heartbeat(2, 12, 129, 393216, 4, 3)
-    assert rx.message.armed  # type: ignore[union-attr]
+    assert isinstance(rx.message, Heartbeat) and rx.message.armed
 
 
 def test_corrupted_byte_anywhere_in_a_frame_is_counted_and_the_parser_resyncs() -> None:
@@ -421,8 +435,10 @@ def test_random_bytes_never_raise(data: bytes, chunk: int) -> None:
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.sampled_from(range(len(SAMPLES))), min_size=1, max_size=20),
-       st.integers(min_value=0, max_value=2**32 - 1))
+@given(
+    st.lists(st.sampled_from(range(len(SAMPLES))), min_size=1, max_size=20),
+    st.integers(min_value=0, max_value=2**32 - 1),
+)
 def test_any_stream_with_random_corruption_never_raises(idx: list[int], seed: int) -> None:
     v = MavlinkCodec(1, 1)
     data = bytearray(b"".join(v.encode(SAMPLES[i]) for i in idx))
@@ -445,8 +461,9 @@ def test_non_finite_floats_decode_and_are_flagged() -> None:
     assert isinstance(m, LocalPosition)
     assert math.isnan(m.position[0]) and m.position[1:] == (1.0, 2.0)
     assert math.isinf(m.velocity[0])
-    wire = vehicle.encode(AttitudeQuaternion(t=1.0, attitude=(nan, nan, nan, nan),
-                                             body_rates=(0.0, 0.0, 0.0)))
+    wire = vehicle.encode(
+        AttitudeQuaternion(t=1.0, attitude=(nan, nan, nan, nan), body_rates=(0.0, 0.0, 0.0))
+    )
     (rx,) = ground.feed(wire)
     assert rx.nonfinite and ground.counters.nonfinite_frames == 2
     (rx,) = ground.feed(vehicle.encode(hb()))
@@ -519,8 +536,15 @@ def test_frame_lengths_from_the_dialect() -> None:
     with pytest.raises(CodecError):
         frame_length(42424)
     g = MavlinkCodec(255, 190)
-    sat = SetAttitudeTarget(t=1.0, target_system=1, target_component=1, attitude=Q,
-                            body_rates=(0.1, 0.2, 0.3), thrust=0.5, type_mask=7)
+    sat = SetAttitudeTarget(
+        t=1.0,
+        target_system=1,
+        target_component=1,
+        attitude=Q,
+        body_rates=(0.1, 0.2, 0.3),
+        thrust=0.5,
+        type_mask=7,
+    )
     assert len(g.encode(sat)) == 51  # no trailing zeros to strip
 
 
@@ -573,8 +597,11 @@ def test_unsigned_frame_rejected_when_signing_required() -> None:
 
 def test_allow_unsigned_callback() -> None:
     ground = MavlinkCodec(255, 190)
-    ground.setup_signing(KEY, initial_timestamp=T0,
-                         allow_unsigned=lambda msg_id: msg_id == dialect.MAVLINK_MSG_ID_RADIO_STATUS)
+    ground.setup_signing(
+        KEY,
+        initial_timestamp=T0,
+        allow_unsigned=lambda msg_id: msg_id == dialect.MAVLINK_MSG_ID_RADIO_STATUS,
+    )
     plain = MavlinkCodec(51, 68)  # a SiK radio
     rxs = ground.feed(plain.encode(SAMPLES[-1]) + plain.encode(hb()))
     assert [type(r.message) for r in rxs] == [RadioStatus]

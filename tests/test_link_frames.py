@@ -38,12 +38,12 @@ def unit_quat(draw: st.DrawFn) -> Quat:
 
 
 def close_vec(a: Vec3, b: Vec3, tol: float = 1e-9) -> bool:
-    return all(abs(x - y) <= tol * (1.0 + abs(y)) for x, y in zip(a, b))
+    return all(abs(x - y) <= tol * (1.0 + abs(y)) for x, y in zip(a, b, strict=True))
 
 
 def same_rotation(a: Quat, b: Quat, tol: float = 1e-9) -> bool:
     """q and -q are the same rotation."""
-    d = abs(sum(x * y for x, y in zip(a, b)))
+    d = abs(sum(x * y for x, y in zip(a, b, strict=True)))
     return abs(d - 1.0) <= tol
 
 
@@ -93,7 +93,9 @@ def test_euler_conversion_matches_quaternion_path(roll: float, p: float, yaw: fl
     via_quat = euler_from_quat(q_enu)
     closed = frames.euler_ned_frd_to_enu_flu(roll, p, yaw)
     assert same_rotation(quat_from_euler(*closed), quat_from_euler(*via_quat), 1e-9)
-    assert abs(closed[0] - via_quat[0]) < 1e-9 or abs(abs(closed[0] - via_quat[0]) - 2 * math.pi) < 1e-9
+    # Roll near +-pi may come out on the other side of the cut.
+    droll = abs(closed[0] - via_quat[0])
+    assert droll < 1e-9 or abs(droll - 2 * math.pi) < 1e-9
     assert abs(closed[1] - via_quat[1]) < 1e-9
 
 
@@ -195,7 +197,7 @@ def test_set_attitude_target_wire_quaternion_decodes_to_same_attitude(q: Quat, w
     from pymavlink.dialects.v20 import common as dialect
 
     raw = dialect.MAVLink(None).decode(bytearray(wire))
-    q_wire = tuple(float(x) for x in raw.q)
+    q_wire: Quat = (float(raw.q[0]), float(raw.q[1]), float(raw.q[2]), float(raw.q[3]))
     assert same_rotation(q_wire, frames.quat_enu_flu_to_ned_frd(q), 1e-6)
     (rx,) = vehicle.feed(wire)
     assert isinstance(rx.message, SetAttitudeTarget)
