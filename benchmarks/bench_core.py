@@ -74,7 +74,7 @@ from quadii.control.nominal_attitude import NominalAttitudeController  # noqa: E
 from quadii.control.nominal_position import NominalPositionController  # noqa: E402
 from quadii.control.setpoint import ThrustAttitudeMapper  # noqa: E402
 from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState  # noqa: E402
-from quadii.model.sensing import TelemetrySensor, noisy_attitude  # noqa: E402
+from quadii.model.sensing import TelemetrySensor  # noqa: E402
 from quadii.onboard import OnboardAttitudeLoop  # noqa: E402
 from quadii.sim.closed_loop import ClosedLoopSim, SimResult  # noqa: E402
 from quadii.sim.scenario import Scenario, load_scenario  # noqa: E402
@@ -185,6 +185,11 @@ class Recording:
     traj_t: list[float] = field(default_factory=list)
 
 
+def patch(owner: object, method: str, fn: Callable[..., Any]) -> None:
+    """Shadow ``owner.method`` with ``fn`` on that one instance (the loop calls it through it)."""
+    setattr(owner, method, fn)
+
+
 def record_inputs(scenario: Scenario) -> Recording:
     """Run the real closed loop to RECORD_TO_S with every hot call wrapped to log its inputs."""
     sim = ClosedLoopSim(scenario)
@@ -205,7 +210,7 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.traj_t.append(r.t)
         return pc_update(t, m, r)
 
-    pc.update = position_update  # type: ignore[method-assign]
+    patch(pc, "update", position_update)
 
     att = sim.onboard.controller
     att_update = att.update
@@ -215,7 +220,7 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.attitude.append((t, m, r))
         return att_update(t, m, r)
 
-    att.update = attitude_update  # type: ignore[method-assign]
+    patch(att, "update", attitude_update)
 
     onboard = sim.onboard
     ob_step, ob_set = onboard.step, onboard.set_setpoint
@@ -234,8 +239,8 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.onboard.append(("sp", sp))
         ob_set(sp)
 
-    onboard.step = onboard_step  # type: ignore[method-assign]
-    onboard.set_setpoint = onboard_set  # type: ignore[method-assign]
+    patch(onboard, "step", onboard_step)
+    patch(onboard, "set_setpoint", onboard_set)
 
     world = sim.world
     world_step = world.step
@@ -246,7 +251,7 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.physics.append((s, w, dt, tq, f))
         return world_step(s, w, dt, tq, f)
 
-    world.step = physics_step  # type: ignore[method-assign]
+    patch(world, "step", physics_step)
 
     mapper = sim.mapper
     mapper_update = mapper.update
@@ -256,7 +261,7 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.mapper.append((t, u, yaw, yaw_rate))
         return mapper_update(t, u, yaw, yaw_rate)
 
-    mapper.update = mapper_step  # type: ignore[method-assign]
+    patch(mapper, "update", mapper_step)
 
     sensor = sim.sensor
     sensor_record = sensor.record
@@ -266,7 +271,7 @@ def record_inputs(scenario: Scenario) -> Recording:
             rec.sensor.append((t, s))
         sensor_record(t, s)
 
-    sensor.record = sensor_step  # type: ignore[method-assign]
+    patch(sensor, "record", sensor_step)
 
     sim.run(duration_s=hi)
     return rec
@@ -436,27 +441,6 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
             out[k] = pc() - t0
         return out
 
-    att_sigma = scenario.sensing.onboard_attitude_noise_rad
-    rate_sigma = scenario.sensing.onboard_rate_noise_radps
-
-    def onboard_noise_run(n: int) -> list[int]:
-        """The onboard-estimate noise of ClosedLoopSim.run, the same statements."""
-        rng = np.random.default_rng(scenario.seed)
-        data = [e[1] for e in steps]
-        out = [0] * n
-        m = len(data)
-        for k in range(n):
-            _, att, rates_, _ = data[k % m]
-            t0 = pc()
-            if att_sigma > 0.0:
-                att = noisy_attitude(att, att_sigma, rng)
-            if rate_sigma > 0.0:
-                nz = rng.normal(0.0, rate_sigma, 3)
-                rates_ = (rates_[0] + float(nz[0]), rates_[1] + float(nz[1]),
-                          rates_[2] + float(nz[2]))
-            out[k] = pc() - t0
-        return out
-
     phys_hz = rates.physics_hz
     att_hz = phys_hz / rates.attitude_every
     pos_hz = phys_hz / rates.position_every
@@ -474,8 +458,6 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
         ("TelemetrySensor.sample", pos_hz, sample_run),
         ("DisturbanceModel.evaluate", phys_hz, disturbance_run),
     ]
-    if att_sigma > 0.0 or rate_sigma > 0.0:
-        benches.append(("onboard estimate noise (rng.normal)", att_hz, onboard_noise_run))
     return benches
 
 
@@ -484,7 +466,7 @@ LOOP_ROWS = (
     "IIAdaptivePositionController.update", "QuadrotorDynamics.step (RK4)",
     "OnboardAttitudeLoop.step (incl. DO law)", "ThrustAttitudeMapper.update",
     "Trajectory.sample (2 per ground tick)", "TelemetrySensor.record", "TelemetrySensor.sample",
-    "DisturbanceModel.evaluate", "onboard estimate noise (rng.normal)",
+    "DisturbanceModel.evaluate",
 )
 
 
@@ -598,7 +580,7 @@ def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int) ->
             owner: Any = sim
             for part in filter(None, owner_path.split(".")):
                 owner = getattr(owner, part)
-            setattr(owner, method, _timed(acc, label, getattr(owner, method)))
+            patch(owner, method, _timed(acc, label, getattr(owner, method)))
         t0 = time.perf_counter()
         result = sim.run()
         wall = time.perf_counter() - t0
@@ -733,9 +715,9 @@ def bench_rotorpy(duration: float, repeat: int, control_hz: float) -> RotorpyRes
                 ts.append(t)
                 pos.append(state["x"].copy())
                 ref.append(flat["x"])
-                err = float(np.linalg.norm(state["x"] - flat["x"]))
-                if not math.isfinite(err) or err > DIVERGED_M:
-                    diverged = f"position error {err:.2f} m at t = {t:.2f} s"
+                pos_err = float(np.linalg.norm(state["x"] - flat["x"]))
+                if not math.isfinite(pos_err) or pos_err > DIVERGED_M:
+                    diverged = f"position error {pos_err:.2f} m at t = {t:.2f} s"
                     break
             s0 = pc()
             state = vehicle.step(state, control, dt)

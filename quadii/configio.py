@@ -16,7 +16,7 @@ Usage::
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -114,6 +114,10 @@ class ConfigNode:
 
     def keys(self) -> list[str]:
         return list(self._data)
+
+    def __iter__(self) -> Iterator[str]:
+        """The keys present, in file order."""
+        return iter(list(self._data))
 
     def raw(self, key: str, default: object = _MISSING) -> Any:
         """The value under ``key`` as parsed, marking it used."""

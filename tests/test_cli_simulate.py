@@ -18,7 +18,7 @@ def test_simulate_json_subprocess() -> None:
          "--controller", "nominal", "--duration", "12", "--json"],
         capture_output=True, text=True, timeout=120, check=True)
     data = json.loads(out.stdout)
-    assert KEYS <= set(data)
+    assert set(data) >= KEYS
     assert data["position_law"] == "nominal" and data["attitude_law"] == "nominal"
     assert data["sim_seconds"] == 12.0 and data["diverged"] is False
     assert len(data["rms_error_m"]) == 3 and all(v >= 0 for v in data["rms_error_m"])

@@ -176,9 +176,10 @@ def test_do_rejects_constant_disturbance_nominal_does_not(nominal: VehicleParams
 
 
 def test_every_controller_in_the_package_is_covered() -> None:
-    import quadii.control as pkg
-    import pkgutil
     import importlib
+    import pkgutil
+
+    import quadii.control as pkg
     found: set[type] = set()
     for info in pkgutil.iter_modules(pkg.__path__):
         mod = importlib.import_module(f"quadii.control.{info.name}")
@@ -203,7 +204,7 @@ def test_ii_estimates_are_projected_into_their_bounds(nominal: VehicleParams) ->
         cmd = c.update(t, meas, ReferenceSample(t, (0.0, 0.0, 1.0)))
         s = c.internals()
         seen.append(cmd.mb_estimate)
-        th1 = [a + b for a, b in zip(s["theta_hat_1"], s["beta_1"])]  # type: ignore[arg-type]
+        th1 = [a + b for a, b in zip(s["theta_hat_1"], s["beta_1"], strict=True)]  # type: ignore[arg-type]
         assert all(-1e-9 <= v <= 0.5 + 1e-9 for v in th1)
     assert min(seen) >= 0.8 * mb_n - 1e-6 and max(seen) <= 1.2 * mb_n + 1e-6
     assert max(seen) == pytest.approx(1.2 * mb_n) or min(seen) == pytest.approx(0.8 * mb_n)

@@ -46,7 +46,7 @@ def test_mixer_limits_keep_roll_pitch_first() -> None:
     res = mix_with_limits(0.9 * 4 * w_max, (2e5, 0.0, 1e5), 0.0, w_max)
     assert res.saturated
     assert max(res.omega_squared) <= w_max + 1e-6 and min(res.omega_squared) >= 0.0
-    f, tau = unmix(res.omega_squared)
+    _, tau = unmix(res.omega_squared)
     assert tau[0] == pytest.approx(2e5, rel=1e-6)       # roll kept whole
     assert abs(tau[2]) < 1e5                              # yaw given up first
 
@@ -120,7 +120,7 @@ def test_rk4_converges_with_fourth_order(nominal: VehicleParams) -> None:
 
     def run(dt: float) -> np.ndarray:
         s = s0
-        for _ in range(int(round(0.2 / dt))):
+        for _ in range(round(0.2 / dt)):
             s = dyn.step(s, cmd, dt)
         return np.array([*s.position, *s.attitude])
 
@@ -133,7 +133,6 @@ def test_rk4_converges_with_fourth_order(nominal: VehicleParams) -> None:
 @settings(max_examples=25)
 @given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-3, 3))
 def test_attitude_stays_unit_quaternion(phi: float, theta: float, psi: float) -> None:
-    from quadii.model.params import VehicleParams as _VP  # noqa: F401
     from quadii.rotation import quat_from_euler
     params = VehicleParams("t", 0.0337, 0.05, 9.8, (1.5e-5, 1.5e-5, 2.7e-5), 1e-7, 2.5e-7, 5e-10)
     dyn = QuadrotorDynamics(params)

@@ -24,7 +24,7 @@ def _run(name: str, laws: tuple[str, str] | None = None, **kw: object) -> SimRes
 def test_case1_realistic_tracking_and_mb_estimate() -> None:
     r = _run("paper-case1-realistic")
     assert not r.diverged
-    x, y, z = r.rms_error_m
+    x, y, _ = r.rms_error_m
     assert x <= 0.01 and y <= 0.01                   # x/y RMS <= 1 cm
     assert r.max_error_m[0] <= 0.03 and r.max_error_m[1] <= 0.03   # max <= 3 cm
     assert r.max_error_m[2] <= 0.01                  # z max <= 1 cm

@@ -24,7 +24,14 @@ from __future__ import annotations
 
 import math
 
-from quadii.control.base import AttitudeMeasurement, AttitudeReference, Clock, Signal, TorqueCommand, require_finite
+from quadii.control.base import (
+    AttitudeMeasurement,
+    AttitudeReference,
+    Clock,
+    Signal,
+    TorqueCommand,
+    require_finite,
+)
 from quadii.control.gains import AttitudeGains
 from quadii.model.params import VehicleParams
 from quadii.rotation import wrap_pi
@@ -96,7 +103,9 @@ class DOAttitudeController:
         self._last_e_omega: Vec3 = (0.0, 0.0, 0.0)
         self._last_tau: Vec3 | None = None
 
-    def update(self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference) -> TorqueCommand:
+    def update(
+        self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference
+    ) -> TorqueCommand:
         """tau_bar (rad^2/s^2) for the attitude measured at vehicle time t (s)."""
         require_finite("attitude measurement or reference", measurement.euler,
                        measurement.body_rates, (measurement.rotor_rate_sum,), reference.euler,

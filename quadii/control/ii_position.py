@@ -130,7 +130,7 @@ class IIAdaptivePositionController:
                 w = -g.k_P[i] * eP - g.k_I[i] * eI - g.k_D[i] * eD
                 theta_1 = th1 + self._beta_1(i, eD, vi)
                 r = self._r(i, eI, eP, eD, ai, theta_1, phi_0)
-                beta_2 = self._beta_2(i, eI, eP, eD, vi, ai, th1)
+                beta_2_i = self._beta_2(i, eI, eP, eD, vi, ai, th1)
                 gamma_2 = g.gamma_2[i]
                 dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
                 dbeta2_dv = gamma_2 * (-th1 * eD + g.gamma_1[i] * (0.5 * eD**3 + vi * eD * eD))
@@ -138,7 +138,7 @@ class IIAdaptivePositionController:
                 th2_dot = (-gamma_2 * g.k_I[i] * eD * eP - gamma_2 * g.k_P[i] * eD * eD
                            + gamma_2 * r * w
                            - dbeta2_dth1 * th1_dot[i] - dbeta2_dv * ai - dbeta2_da * j[i]
-                           - gamma_2 * g.sigma_2[i] * (self.theta_hat_2[i] + beta_2))  # eq. (18)
+                           - gamma_2 * g.sigma_2[i] * (self.theta_hat_2[i] + beta_2_i))  # eq. (18)
                 self.theta_hat_2[i] += dt * th2_dot
             for i in range(3):
                 self.theta_hat_1[i] += dt * th1_dot[i]

@@ -6,7 +6,14 @@ observer, no adaptive bound.
 
 from __future__ import annotations
 
-from quadii.control.base import AttitudeMeasurement, AttitudeReference, Clock, Signal, TorqueCommand, require_finite
+from quadii.control.base import (
+    AttitudeMeasurement,
+    AttitudeReference,
+    Clock,
+    Signal,
+    TorqueCommand,
+    require_finite,
+)
 from quadii.control.do_attitude import NominalModelTerms, sliding_terms
 from quadii.control.gains import AttitudeGains
 from quadii.model.params import VehicleParams
@@ -30,7 +37,9 @@ class NominalAttitudeController:
         self._last_e_omega: Vec3 = (0.0, 0.0, 0.0)
         self._last_tau: Vec3 | None = None
 
-    def update(self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference) -> TorqueCommand:
+    def update(
+        self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference
+    ) -> TorqueCommand:
         """tau_bar (rad^2/s^2) for the attitude measured at vehicle time t (s)."""
         require_finite("attitude measurement or reference", measurement.euler,
                        measurement.body_rates, (measurement.rotor_rate_sum,), reference.euler,

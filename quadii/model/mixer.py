@@ -71,10 +71,7 @@ def mix_with_limits(collective: float, tau_bar: Vec3, w_min: float, w_max: float
     # 2. shift the collective to centre the differential inside the range, if it fits
     span = max(w) - min(w)
     if span <= w_max - w_min:
-        if max(w) > w_max:
-            shift = w_max - max(w)
-        else:
-            shift = w_min - min(w)
+        shift = w_max - max(w) if max(w) > w_max else w_min - min(w)
         w = (w[0] + shift, w[1] + shift, w[2] + shift, w[3] + shift)
         return MixerResult(w, True)
     # 3. clip

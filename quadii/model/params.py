@@ -175,7 +175,7 @@ def load_vehicle(path: str | Path) -> VehicleParams:
 def load_vehicle_mapping(path: str | Path) -> dict[str, Any]:
     """The raw mapping of a vehicle file, for applying overrides before validation."""
     node = ConfigNode.load(path)
-    return {k: node.raw(k) for k in node.keys()}
+    return {k: node.raw(k) for k in node}
 
 
 def apply_overrides(base: dict[str, Any], overrides: ConfigNode) -> dict[str, Any]:
@@ -186,7 +186,7 @@ def apply_overrides(base: dict[str, Any], overrides: ConfigNode) -> dict[str, An
     Keys must exist in the vehicle schema, so a typo is an error, not a no-op.
     """
     merged = copy.deepcopy(base)
-    for key in overrides.keys():
+    for key in overrides:
         if key not in _TOP_KEYS:
             raise ConfigError(f"{overrides.source}: unknown key {overrides.key_path(key)}: "
                               f"expected one of {', '.join(_TOP_KEYS)}")
@@ -200,7 +200,7 @@ def apply_overrides(base: dict[str, Any], overrides: ConfigNode) -> dict[str, An
 
 def apply_overrides_flat(base: dict[str, Any], overrides: ConfigNode) -> dict[str, Any]:
     out = dict(base)
-    for key in overrides.keys():
+    for key in overrides:
         out[key] = _override_value(out.get(key), overrides, key)
     return out
 

@@ -123,7 +123,7 @@ class ClosedLoopSim:
         sc = self.scenario
         duration = sc.duration_s if duration_s is None else duration_s
         dt = 1.0 / sc.rates.physics_hz
-        n_steps = int(round(duration * sc.rates.physics_hz))
+        n_steps = round(duration * sc.rates.physics_hz)
         att_every, pos_every = sc.rates.attitude_every, sc.rates.position_every
         att_noise = GaussianNoise(sc.sensing.onboard_attitude_noise_rad, self._rng)
         rate_noise = GaussianNoise(sc.sensing.onboard_rate_noise_radps, self._rng)
@@ -188,7 +188,7 @@ class ClosedLoopSim:
         err = math.dist(state.position, ref_now.position)
         if err > DIVERGED_POSITION_ERROR_M:
             return f"position error {err:.2f} m > {DIVERGED_POSITION_ERROR_M} m at t = {t:.3f} s"
-        w, x, y, _ = state.attitude
+        _, x, y, _ = state.attitude
         tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
         if tilt > DIVERGED_TILT_RAD:
             return f"tilt {math.degrees(tilt):.0f} deg > 80 deg at t = {t:.3f} s"

@@ -43,11 +43,11 @@ class LoopRates:
 
     @property
     def attitude_every(self) -> int:
-        return int(round(self.physics_hz / self.attitude_hz))
+        return round(self.physics_hz / self.attitude_hz)
 
     @property
     def position_every(self) -> int:
-        return int(round(self.physics_hz / self.position_hz))
+        return round(self.physics_hz / self.position_hz)
 
 
 @dataclass(frozen=True, slots=True)
