@@ -3,9 +3,11 @@
 Command (from the repository root)::
 
     python benchmarks/bench_core.py [--duration 60] [--repeat 3] [--json out.json]
+        [--calls 20000] [--rotorpy-repeat 1] [--rotorpy-control-hz 100] [--no-rotorpy]
 
-It prints three tables (nothing is asserted; the exit code is 0 unless the
-benchmark itself breaks):
+The default run takes about 80 s on the 2-core machine (rotorpy alone about 55 s).
+It prints the tables below (nothing is asserted; the exit code is 0 unless the
+benchmark itself breaks) and, with ``--json``, writes the same numbers to a file:
 
 [1] Real-time factor of ``quadii simulate`` on paper case 1 (``paper-case1.yaml``
     and ``paper-case1-realistic.yaml``: 1 kHz physics and attitude loop, 100 Hz
@@ -35,6 +37,15 @@ benchmark itself breaks):
       second; ``% budget`` is that against the 20 ms a simulated second may take
       at 50x real time. ``OnboardAttitudeLoop.step`` includes its attitude law
       (``DOAttitudeController.update``), so only the loop-level rows are added up.
+
+[2b] The same pieces timed inside a real ``ClosedLoopSim.run`` (each call of the
+    instance's method wrapped in a ``perf_counter_ns`` timer; the parts are found
+    by type, so the table follows refactors of the loop), fastest of ``--repeat``
+    runs of min(``--duration``, 30) s: median and mean microseconds per call, next
+    to the isolated median of [2]; ``ms/sim-s`` is mean x calls per simulated
+    second. The disjoint rows add up; the rest is the loops' own bodies (noise,
+    disturbances, bookkeeping) and the wrappers. The instrumented run is slower
+    than the plain one of [1] by the wrappers' cost.
 
 [3] The same two-sinusoid path (x = 0.7 sin(0.5 t), y = 0.7 sin(0.3 t), z = 1 m,
     yaw 0) flown by rotorpy's ``SE3Control`` on its default Crazyflie
@@ -185,6 +196,27 @@ class Recording:
     traj_t: list[float] = field(default_factory=list)
 
 
+def find_part(root: object, cls: type, depth: int = 2) -> Any:
+    """The first instance of ``cls`` among ``root``'s attributes, searched ``depth`` levels down.
+
+    The closed loop's parts (dynamics, onboard loop, sensor, mapper) are found by
+    type, not by attribute name, so the benchmark follows refactors of ClosedLoopSim.
+    """
+    level: list[object] = [root]
+    seen: set[int] = set()
+    for _ in range(depth):
+        nxt: list[object] = []
+        for obj in level:
+            for value in getattr(obj, "__dict__", {}).values():
+                if isinstance(value, cls):
+                    return value
+                if id(value) not in seen and hasattr(value, "__dict__"):
+                    seen.add(id(value))
+                    nxt.append(value)
+        level = nxt
+    raise LookupError(f"no {cls.__name__} inside {type(root).__name__}")
+
+
 def patch(owner: object, method: str, fn: Callable[..., Any]) -> None:
     """Shadow ``owner.method`` with ``fn`` on that one instance (the loop calls it through it)."""
     setattr(owner, method, fn)
@@ -212,7 +244,8 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     patch(pc, "update", position_update)
 
-    att = sim.onboard.controller
+    onboard = find_part(sim, OnboardAttitudeLoop)
+    att = onboard.controller
     att_update = att.update
 
     def attitude_update(t: float, m: AttitudeMeasurement, r: AttitudeReference) -> Any:
@@ -222,7 +255,6 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     patch(att, "update", attitude_update)
 
-    onboard = sim.onboard
     ob_step, ob_set = onboard.step, onboard.set_setpoint
 
     def onboard_step(t: float, a: Quat, w: Vec3, rs: Rotor4) -> Rotor4:
@@ -231,7 +263,8 @@ def record_inputs(scenario: Scenario) -> Recording:
             if not rec.onboard and last_sp:  # the setpoint in force when the window opens
                 rec.onboard.append(("sp", last_sp[-1]))
             rec.onboard.append(("step", (t, a, w, rs)))
-        return ob_step(t, a, w, rs)
+        out: Rotor4 = ob_step(t, a, w, rs)
+        return out
 
     def onboard_set(sp: AttitudeThrustSetpoint) -> None:
         last_sp[:] = [sp]
@@ -242,18 +275,19 @@ def record_inputs(scenario: Scenario) -> Recording:
     patch(onboard, "step", onboard_step)
     patch(onboard, "set_setpoint", onboard_set)
 
-    world = sim.world
+    world = find_part(sim, QuadrotorDynamics)
     world_step = world.step
 
     def physics_step(s: RigidBodyState, w: Rotor4, dt: float, tq: Vec3 = (0.0, 0.0, 0.0),
                      f: Vec3 = (0.0, 0.0, 0.0)) -> RigidBodyState:
         if keep(now[0]):
             rec.physics.append((s, w, dt, tq, f))
-        return world_step(s, w, dt, tq, f)
+        out: RigidBodyState = world_step(s, w, dt, tq, f)
+        return out
 
     patch(world, "step", physics_step)
 
-    mapper = sim.mapper
+    mapper = find_part(sim, ThrustAttitudeMapper)
     mapper_update = mapper.update
 
     def mapper_step(t: float, u: Vec3, yaw: float, yaw_rate: float = 0.0) -> Any:
@@ -263,7 +297,7 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     patch(mapper, "update", mapper_step)
 
-    sensor = sim.sensor
+    sensor = find_part(sim, TelemetrySensor)
     sensor_record = sensor.record
 
     def sensor_step(t: float, s: RigidBodyState) -> None:
@@ -554,18 +588,22 @@ def _timed(acc: dict[str, list[int]], label: str, fn: Callable[..., Any]) -> Cal
     return wrapper
 
 
-#: (label, object attribute path on ClosedLoopSim, method, nested in another row)
-IN_SITU_PIECES = (
-    ("QuadrotorDynamics.step", "world", "step", False),
-    ("OnboardAttitudeLoop.step", "onboard", "step", False),
-    ("  of which DOAttitudeController.update", "onboard.controller", "update", True),
-    ("ClosedLoopSim.ground_step", "", "ground_step", False),
-    ("  of which IIAdaptivePositionController.update", "position_controller", "update", True),
-    ("  of which ThrustAttitudeMapper.update", "mapper", "update", True),
-    ("TelemetrySensor.record", "sensor", "record", False),
-    ("TelemetrySensor.sample", "sensor", "sample", False),
-    ("ClosedLoopSim._record (trace)", "", "_record", False),
-    ("ClosedLoopSim._divergence", "", "_divergence", False),
+#: (label, the part of ClosedLoopSim, method, nested in another row); the rows that are not
+#: nested are disjoint, so they add up (the rest is the loops' own bodies)
+IN_SITU_PIECES: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...] = (
+    ("QuadrotorDynamics.step", lambda sim: find_part(sim, QuadrotorDynamics), "step", False),
+    ("OnboardAttitudeLoop.step", lambda sim: find_part(sim, OnboardAttitudeLoop), "step", False),
+    ("  of which DOAttitudeController.update",
+     lambda sim: find_part(sim, OnboardAttitudeLoop).controller, "update", True),
+    ("ClosedLoopSim.ground_step", lambda sim: sim, "ground_step", False),
+    ("  of which IIAdaptivePositionController.update",
+     lambda sim: sim.position_controller, "update", True),
+    ("  of which ThrustAttitudeMapper.update",
+     lambda sim: find_part(sim, ThrustAttitudeMapper), "update", True),
+    ("TelemetrySensor.record", lambda sim: find_part(sim, TelemetrySensor), "record", False),
+    ("TelemetrySensor.sample", lambda sim: find_part(sim, TelemetrySensor), "sample", False),
+    ("ClosedLoopSim._record (trace)", lambda sim: sim, "_record", False),
+    ("ClosedLoopSim._divergence", lambda sim: sim, "_divergence", False),
 )
 
 
@@ -576,17 +614,15 @@ def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int) ->
         scenario = load_scenario(path, duration_s=duration)
         sim = ClosedLoopSim(scenario)
         acc: dict[str, list[int]] = {}
-        for label, owner_path, method, _nested in IN_SITU_PIECES:
-            owner: Any = sim
-            for part in filter(None, owner_path.split(".")):
-                owner = getattr(owner, part)
+        for label, part_of, method, _nested in IN_SITU_PIECES:
+            owner = part_of(sim)
             patch(owner, method, _timed(acc, label, getattr(owner, method)))
         t0 = time.perf_counter()
         result = sim.run()
         wall = time.perf_counter() - t0
         rows = []
         for label, _, _, nested in IN_SITU_PIECES:
-            samples = acc[label]
+            samples = acc.get(label, [])
             n = len(samples)
             med = (statistics.median(samples) - overhead_ns) / 1000.0 if n else 0.0
             mean = (sum(samples) / n - overhead_ns) / 1000.0 if n else 0.0
@@ -746,13 +782,13 @@ def print_rtf(rows: list[RtfResult], repeat: int) -> None:
     print(f"[1] real-time factor of quadii simulate (ClosedLoopSim.run), best of {repeat} runs"
           f" (shared machine: best-of-N is the speed, the median shows the noise)")
     head = (f"{'scenario':<24}{'sim s':>7}{'wall best':>11}{'wall med':>10}{'RTF best':>10}"
-            f"{'RTF med':>9}{'target':>8}  {'verdict':<8}{'RMS x     y     z (cm)':>22}")
+            f"{'RTF med':>9}{'target':>8}  {'verdict':<8}{'RMS(cm)  x      y      z':>24}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r.scenario:<24}{r.sim_seconds:>7.1f}{r.wall_best:>10.3f}s{r.wall_median:>9.3f}s"
               f"{r.rtf_best:>9.1f}x{r.rtf_median:>8.1f}x{'>=' + f'{TARGET_RTF:.0f}x':>8}  "
-              f"{r.verdict:<8}{_cm(r.rms_m):>22}")
+              f"{r.verdict:<8}{_cm(r.rms_m):>24}")
         if r.diverged:
             print(f"    DIVERGED: {r.diverged}")
         if not r.deterministic:
@@ -821,7 +857,8 @@ def print_in_situ(name: str, ins: InSitu, micro: list[MicroRow], repeat: int,
     rest = ins.wall_ms_per_sim_s - total
     print(f"{'sum of the pieces (rows without parentheses)':<90}{total:>10.2f}"
           f"{100.0 * total / BUDGET_MS_PER_SIM_S:>9.1f}%")
-    print(f"{'rest: the loop body of ClosedLoopSim.run (and the timer wrappers)':<90}{rest:>10.2f}"
+    print(f"{'rest: the loop bodies (run loop, world step: noise, disturbance), timer wrappers':<90}"
+          f"{rest:>10.2f}"
           f"{100.0 * rest / BUDGET_MS_PER_SIM_S:>9.1f}%")
     label = f"instrumented run (uninstrumented best in [1]: {plain_ms_per_sim_s:.2f})"
     wall = ins.wall_ms_per_sim_s
@@ -835,12 +872,12 @@ def print_comparison(rtf: list[RtfResult], rp: RotorpyResult, duration: float,
                      repeat: int, rp_repeat: int) -> None:
     print(f"[3] the case-1 two-sinusoid path, {duration:g} s, RMS scored from {SCORE_AFTER_S:g} s")
     head = (f"{'simulator + controller':<44}{'physics':>17}{'control':>24}{'RTF best':>10}"
-            f"{'RMS x     y     z (cm)':>22}")
+            f"{'RMS(cm)  x      y      z':>26}")
     print(head)
     print("-" * len(head))
     for r in rtf:
         print(f"{'quadii ' + r.scenario + ', I&I + DO':<44}{'1 kHz RK4':>17}"
-              f"{'100 Hz pos, 1 kHz att':>24}{r.rtf_best:>9.1f}x{_cm(r.rms_m):>22}"
+              f"{'100 Hz pos, 1 kHz att':>24}{r.rtf_best:>9.1f}x{_cm(r.rms_m):>26}"
               f"   best of {repeat}")
     if not rp.ok:
         print(f"rotorpy: not run: {rp.why}")
@@ -848,7 +885,7 @@ def print_comparison(rtf: list[RtfResult], rp: RotorpyResult, duration: float,
         return
     label = f"rotorpy {rp.version} SE3Control, Crazyflie"
     print(f"{label:<44}{'1 kHz solve_ivp':>17}{f'{rp.control_hz:g} Hz pos+att':>24}"
-          f"{rp.rtf_best:>9.1f}x{_cm(rp.rms_m):>22}   best of {rp_repeat}")
+          f"{rp.rtf_best:>9.1f}x{_cm(rp.rms_m):>26}   best of {rp_repeat}")
     if rp.diverged:
         print(f"    rotorpy DIVERGED: {rp.diverged}")
     print(f"    rotorpy per call (mean): Multirotor.step {rp.step_us:.0f} us "

@@ -28,9 +28,10 @@ from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
 AttitudeController = Controller[AttitudeMeasurement, AttitudeReference, TorqueCommand]
+OnboardLaw = DOAttitudeController | NominalAttitudeController
 
 
-def make_attitude_controller(law: str, nominal: VehicleParams, gains: AttitudeGains) -> AttitudeController:
+def make_attitude_controller(law: str, nominal: VehicleParams, gains: AttitudeGains) -> OnboardLaw:
     """The onboard law by name: "do" (eqs. 29-36) or "nominal" (eq. 32)."""
     if law == "do":
         return DOAttitudeController(nominal, gains)
@@ -48,6 +49,14 @@ class OnboardAttitudeLoop:
         self._w_min = nominal.motor.omega_min_radps ** 2
         self._w_max = nominal.motor.omega_max_radps ** 2
         self.reset()
+
+    @property
+    def gains(self) -> AttitudeGains:
+        return self.controller.gains
+
+    def set_gains(self, gains: AttitudeGains) -> None:
+        """New gains from the next step on; the law's states (D_hat, eta_hat) are kept."""
+        self.controller.gains = gains
 
     def reset(self) -> None:
         self.controller.reset()

@@ -24,11 +24,10 @@ import numpy as np
 
 from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.setpoint import ThrustAttitudeMapper
-from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState, hover_state
-from quadii.model.sensing import GaussianNoise, TelemetrySensor, noisy_attitude
-from quadii.onboard import OnboardAttitudeLoop
-from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.model.dynamics import RigidBodyState
+from quadii.rotation import euler_from_quat
 from quadii.sim.scenario import Scenario
+from quadii.sim.world import SimulatedWorld
 from quadii.types import ReferenceSample, VehicleState
 
 #: A flight counts as diverged past these (position error m, tilt rad).
@@ -87,29 +86,18 @@ class SimResult:
         }
 
 
-def initial_world_state(scenario: Scenario) -> RigidBodyState:
-    """At rest on the ground (rotors stopped), or hovering at the initial position."""
-    init = scenario.initial
-    if init.on_ground:
-        return RigidBodyState(position=init.position, attitude=quat_from_euler(0.0, 0.0, init.yaw),
-                              on_ground=True)
-    return hover_state(scenario.true, init.position, init.yaw)
-
-
 class ClosedLoopSim:
     """One scenario's closed loop. ``run()`` returns a :class:`SimResult`."""
 
     def __init__(self, scenario: Scenario) -> None:
         self.scenario = scenario
         c = scenario.controller
-        self.world = QuadrotorDynamics(scenario.true)
+        self.world = SimulatedWorld(scenario)
+        self.world.motors_enabled = True    # in-process: the vehicle is armed from t = 0
+        self.onboard = self.world.onboard
         self.position_controller: PositionController = make_position_controller(
             c.position_law, scenario.nominal, c.position)
         self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
-        self.onboard = OnboardAttitudeLoop(scenario.nominal, c.attitude, c.attitude_law)
-        self._rng = np.random.default_rng(scenario.seed)
-        self.sensor = TelemetrySensor(scenario.sensing, np.random.default_rng(scenario.seed + 1))
-        self.state = initial_world_state(scenario)
 
     def ground_step(self, meas: VehicleState) -> ReferenceSample:
         """The ground's position loop on one telemetry sample; hands the setpoint onboard."""
@@ -121,49 +109,27 @@ class ClosedLoopSim:
 
     def run(self, duration_s: float | None = None) -> SimResult:
         sc = self.scenario
+        world = self.world
         duration = sc.duration_s if duration_s is None else duration_s
-        dt = 1.0 / sc.rates.physics_hz
         n_steps = round(duration * sc.rates.physics_hz)
-        att_every, pos_every = sc.rates.attitude_every, sc.rates.position_every
-        att_noise = GaussianNoise(sc.sensing.onboard_attitude_noise_rad, self._rng)
-        rate_noise = GaussianNoise(sc.sensing.onboard_rate_noise_radps, self._rng)
-        noisy_onboard = att_noise.sigma > 0.0 or rate_noise.sigma > 0.0
+        pos_every = sc.rates.position_every
         trace = Trace()
-        world, onboard, sensor, dist = self.world, self.onboard, self.sensor, sc.disturbance
-        state = self.state
-        omega_cmd = state.rotor_speeds
         diverged, reason = False, ""
-        sensor.record(0.0, state)
         wall0 = time.perf_counter()
-        k = 0
         for k in range(n_steps):
-            t = k * dt
-            ground_tick = k % pos_every == 0
-            if ground_tick:
-                meas = sensor.sample(t)
+            if k % pos_every == 0:
+                meas = world.telemetry()
                 if meas is not None:
                     self.ground_step(meas)
-                ref_now = sc.trajectory.sample(t)
-                self._record(trace, state, ref_now)
-                reason = self._divergence(state, ref_now)
+                ref_now = sc.trajectory.sample(world.t)
+                self._record(trace, world.state, ref_now)
+                reason = self._divergence(world.state, ref_now)
                 if reason:
                     diverged = True
                     break
-            if k % att_every == 0:
-                att, rates = state.attitude, state.body_rates
-                if noisy_onboard:
-                    att = noisy_attitude(att, att_noise)
-                    if rate_noise.sigma > 0.0:
-                        n = rate_noise.draw()
-                        rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
-                omega_cmd = onboard.step(t, att, rates, omega_cmd)
-            torque, force = dist.evaluate(t)
-            state = world.step(state, omega_cmd, dt, torque, force)
-            sensor.record(t + dt, state)
+            world.step()
         wall = time.perf_counter() - wall0
-        self.state = state
-        sim_seconds = (k + 1) * dt if n_steps else 0.0
-        return self._score(trace, sim_seconds, wall, diverged, reason)
+        return self._score(trace, world.t, wall, diverged, reason)
 
     def _record(self, trace: Trace, state: RigidBodyState, ref_now: ReferenceSample) -> None:
         """Store the TRUE state at time t against the reference at t (scores are honest about delay)."""

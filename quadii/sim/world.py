@@ -1,0 +1,90 @@
+"""The vehicle side of every simulation: true dynamics, disturbances, sensors, onboard loop.
+
+One :class:`SimulatedWorld` is what both the in-process closed loop
+(:mod:`quadii.sim.closed_loop`) and the MAVLink loopback vehicle
+(:mod:`quadii.simvehicle`) run, so the two see the same physics bit for bit.
+
+Per physics step (1/physics_hz): every ``attitude_every`` steps the onboard loop
+turns its setpoint and its (noisy) attitude estimate into rotor commands, then
+the rigid body is integrated under the disturbances and the true state is
+recorded for the (delayed, noisy) telemetry sensor. Simulated time is
+``steps / physics_hz`` (an integer step count, so it never drifts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState, hover_state
+from quadii.model.sensing import GaussianNoise, TelemetrySensor, noisy_attitude
+from quadii.onboard import OnboardAttitudeLoop
+from quadii.rotation import quat_from_euler
+from quadii.sim.scenario import Scenario
+from quadii.types import VehicleState
+
+Rotor4 = tuple[float, float, float, float]
+
+
+def initial_world_state(scenario: Scenario) -> RigidBodyState:
+    """At rest on the ground (rotors stopped), or hovering at the initial position."""
+    init = scenario.initial
+    if init.on_ground:
+        return RigidBodyState(position=init.position, attitude=quat_from_euler(0.0, 0.0, init.yaw),
+                              on_ground=True)
+    return hover_state(scenario.true, init.position, init.yaw)
+
+
+class SimulatedWorld:
+    """The simulated vehicle's physics and firmware attitude loop (no protocol, no I/O).
+
+    Attributes:
+        motors_enabled: False while disarmed: the rotors get no command (stop).
+        onboard: the firmware attitude loop (its setpoint is set by whoever flies it).
+    """
+
+    def __init__(self, scenario: Scenario, attitude_law: str | None = None) -> None:
+        self.scenario = scenario
+        c = scenario.controller
+        self.dynamics = QuadrotorDynamics(scenario.true)
+        self.onboard = OnboardAttitudeLoop(scenario.nominal, c.attitude, attitude_law or c.attitude_law)
+        self._rng = np.random.default_rng(scenario.seed)
+        self.sensor = TelemetrySensor(scenario.sensing, np.random.default_rng(scenario.seed + 1))
+        self._att_noise = GaussianNoise(scenario.sensing.onboard_attitude_noise_rad, self._rng)
+        self._rate_noise = GaussianNoise(scenario.sensing.onboard_rate_noise_radps, self._rng)
+        self.dt = 1.0 / scenario.rates.physics_hz
+        self.attitude_every = scenario.rates.attitude_every
+        self.state = initial_world_state(scenario)
+        self.steps = 0
+        self.motors_enabled = not self.state.on_ground   # a vehicle that starts in the air is flying
+        self.omega_cmd: Rotor4 = self.state.rotor_speeds
+        self.sensor.record(0.0, self.state)
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self.steps * self.dt
+
+    def telemetry(self) -> VehicleState | None:
+        """What the vehicle's sensors report now (noisy, delayed, stamped with its measurement time)."""
+        return self.sensor.sample(self.t)
+
+    def step(self) -> None:
+        """Advance one physics step."""
+        k = self.steps
+        t = k * self.dt
+        state = self.state
+        if k % self.attitude_every == 0:
+            if self.motors_enabled:
+                att, rates = state.attitude, state.body_rates
+                if self._att_noise.sigma > 0.0:
+                    att = noisy_attitude(att, self._att_noise)
+                if self._rate_noise.sigma > 0.0:
+                    n = self._rate_noise.draw()
+                    rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
+                self.omega_cmd = self.onboard.step(t, att, rates, self.omega_cmd)
+            else:
+                self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
+        torque, force = self.scenario.disturbance.evaluate(t)
+        self.state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
+        self.steps = k + 1
+        self.sensor.record(self.steps * self.dt, self.state)

@@ -1,0 +1,1 @@
+"""The loopback MAVLink vehicle: :class:`SimAutopilot` (protocol + firmware, no I/O) and its runner."""

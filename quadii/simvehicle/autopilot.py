@@ -1,0 +1,597 @@
+"""The simulated vehicle's autopilot: a PX4-like MAVLink endpoint around :class:`SimulatedWorld`.
+
+Sans-I/O: :meth:`SimAutopilot.handle` takes one decoded frame and returns the
+replies; :meth:`SimAutopilot.tick` advances one physics step and returns the
+telemetry due at that step. Time is the simulated time of the world (the
+vehicle's ``time_boot_ms``); the runner decides how it relates to the wall clock.
+
+Behaviour, as PX4 does it unless said otherwise:
+
+* HEARTBEAT at 1 Hz from component 1, autopilot PX4 (12), type quadrotor; base_mode
+  has CUSTOM_MODE_ENABLED and SAFETY_ARMED when armed; custom_mode = main << 16 | sub << 24.
+* COMMAND_LONG always gets a COMMAND_ACK (NaN in unused parameters is fine):
+  ARM_DISARM (refuses to disarm in the air unless param2 = 21196), DO_SET_MODE
+  (OFFBOARD only while setpoints stream at >= 2 Hz; a request without
+  CUSTOM_MODE_ENABLED is ACKed ACCEPTED and ignored, as PX4 does), NAV_LAND,
+  SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES;
+  anything else is UNSUPPORTED.
+* SET_ATTITUDE_TARGET is applied only when well formed: finite unit quaternion,
+  finite rates, thrust in 0..1, addressed to this system, attitude not ignored.
+  Anything else is counted by reason and never reaches the attitude loop.
+* Offboard loss: in OFFBOARD, no valid setpoint for COM_OF_LOSS_T (0.5 s) ->
+  failsafe: AUTO.LAND (shown in HEARTBEAT), level attitude, controlled descent at
+  MPC_LAND_SPEED, disarm COM_DISARM_LAND after touchdown. Any mode other than
+  OFFBOARD in the air also descends: the micro vehicle has no onboard position loop.
+* Telemetry at configurable rates (SET_MESSAGE_INTERVAL): LOCAL_POSITION_NED and
+  ATTITUDE_QUATERNION 100 Hz (one sensor sample, one timestamp), ATTITUDE 10 Hz,
+  ATTITUDE_TARGET 50 Hz, DEBUG_VECT "DOBS"/"ETA" (D_hat, eta_hat) 50 Hz,
+  SYS_STATUS 2 Hz, EXTENDED_SYS_STATE 5 Hz, HOME_POSITION 0.5 Hz, HEARTBEAT 1 Hz.
+* Parameter protocol over :mod:`quadii.simvehicle.params`; TIMESYNC answered.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from link.heartbeat import HeartbeatSupervisor, is_gcs_heartbeat
+from link.messages import (
+    AdaptiveBoundEstimate,
+    Attitude,
+    AttitudeQuaternion,
+    AttitudeTarget,
+    AttitudeTargetMask,
+    AutopilotVersion,
+    CommandAck,
+    CommandLong,
+    DisturbanceEstimate,
+    ExtendedSysState,
+    Heartbeat,
+    HomePosition,
+    LandedState,
+    LocalPosition,
+    MavCmd,
+    MavModeFlag,
+    MavResult,
+    MavSeverity,
+    MavState,
+    Message,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+    Received,
+    SetAttitudeTarget,
+    StatusText,
+    SysStatus,
+)
+from link.modes import PX4_MODES, px4_custom_mode
+from link.timesync import TimeSync
+from quadii import __version__
+from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.sim.world import SimulatedWorld
+from quadii.simvehicle.params import MAV_PARAM_TYPE_REAL32, ParamSpec, gains_from_params, parameter_specs
+from quadii.types import AttitudeThrustSetpoint
+
+log = logging.getLogger(__name__)
+
+# MAVLink message ids of the telemetry the vehicle streams
+MSG_HEARTBEAT = 0
+MSG_SYS_STATUS = 1
+MSG_ATTITUDE = 30
+MSG_ATTITUDE_QUATERNION = 31
+MSG_LOCAL_POSITION_NED = 32
+MSG_ATTITUDE_TARGET = 83
+MSG_AUTOPILOT_VERSION = 148
+MSG_DEBUG_VECT = 250
+MSG_HOME_POSITION = 242
+MSG_EXTENDED_SYS_STATE = 245
+
+DEFAULT_RATES_HZ: dict[int, float] = {
+    MSG_LOCAL_POSITION_NED: 100.0,
+    MSG_ATTITUDE_QUATERNION: 100.0,
+    MSG_ATTITUDE: 10.0,
+    MSG_ATTITUDE_TARGET: 50.0,
+    MSG_DEBUG_VECT: 50.0,
+    MSG_SYS_STATUS: 2.0,
+    MSG_EXTENDED_SYS_STATE: 5.0,
+    MSG_HOME_POSITION: 0.5,
+}
+
+FORCE_DISARM_MAGIC = 21196.0
+MAV_TYPE_QUADROTOR = 2
+MAV_AUTOPILOT_PX4 = 12
+MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT = 2
+MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET = 128
+MAV_PROTOCOL_CAPABILITY_MAVLINK2 = 8192
+#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow.
+SENSOR_BITS = 1 | 2 | 4 | 8 | 64
+#: The home of PX4 SITL (Zurich), for tools that want a global position.
+HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
+
+OFFBOARD = PX4_MODES["OFFBOARD"]
+LAND = PX4_MODES["AUTO.LAND"]
+POSCTL = PX4_MODES["POSCTL"]
+
+
+@dataclass(frozen=True, slots=True)
+class SimVehicleConfig:
+    """How the simulated vehicle identifies itself and behaves.
+
+    Attributes:
+        system_id, component_id: its MAVLink address (1, 1 like PX4).
+        offboard_timeout_s: COM_OF_LOSS_T default, s.
+        rates_hz: telemetry rates by MAVLink message id, Hz (0 = off).
+        battery_capacity_mah: for the battery model (SYS_STATUS).
+    """
+
+    system_id: int = 1
+    component_id: int = 1
+    offboard_timeout_s: float = 0.5
+    rates_hz: dict[int, float] = field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
+    battery_capacity_mah: float = 250.0
+
+
+@dataclass
+class SimCounters:
+    """What the vehicle saw, for tests and for the operator."""
+
+    setpoints_accepted: int = 0
+    setpoints_rejected: dict[str, int] = field(default_factory=dict)
+    commands: int = 0
+    commands_unsupported: int = 0
+    frames_ignored: int = 0
+    failsafes: int = 0
+
+    def reject(self, reason: str) -> None:
+        self.setpoints_rejected[reason] = self.setpoints_rejected.get(reason, 0) + 1
+
+    @property
+    def setpoints_rejected_total(self) -> int:
+        return sum(self.setpoints_rejected.values())
+
+
+class SimAutopilot:
+    """A PX4-like autopilot around a simulated world (see the module docstring)."""
+
+    def __init__(self, world: SimulatedWorld, config: SimVehicleConfig | None = None) -> None:
+        self.world = world
+        self.config = config or SimVehicleConfig()
+        self.counters = SimCounters()
+        self.armed = world.motors_enabled
+        self.mode: tuple[int, int] = POSCTL
+        self.failsafe = False
+        self._specs: dict[str, ParamSpec] = {
+            s.name: s for s in parameter_specs(world.onboard.gains, self.config.offboard_timeout_s)}
+        self.params: dict[str, float] = {name: s.default for name, s in self._specs.items()}
+        self._hb = HeartbeatSupervisor(self._heartbeat(), accept=is_gcs_heartbeat,
+                                       own_sysid=self.config.system_id)
+        self._timesync = TimeSync(own_sysid=self.config.system_id, send_requests=False)
+        self._every: dict[int, int] = {}
+        for msg_id, hz in self.config.rates_hz.items():
+            self._set_rate(msg_id, hz)
+        self._pending: deque[Message] = deque()
+        self._setpoint_times: deque[float] = deque(maxlen=8)
+        self.last_setpoint_t: float | None = None
+        self.awaiting_answer = False
+        self._ground_since: float | None = 0.0 if world.state.on_ground else None
+        self._armed_at: float = 0.0
+        self._took_off = not world.state.on_ground
+        self._descent_thrust = 0.0
+        self._descent_integral = 0.0
+        self._descent_yaw = 0.0
+        self._used_mah = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def t(self) -> float:
+        return self.world.t
+
+    @property
+    def in_offboard(self) -> bool:
+        return self.mode == OFFBOARD
+
+    @property
+    def landed(self) -> bool:
+        return self._ground_since is not None
+
+    @property
+    def landed_state(self) -> int:
+        if self.landed:
+            return int(LandedState.ON_GROUND)
+        if not self.in_offboard and self.armed:
+            return int(LandedState.LANDING)
+        return int(LandedState.IN_AIR)
+
+    def setpoints_streaming(self, now: float) -> bool:
+        """Valid setpoints at >= 2 Hz over the last second (PX4's condition for OFFBOARD)."""
+        recent = [t for t in self._setpoint_times if now - t <= 1.0]
+        return len(recent) >= 2 and now - recent[-1] <= 0.5
+
+    def _heartbeat(self) -> Heartbeat:
+        base = int(MavModeFlag.CUSTOM_MODE_ENABLED) | 16          # custom mode, stabilize
+        if self.armed:
+            base |= int(MavModeFlag.SAFETY_ARMED)
+        if self.in_offboard:
+            base |= 8                                             # guided
+        status = MavState.CRITICAL if self.failsafe else (MavState.ACTIVE if self.armed else MavState.STANDBY)
+        return Heartbeat(type=MAV_TYPE_QUADROTOR, autopilot=MAV_AUTOPILOT_PX4, base_mode=base,
+                         custom_mode=px4_custom_mode(*self.mode), system_status=int(status))
+
+    def _set_rate(self, msg_id: int, hz: float) -> None:
+        physics_hz = 1.0 / self.world.dt
+        if hz <= 0.0:
+            self._every.pop(msg_id, None)
+        else:
+            self._every[msg_id] = max(1, round(physics_hz / min(hz, physics_hz)))
+
+    def _status(self, severity: MavSeverity, text: str) -> None:
+        log.info("sim vehicle: %s", text)
+        self._pending.append(StatusText(severity=int(severity), text=text[:50]))
+
+    # ------------------------------------------------------------------ frames in
+    def handle(self, rx: Received) -> list[Message]:
+        """React to one frame from the ground; returns the replies to send now."""
+        now = self.t
+        self._hb.on_message(rx, now)
+        out: list[Message] = list(self._timesync.on_message(rx, now))
+        m = rx.message
+        if isinstance(m, SetAttitudeTarget):
+            self._on_setpoint(m)
+        elif isinstance(m, CommandLong):
+            if m.target_system in (0, self.config.system_id):
+                out += self._on_command(m, rx)
+            else:
+                self.counters.frames_ignored += 1
+        elif isinstance(m, ParamRequestList):
+            if m.target_system in (0, self.config.system_id):
+                out += [self._param_value(name) for name in self.params]
+        elif isinstance(m, ParamRequestRead):
+            if m.target_system in (0, self.config.system_id):
+                name = m.param_id if m.param_index < 0 else self._param_name(m.param_index)
+                if name in self.params:
+                    out.append(self._param_value(name))
+        elif isinstance(m, ParamSet):
+            if m.target_system in (0, self.config.system_id):
+                out += self._on_param_set(m)
+        out += self._drain_pending()
+        return out
+
+    def _on_setpoint(self, m: SetAttitudeTarget) -> None:
+        reason = self._setpoint_problem(m)
+        if reason:
+            self.counters.reject(reason)
+            log.debug("setpoint rejected: %s", reason)
+            return
+        self.counters.setpoints_accepted += 1
+        now = self.t
+        self._setpoint_times.append(now)
+        self.last_setpoint_t = now
+        self.awaiting_answer = False
+        if self.in_offboard and self.armed and not self.failsafe:
+            self._apply(m)
+
+    def _setpoint_problem(self, m: SetAttitudeTarget) -> str:
+        """Why a SET_ATTITUDE_TARGET must not be applied ('' if it may)."""
+        if m.target_system != self.config.system_id:
+            return "wrong_target_system"
+        q = m.attitude
+        if not all(math.isfinite(v) for v in q):
+            return "non_finite_quaternion"
+        norm = math.sqrt(sum(v * v for v in q))
+        if abs(norm - 1.0) > 1e-3:
+            return "non_unit_quaternion"
+        if m.type_mask & AttitudeTargetMask.ATTITUDE_IGNORE:
+            return "attitude_ignored"
+        if not all(math.isfinite(v) for v in m.body_rates):
+            return "non_finite_rates"
+        if not (m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE):
+            if not math.isfinite(m.thrust) or not 0.0 <= m.thrust <= 1.0:
+                return "thrust_out_of_range"
+        return ""
+
+    def _apply(self, m: SetAttitudeTarget) -> None:
+        onboard = self.world.onboard
+        rates = tuple(0.0 if m.type_mask & bit else r for bit, r in zip(
+            (AttitudeTargetMask.BODY_ROLL_RATE_IGNORE, AttitudeTargetMask.BODY_PITCH_RATE_IGNORE,
+             AttitudeTargetMask.BODY_YAW_RATE_IGNORE), m.body_rates, strict=True))
+        thrust = m.thrust
+        if m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE:
+            thrust = onboard.setpoint.thrust if onboard.setpoint else 0.0
+        nominal = self.world.scenario.nominal
+        onboard.set_setpoint(AttitudeThrustSetpoint(
+            t=self.t, attitude=m.attitude, body_rates=(rates[0], rates[1], rates[2]), thrust=thrust,
+            collective=nominal.normalized_to_collective(thrust)))
+        if thrust > 0.0 and self._ground_since is not None and not self.world.state.on_ground:
+            self._ground_since = None
+
+    def _ack(self, cmd: CommandLong, rx: Received, result: MavResult) -> CommandAck:
+        return CommandAck(command=cmd.command, result=int(result), target_system=rx.sysid,
+                          target_component=rx.compid)
+
+    def _on_command(self, cmd: CommandLong, rx: Received) -> list[Message]:
+        self.counters.commands += 1
+        c = cmd.command
+        if c == MavCmd.COMPONENT_ARM_DISARM:
+            return [self._ack(cmd, rx, self._arm_disarm(cmd))]
+        if c == MavCmd.DO_SET_MODE:
+            return [self._ack(cmd, rx, self._set_mode(cmd))]
+        if c == 21:   # MAV_CMD_NAV_LAND
+            if not self.armed:
+                return [self._ack(cmd, rx, MavResult.DENIED)]
+            self._enter_descent("land command")
+            return [self._ack(cmd, rx, MavResult.ACCEPTED)]
+        if c == 511:  # MAV_CMD_SET_MESSAGE_INTERVAL
+            msg_id = int(cmd.param1) if math.isfinite(cmd.param1) else -1
+            if msg_id not in (*DEFAULT_RATES_HZ, MSG_HEARTBEAT):
+                return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
+            interval_us = cmd.param2
+            if interval_us == 0:
+                hz = DEFAULT_RATES_HZ.get(msg_id, 1.0)
+            elif interval_us < 0:
+                hz = 0.0
+            else:
+                hz = 1e6 / interval_us
+            self._set_rate(msg_id, hz)
+            return [self._ack(cmd, rx, MavResult.ACCEPTED)]
+        if c in (512, 520):  # REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
+            msg_id = MSG_AUTOPILOT_VERSION if c == 520 else (
+                int(cmd.param1) if math.isfinite(cmd.param1) else -1)
+            reply = self._one_message(msg_id)
+            if reply is None:
+                return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
+            return [self._ack(cmd, rx, MavResult.ACCEPTED), reply]
+        self.counters.commands_unsupported += 1
+        return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
+
+    def _arm_disarm(self, cmd: CommandLong) -> MavResult:
+        force = cmd.param2 == FORCE_DISARM_MAGIC
+        if cmd.param1 == 1.0:
+            if self.armed:
+                return MavResult.ACCEPTED
+            if not self.landed and not force:
+                return MavResult.DENIED
+            self.armed = True
+            self.world.motors_enabled = True
+            self.failsafe = False
+            self._armed_at = self.t
+            self._took_off = False
+            self._status(MavSeverity.INFO, "Armed by external command")
+            return MavResult.ACCEPTED
+        if cmd.param1 == 0.0:
+            if not self.armed:
+                return MavResult.ACCEPTED
+            if not self.landed and not force:
+                self._status(MavSeverity.CRITICAL, "Disarming denied: not landed")
+                return MavResult.DENIED
+            self._disarm("Disarmed by external command" + (" (forced)" if force else ""))
+            return MavResult.ACCEPTED
+        return MavResult.DENIED
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.world.motors_enabled = False
+        self.world.onboard.reset()
+        self.failsafe = False
+        if self.mode == LAND:
+            self.mode = POSCTL
+        self._status(MavSeverity.INFO, why)
+
+    def _set_mode(self, cmd: CommandLong) -> MavResult:
+        if not math.isfinite(cmd.param1) or not int(cmd.param1) & MavModeFlag.CUSTOM_MODE_ENABLED:
+            return MavResult.ACCEPTED          # PX4: ACK without effect (confirm from HEARTBEAT)
+        main = int(cmd.param2) if math.isfinite(cmd.param2) else -1
+        sub = int(cmd.param3) if math.isfinite(cmd.param3) else 0
+        wanted = (main, sub if main == 4 else 0)
+        if wanted not in PX4_MODES.values():
+            return MavResult.DENIED
+        if wanted == OFFBOARD:
+            if not self.setpoints_streaming(self.t):
+                self._status(MavSeverity.CRITICAL, "Switching to Offboard rejected: no setpoints")
+                return MavResult.TEMPORARILY_REJECTED
+            self.failsafe = False
+        self.mode = wanted
+        if wanted == LAND and self.armed and not self.landed:
+            self._enter_descent("land mode")
+        return MavResult.ACCEPTED
+
+    def _on_param_set(self, m: ParamSet) -> list[Message]:
+        spec = self._specs.get(m.param_id)
+        if spec is None:
+            return []
+        if math.isfinite(m.value) and spec.minimum <= m.value <= spec.maximum:
+            self.params[m.param_id] = float(m.value)
+            self._apply_params()
+        else:
+            self._status(MavSeverity.WARNING, f"{m.param_id}: {m.value} out of range")
+        return [self._param_value(m.param_id)]
+
+    def _apply_params(self) -> None:
+        onboard = self.world.onboard
+        onboard.set_gains(gains_from_params(self.params, onboard.gains))
+
+    def _param_name(self, index: int) -> str:
+        names = list(self.params)
+        return names[index] if 0 <= index < len(names) else ""
+
+    def _param_value(self, name: str) -> ParamValue:
+        names = list(self.params)
+        return ParamValue(param_id=name, value=self.params[name], param_type=MAV_PARAM_TYPE_REAL32,
+                          param_count=len(names), param_index=names.index(name))
+
+    # ------------------------------------------------------------------ time
+    def telemetry_now(self) -> list[Message]:
+        """The telemetry due at the current step (call once per step, before :meth:`step`)."""
+        return self._telemetry(self.world.steps)
+
+    def step(self) -> list[Message]:
+        """The vehicle's own monitors, then one physics step; returns status texts raised."""
+        world = self.world
+        if world.steps % self._every.get(MSG_LOCAL_POSITION_NED, 10) == 0:
+            self._supervise()
+        world.step()
+        self._battery(world.dt)
+        return self._drain_pending()
+
+    def tick(self) -> list[Message]:
+        """:meth:`telemetry_now` then :meth:`step`."""
+        return self.telemetry_now() + self.step()
+
+    def _drain_pending(self) -> list[Message]:
+        out = list(self._pending)
+        self._pending.clear()
+        return out
+
+    def _supervise(self) -> None:
+        """Offboard-loss failsafe, descent, touchdown and auto-disarm (at the telemetry rate)."""
+        now, state = self.t, self.world.state
+        on_ground = state.on_ground or (state.position[2] < 0.01 and abs(state.velocity[2]) < 0.05)
+        if on_ground and self._ground_since is None:
+            self._ground_since = now
+        elif not on_ground and state.position[2] > 0.05:
+            self._ground_since = None
+            self._took_off = True
+        if self.armed and self.in_offboard and not self.failsafe:
+            last = self.last_setpoint_t
+            timeout = self.params["COM_OF_LOSS_T"]
+            if last is None or now - last > timeout:
+                self.counters.failsafes += 1
+                self.failsafe = True
+                self.mode = LAND
+                self._status(MavSeverity.CRITICAL, "Failsafe: offboard setpoints lost, landing")
+                self._enter_descent("failsafe")
+        if self.armed and not self.in_offboard:
+            if self.landed:
+                since = self._ground_since if self._ground_since is not None else now
+                if self._took_off and now - since >= self.params["COM_DISARM_LAND"]:
+                    self._disarm("Landing detected, disarmed")
+                elif not self._took_off and self.params["COM_DISARM_PRFLT"] > 0.0 and \
+                        now - self._armed_at >= self.params["COM_DISARM_PRFLT"]:
+                    self._disarm("Disarmed: no take-off")
+                else:
+                    self.world.onboard.setpoint = None      # on the ground: motors idle
+            else:
+                self._descend()
+
+    def _enter_descent(self, why: str) -> None:
+        if self.mode != LAND:
+            self.mode = LAND
+        sp = self.world.onboard.setpoint
+        self._descent_thrust = sp.thrust if sp else self.world.scenario.nominal.thrust_to_normalized(
+            self.world.scenario.nominal.hover_collective)
+        self._descent_integral = 0.0
+        self._descent_yaw = euler_from_quat(self.world.state.attitude)[2]
+        log.info("sim vehicle: descending (%s)", why)
+
+    def _descend(self) -> None:
+        """Level attitude, thrust from a PI loop on the vertical speed (onboard estimate)."""
+        vz = self.world.state.velocity[2]
+        err = -self.params["MPC_LAND_SPEED"] - vz
+        dt = self._every.get(MSG_LOCAL_POSITION_NED, 10) * self.world.dt
+        self._descent_integral += 0.3 * err * dt
+        thrust = min(max(self._descent_thrust + 0.25 * err + self._descent_integral, 0.05), 0.95)
+        nominal = self.world.scenario.nominal
+        self.world.onboard.set_setpoint(AttitudeThrustSetpoint(
+            t=self.t, attitude=quat_from_euler(0.0, 0.0, self._descent_yaw), body_rates=(0.0, 0.0, 0.0),
+            thrust=thrust, collective=nominal.normalized_to_collective(thrust)))
+
+    def _battery(self, dt: float) -> None:
+        """Battery drain: about 4 A at full throttle (a 1S micro quad), 0.1 A idle."""
+        sp = self.world.onboard.setpoint
+        amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
+        self._used_mah += amps * dt / 3.6
+
+    def _telemetry(self, k: int) -> list[Message]:
+        out: list[Message] = []
+        now = self.t
+        self._hb.own = self._heartbeat()
+        out += self._hb.poll(now)
+        every = self._every
+        due = [msg_id for msg_id, n in every.items() if k % n == 0]
+        if not due:
+            return out
+        meas = None
+        if MSG_LOCAL_POSITION_NED in due or MSG_ATTITUDE_QUATERNION in due or MSG_ATTITUDE in due:
+            meas = self.world.telemetry()
+        for msg_id in due:
+            if msg_id in (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE) and meas is None:
+                continue
+            if msg_id == MSG_LOCAL_POSITION_NED and meas is not None:
+                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
+                self.awaiting_answer = True
+            elif msg_id == MSG_ATTITUDE_QUATERNION and meas is not None:
+                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
+            elif msg_id == MSG_ATTITUDE and meas is not None:
+                phi, theta, psi = euler_from_quat(meas.attitude)
+                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
+            else:
+                msg = self._one_message(msg_id)
+                if msg is not None:
+                    out.append(msg)
+                if msg_id == MSG_DEBUG_VECT:
+                    internals = self.world.onboard.controller.internals()
+                    eta = internals.get("eta_hat")
+                    if isinstance(eta, tuple):
+                        out.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
+        return out
+
+    def _one_message(self, msg_id: int) -> Message | None:
+        """One instance of a message (for streams and REQUEST_MESSAGE); None if unknown."""
+        now = self.t
+        world = self.world
+        if msg_id == MSG_HEARTBEAT:
+            return self._heartbeat()
+        if msg_id == MSG_AUTOPILOT_VERSION:
+            major, minor, patch = (int(x) for x in __version__.split(".")[:3])
+            return AutopilotVersion(
+                capabilities=MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
+                flight_sw_version=(major << 24) | (minor << 16) | (patch << 8) | 255,
+                flight_custom_version=b"quadii\x00\x00", uid=0x5155414449490001)
+        if msg_id == MSG_HOME_POSITION:
+            lat, lon, alt = HOME_LAT_LON_ALT
+            return HomePosition(latitude=lat, longitude=lon, altitude=alt,
+                                position=world.scenario.initial.position, t=now)
+        if msg_id == MSG_SYS_STATUS:
+            remaining = max(0.0, 1.0 - self._used_mah / self.config.battery_capacity_mah)
+            volts = 3.5 + 0.7 * remaining
+            sp = world.onboard.setpoint
+            amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
+            return SysStatus(sensors_present=SENSOR_BITS, sensors_enabled=SENSOR_BITS,
+                             sensors_health=SENSOR_BITS, load=0.2, battery_voltage=volts,
+                             battery_current=amps, battery_remaining=round(100 * remaining))
+        if msg_id == MSG_EXTENDED_SYS_STATE:
+            return ExtendedSysState(landed_state=self.landed_state)
+        if msg_id == MSG_ATTITUDE_TARGET:
+            ref = world.onboard.setpoint
+            if ref is None:
+                return None
+            theta_d = world.onboard.attitude_reference(now)
+            q = quat_from_euler(*theta_d.euler) if theta_d else ref.attitude
+            return AttitudeTarget(t=now, attitude=q, body_rates=ref.body_rates, thrust=ref.thrust, type_mask=0)
+        if msg_id == MSG_DEBUG_VECT:
+            d_hat = world.onboard.controller.internals().get("D_hat")
+            if isinstance(d_hat, tuple):
+                return DisturbanceEstimate(t=now, d_hat=(d_hat[0], d_hat[1], d_hat[2]))
+            return None
+        if msg_id in (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE):
+            meas = world.telemetry()
+            if meas is None:
+                return None
+            if msg_id == MSG_LOCAL_POSITION_NED:
+                return LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity)
+            if msg_id == MSG_ATTITUDE_QUATERNION:
+                return AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates)
+            phi, theta, psi = euler_from_quat(meas.attitude)
+            return Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates)
+        return None
+
+    def mode_name(self) -> str:
+        main, sub = self.mode
+        for name, parts in PX4_MODES.items():
+            if parts == (main, sub):
+                return name
+        return f"{main}.{sub}"
+

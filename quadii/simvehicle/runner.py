@@ -1,0 +1,147 @@
+"""Runs a :class:`SimAutopilot` behind a transport: the I/O half of ``quadii sim``.
+
+Two clocks:
+
+* **real time** (default): simulated time follows the wall clock times ``speed``;
+* **lockstep**: after each position telemetry frame the vehicle waits for the
+  ground's answer (a SET_ATTITUDE_TARGET) before simulating on, so a flight runs
+  as fast as the two sides can exchange messages and does not depend on the
+  machine's load. Lockstep engages when the ground answers; when an answer does
+  not come within ``lockstep_timeout_s`` (wall) the vehicle falls back to real
+  time until the ground answers again, so a dead ground still trips the
+  vehicle's own offboard-loss failsafe in (simulated) time.
+
+The answer to the telemetry of step k is applied before step k is integrated,
+exactly as the in-process closed loop does, so a lockstep MAVLink flight and a
+``quadii simulate`` run see the same timing.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from link.codec import MavlinkCodec
+from link.messages import Message
+from link.transport import Transport
+from quadii.errors import LinkError
+from quadii.simvehicle.autopilot import SimAutopilot
+
+log = logging.getLogger(__name__)
+
+#: Fall this far behind real time (s) and the runner stops trying to catch up.
+MAX_LAG_S = 0.05
+
+
+@dataclass
+class RunnerStats:
+    """Loop counters: frames in and out, lockstep waits and timeouts, time lost when behind."""
+
+    frames_in: int = 0
+    frames_out: int = 0
+    lockstep_waits: int = 0
+    lockstep_timeouts: int = 0
+    behind_s: float = 0.0
+
+
+class SimVehicleRunner:
+    """The vehicle's I/O loop.
+
+    Args:
+        transport: where the ground is.
+        autopilot: the vehicle.
+        lockstep: wait for the ground's answer after each telemetry frame.
+        speed: simulated seconds per wall second in real-time mode.
+        lockstep_timeout_s: longest wait for an answer, wall s.
+        clock: wall clock, s (injectable for tests).
+    """
+
+    def __init__(self, transport: Transport, autopilot: SimAutopilot, *, lockstep: bool = False,
+                 speed: float = 1.0, lockstep_timeout_s: float = 0.1,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not speed > 0.0:
+            raise ValueError(f"speed = {speed!r}: expected a factor > 0")
+        self.transport = transport
+        self.autopilot = autopilot
+        cfg = autopilot.config
+        self.codec = MavlinkCodec(cfg.system_id, cfg.component_id)
+        self.lockstep = lockstep
+        self.speed = speed
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.clock = clock
+        self.stats = RunnerStats()
+        self._rate = speed / autopilot.world.dt      # physics steps per wall second
+        self._out: list[Message] = []
+        self._locked = False                          # lockstep engaged (the ground answers)
+
+    def _flush(self) -> None:
+        if self._out:
+            data = self.codec.encode_all(self._out)
+            self.stats.frames_out += len(self._out)
+            self._out.clear()
+            self.transport.send(data)
+
+    def _receive(self, timeout: float) -> None:
+        """Handle whatever arrives within ``timeout`` s (returns at the first datagram/chunk)."""
+        data = self.transport.recv(timeout=timeout)
+        if not data:
+            return
+        ap = self.autopilot
+        for rx in self.codec.feed(data):
+            self.stats.frames_in += 1
+            waiting = ap.awaiting_answer
+            self._out += ap.handle(rx)
+            if waiting and not ap.awaiting_answer and self.lockstep:
+                self._locked = True
+
+    def _await_answer(self) -> None:
+        ap = self.autopilot
+        self.stats.lockstep_waits += 1
+        deadline = self.clock() + self.lockstep_timeout_s
+        while ap.awaiting_answer:
+            remaining = deadline - self.clock()
+            if remaining <= 0.0:
+                self.stats.lockstep_timeouts += 1
+                self._locked = False            # real time until the ground answers again
+                return
+            self._receive(remaining)
+            self._flush()
+
+    def run(self, duration_s: float | None = None, stop: threading.Event | None = None) -> None:
+        """Simulate until ``duration_s`` simulated seconds have passed or ``stop`` is set."""
+        ap = self.autopilot
+        world = ap.world
+        end = None if duration_s is None else world.steps + round(duration_s / world.dt)
+        wall0, steps0 = self.clock(), world.steps
+        try:
+            while (stop is None or not stop.is_set()) and (end is None or world.steps < end):
+                self._out += ap.telemetry_now()
+                if self._locked and ap.awaiting_answer:
+                    self._flush()
+                    self._await_answer()
+                    wall0, steps0 = self.clock(), world.steps
+                else:
+                    due = wall0 + (world.steps - steps0) / self._rate
+                    now = self.clock()
+                    if now - due > MAX_LAG_S:
+                        self.stats.behind_s += now - due
+                        wall0, steps0 = now, world.steps     # cannot keep up: do not spiral
+                    self._flush()
+                    self._receive(0.0)
+                    while (now := self.clock()) < due and not (self._locked and ap.awaiting_answer):
+                        self._receive(due - now)
+                    self._flush()
+                    if self._locked and ap.awaiting_answer:
+                        continue        # lockstep just engaged: wait for this step's answer first
+                self._out += ap.step()
+        except LinkError:
+            log.error("sim vehicle: link failed", exc_info=True)
+            raise
+        finally:
+            try:
+                self._flush()
+            except LinkError:
+                pass
