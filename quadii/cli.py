@@ -49,6 +49,37 @@ def _simulate(args: argparse.Namespace) -> int:
     return exitcodes.RUN_FAILED if result.diverged else exitcodes.OK
 
 
+def _sim(args: argparse.Namespace) -> int:
+    import threading
+
+    from link.transport import open_transport
+    from quadii.sim.scenario import load_scenario
+    from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
+    from quadii.simvehicle.runner import SimVehicleRunner
+
+    scenario = load_scenario(args.scenario, seed=args.seed)
+    world = SimulatedWorld(scenario, attitude_law=args.attitude_law)
+    config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
+    autopilot = SimAutopilot(world, config)
+    transport = open_transport(args.connect)
+    runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed)
+    mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
+    print(f"quadii sim: vehicle {config.system_id} ({scenario.name}, attitude law "
+          f"{world.onboard.controller.name}) on {args.connect}, {mode}; Ctrl-C to stop", flush=True)
+    stop = threading.Event()
+    try:
+        runner.run(duration_s=args.duration, stop=stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        transport.close()
+    c = autopilot.counters
+    print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
+          f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
+    return exitcodes.OK
+
+
 def _fmt_cm(values: object) -> str:
     if not isinstance(values, list):
         return "-"
@@ -92,7 +123,30 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
     sim.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     sim.set_defaults(func=_simulate)
+
+    veh = sub.add_parser("sim", help="run the loopback MAVLink vehicle (for quadii fly, MAVSDK, MAVProxy, QGC)")
+    veh.add_argument("--connect", default="udpout:127.0.0.1:14550",
+                     help="where the ground station is (default udpout:127.0.0.1:14550, QGC's port); "
+                          "udpin:HOST:PORT to wait for it, serial:/dev/ttyX:BAUD, tcpin:HOST:PORT")
+    veh.add_argument("--scenario", default=str(_default_sim_scenario()),
+                     help="scenario file for the vehicle, disturbances and sensors (default paper-case1)")
+    pace = veh.add_mutually_exclusive_group()
+    pace.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    pace.add_argument("--lockstep", action="store_true",
+                      help="advance only when the ground answers each telemetry frame (tests)")
+    veh.add_argument("--attitude-law", choices=["do", "nominal"], help="onboard law (default: the scenario's)")
+    veh.add_argument("--offboard-timeout", type=float, default=0.5,
+                     help="offboard setpoint loss before the failsafe descent, s (COM_OF_LOSS_T)")
+    veh.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
+    veh.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    veh.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
+    veh.set_defaults(func=_sim)
     return parser
+
+
+def _default_sim_scenario() -> object:
+    from quadii.sim.scenario import CONFIG_DIR
+    return CONFIG_DIR / "scenarios" / "paper-case1.yaml"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

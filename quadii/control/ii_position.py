@@ -81,6 +81,8 @@ class IIAdaptivePositionController:
         self.theta_hat_1 = list(self.gains.theta_hat_1_initial)
         self.theta_hat_2 = [self.gains.theta_hat_2_initial] * 3
         self._last: dict[str, Signal] = {}
+        #: non-empty when the last update had to project the m/b estimate into its bounds
+        self.projection_active = ""
 
     # -- the closed forms of eq. (19) ---------------------------------------------------
     def _beta_1(self, i: int, e_D: float, v: float) -> float:
@@ -157,10 +159,13 @@ class IIAdaptivePositionController:
                 self.theta_hat_1[i] = theta_1 - beta_1[i]
             r_out[i] = self._r(i, self.e_I[i], e_P[i], e_D[i], a[i], theta_1, -(e_D[i] + v[i]))
         mb = [0.0, 0.0, 0.0]
+        self.projection_active = ""
         for i in self._mb_axes:
             beta_2[i] = self._beta_2(i, self.e_I[i], e_P[i], e_D[i], v[i], a[i], self.theta_hat_1[i])
             total = self.theta_hat_2[i] + beta_2[i]
             if total < self._mb_lo or total > self._mb_hi:
+                self.projection_active = (f"m/b estimate {total:.4g} outside "
+                                          f"[{self._mb_lo:.4g}, {self._mb_hi:.4g}]")
                 total = _clamp(total, self._mb_lo, self._mb_hi)
                 self.theta_hat_2[i] = total - beta_2[i]
             mb[i] = total

@@ -123,6 +123,8 @@ class SimVehicleRunner:
                     self._flush()
                     self._await_answer()
                     wall0, steps0 = self.clock(), world.steps
+                elif self._locked:
+                    pass            # lockstep: no pacing between telemetry frames
                 else:
                     due = wall0 + (world.steps - steps0) / self._rate
                     now = self.clock()

@@ -1,0 +1,114 @@
+"""Settings of a flight (``configs/ground.yaml``): timeouts, limits, failsafes, rates.
+
+Every time here is in seconds. Wall-clock timeouts (protocol steps) and
+vehicle-time durations (take-off, trajectory, landing) are named as such.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadii.configio import ConfigNode
+
+
+@dataclass(frozen=True, slots=True)
+class GroundConfig:
+    """How ``quadii fly`` flies.
+
+    Attributes:
+        system_id, component_id: the ground's MAVLink address (255/190, as QGC).
+        heartbeat_timeout_s: wait for the vehicle's first HEARTBEAT, wall s.
+        command_timeout_s, command_tries: per COMMAND_LONG try, wall s, and tries.
+        mode_timeout_s: a mode/arming change must show in HEARTBEAT within this, wall s.
+        telemetry_hz: LOCAL_POSITION_NED / ATTITUDE_QUATERNION rate asked of the vehicle, Hz.
+        min_rate_fraction: preflight: telemetry must arrive at >= this fraction of telemetry_hz.
+        preflight_window_s: how long telemetry rates are measured before arming, wall s.
+        stream_before_offboard_s: setpoints streamed before asking for OFFBOARD (PX4 needs > 1 s).
+        battery_min_v: refuse to arm below this battery voltage, V (0 = no check).
+        require_battery: refuse to arm when the vehicle reports no battery state.
+        takeoff_speed_mps: mean climb speed from the ground to the trajectory start, m/s.
+        land_speed_mps: descent speed when landing, m/s.
+        touchdown_height_m, touchdown_speed_mps, touchdown_hold_s: touchdown = below this
+            height and slower than this for this long (vehicle time), or the vehicle says ON_GROUND.
+        land_timeout_s: landing must finish within this, vehicle s.
+        trajectory_duration_s: how long to fly an endless trajectory, vehicle s.
+        telemetry_stale_s: no position sample for this long (wall) -> stale-telemetry failsafe.
+        stale_descent_thrust_ratio: during stale telemetry: level attitude and this fraction
+            of the last hover thrust (a slow descent).
+        geofence_min_m, geofence_max_m: the box the vehicle must stay in, world ENU, m.
+        on_estimator_fault: "nominal" (switch to eq. 47) or "land" when the I&I estimate leaves
+            its bounds or a non-finite value appears.
+        link_budget_margin: the configured rates must use at most this fraction of the link.
+    """
+
+    system_id: int = 255
+    component_id: int = 190
+    heartbeat_timeout_s: float = 10.0
+    command_timeout_s: float = 1.0
+    command_tries: int = 3
+    mode_timeout_s: float = 5.0
+    telemetry_hz: float = 100.0
+    min_rate_fraction: float = 0.8
+    preflight_window_s: float = 1.0
+    stream_before_offboard_s: float = 1.2
+    battery_min_v: float = 3.6
+    require_battery: bool = True
+    takeoff_speed_mps: float = 0.5
+    land_speed_mps: float = 0.3
+    touchdown_height_m: float = 0.03
+    touchdown_speed_mps: float = 0.1
+    touchdown_hold_s: float = 0.5
+    land_timeout_s: float = 30.0
+    trajectory_duration_s: float = 30.0
+    telemetry_stale_s: float = 0.3
+    stale_descent_thrust_ratio: float = 0.9
+    geofence_min_m: tuple[float, float, float] = (-3.0, -3.0, -0.5)
+    geofence_max_m: tuple[float, float, float] = (3.0, 3.0, 3.0)
+    on_estimator_fault: str = "nominal"
+    link_budget_margin: float = 0.8
+
+
+def ground_config_from_node(node: ConfigNode) -> GroundConfig:
+    d = GroundConfig()
+    fence_min = node.vector("geofence_min_m", 3, d.geofence_min_m, unit="m")
+    fence_max = node.vector("geofence_max_m", 3, d.geofence_max_m, unit="m")
+    if any(lo >= hi for lo, hi in zip(fence_min, fence_max, strict=True)):
+        raise node.error("geofence_max_m", list(fence_max), f"each bound above geofence_min_m = {list(fence_min)}")
+    cfg = GroundConfig(
+        system_id=node.integer("system_id", d.system_id, minimum=1, maximum=255),
+        component_id=node.integer("component_id", d.component_id, minimum=1, maximum=255),
+        heartbeat_timeout_s=node.number("heartbeat_timeout_s", d.heartbeat_timeout_s, minimum=0.1, unit="s"),
+        command_timeout_s=node.number("command_timeout_s", d.command_timeout_s, minimum=0.01, unit="s"),
+        command_tries=node.integer("command_tries", d.command_tries, minimum=1, maximum=20),
+        mode_timeout_s=node.number("mode_timeout_s", d.mode_timeout_s, minimum=0.1, unit="s"),
+        telemetry_hz=node.number("telemetry_hz", d.telemetry_hz, minimum=1.0, maximum=1000.0, unit="Hz"),
+        min_rate_fraction=node.number("min_rate_fraction", d.min_rate_fraction, minimum=0.0, maximum=1.0),
+        preflight_window_s=node.number("preflight_window_s", d.preflight_window_s, minimum=0.1, unit="s"),
+        stream_before_offboard_s=node.number("stream_before_offboard_s", d.stream_before_offboard_s,
+                                             minimum=0.0, unit="s"),
+        battery_min_v=node.number("battery_min_v", d.battery_min_v, minimum=0.0, unit="V"),
+        require_battery=node.boolean("require_battery", d.require_battery),
+        takeoff_speed_mps=node.number("takeoff_speed_mps", d.takeoff_speed_mps, minimum=0.05, maximum=5.0,
+                                      unit="m/s"),
+        land_speed_mps=node.number("land_speed_mps", d.land_speed_mps, minimum=0.05, maximum=2.0, unit="m/s"),
+        touchdown_height_m=node.number("touchdown_height_m", d.touchdown_height_m, minimum=0.0, unit="m"),
+        touchdown_speed_mps=node.number("touchdown_speed_mps", d.touchdown_speed_mps, minimum=0.0, unit="m/s"),
+        touchdown_hold_s=node.number("touchdown_hold_s", d.touchdown_hold_s, minimum=0.0, unit="s"),
+        land_timeout_s=node.number("land_timeout_s", d.land_timeout_s, minimum=1.0, unit="s"),
+        trajectory_duration_s=node.number("trajectory_duration_s", d.trajectory_duration_s, minimum=0.1,
+                                          unit="s"),
+        telemetry_stale_s=node.number("telemetry_stale_s", d.telemetry_stale_s, minimum=0.01, unit="s"),
+        stale_descent_thrust_ratio=node.number("stale_descent_thrust_ratio", d.stale_descent_thrust_ratio,
+                                               minimum=0.0, maximum=1.0),
+        geofence_min_m=(fence_min[0], fence_min[1], fence_min[2]),
+        geofence_max_m=(fence_max[0], fence_max[1], fence_max[2]),
+        on_estimator_fault=node.string("on_estimator_fault", d.on_estimator_fault, choices=("nominal", "land")),
+        link_budget_margin=node.number("link_budget_margin", d.link_budget_margin, minimum=0.1, maximum=1.0),
+    )
+    node.finish()
+    return cfg
+
+
+def load_ground_config(path: str | Path) -> GroundConfig:
+    return ground_config_from_node(ConfigNode.load(path))

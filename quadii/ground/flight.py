@@ -1,0 +1,687 @@
+"""The flight director: one offboard flight from connection to disarm, sans-I/O.
+
+Feed it every decoded frame (:meth:`FlightDirector.on_frame`) and call
+:meth:`FlightDirector.poll` often; both return the messages to send. ``now`` is
+the ground's monotonic wall clock (s) and drives the protocol timeouts; the
+position controller runs on the **vehicle's** telemetry timestamps, one update
+per LOCAL_POSITION_NED sample, each answered by one SET_ATTITUDE_TARGET.
+
+Phases (each step has a timeout and a message when it fails)::
+
+    CONNECT    wait for the vehicle's HEARTBEAT, pick the profile, ask for telemetry rates
+    PREFLIGHT  telemetry rates, valid position, battery, link budget
+    STREAM     idle setpoints (level, zero thrust) for > 1 s: PX4 needs them before OFFBOARD
+    ARM        arm, confirmed from HEARTBEAT
+    OFFBOARD   switch mode, confirmed from HEARTBEAT (not from the ACK)
+    TAKEOFF    smooth climb from where the vehicle is to the trajectory's start
+    TRAJECTORY the trajectory, started from the vehicle's state
+    LAND       descend at land_speed_mps until touchdown (EXTENDED_SYS_STATE or height/speed)
+    DISARM     disarm, confirmed from HEARTBEAT
+    DONE / FAILED
+
+Ground-side failsafes (each one an event): stale telemetry -> level, slowly
+descending attitude until telemetry returns, then land; geofence -> land; a
+non-finite value or the adaptive estimate leaving its bounds -> the nominal law
+(eq. 47) or land; the user's abort -> land and disarm; a second abort -> disarm now.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+
+from link.budget import LinkBudget, link_budget
+from link.commands import CommandSender, CommandStatus, set_message_interval
+from link.heartbeat import HeartbeatSupervisor, gcs_heartbeat
+from link.messages import (
+    AttitudeQuaternion,
+    ExtendedSysState,
+    LandedState,
+    LocalPosition,
+    Message,
+    Received,
+    SetAttitudeTarget,
+    StatusText,
+    SysStatus,
+)
+from link.modes import ModeChanger, VehicleProfile, detect_profile, profile_by_name
+from link.statustext import StatusTextAssembler
+from link.timesync import TimeSync
+from quadii.control.base import PositionCommand
+from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.gains import ControllerConfig
+from quadii.control.ii_position import IIAdaptivePositionController
+from quadii.control.nominal_position import NominalPositionController
+from quadii.control.setpoint import ThrustAttitudeMapper
+from quadii.errors import ControlError
+from quadii.ground.config import GroundConfig
+from quadii.model.params import VehicleParams
+from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.trajectory import Concat, GoTo, StartFromState, Trajectory
+from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, Vec3, VehicleState
+
+log = logging.getLogger(__name__)
+
+MSG_LOCAL_POSITION_NED = 32
+MSG_ATTITUDE_QUATERNION = 31
+MSG_SET_ATTITUDE_TARGET = 82
+MSG_HEARTBEAT = 0
+MSG_SYS_STATUS = 1
+MSG_EXTENDED_SYS_STATE = 245
+
+
+class Phase(str, enum.Enum):
+    CONNECT = "connect"
+    PREFLIGHT = "preflight"
+    STREAM = "stream"
+    ARM = "arm"
+    OFFBOARD = "offboard"
+    TAKEOFF = "takeoff"
+    TRAJECTORY = "trajectory"
+    LAND = "land"
+    DISARM = "disarm"
+    DONE = "done"
+    FAILED = "failed"
+
+
+FLYING = (Phase.TAKEOFF, Phase.TRAJECTORY, Phase.LAND)
+
+
+class Outcome(enum.IntEnum):
+    """How a flight ended; the value is ``quadii fly``'s exit code (see the README)."""
+
+    COMPLETED = 0
+    FAILED = 1
+    NO_VEHICLE = 4
+    PREFLIGHT_FAILED = 5
+    REFUSED = 6
+    FAILSAFE_LANDED = 7
+    ABORTED_LANDED = 8
+    KILLED = 9
+
+
+@dataclass(frozen=True, slots=True)
+class FlightEvent:
+    """Something the operator must see and the log must keep.
+
+    Attributes:
+        t_wall: ground monotonic time, s. t_vehicle: vehicle time, s (None before telemetry).
+        kind: "phase", "failsafe", "info", "warning", "error" or "statustext".
+        text: one line for the screen.
+    """
+
+    t_wall: float
+    t_vehicle: float | None
+    kind: str
+    text: str
+
+
+@dataclass
+class FlightStats:
+    telemetry_samples: int = 0
+    telemetry_rejected: int = 0
+    setpoints_sent: int = 0
+    foreign_frames: int = 0
+
+
+@dataclass
+class FlightRecord:
+    """What the director did, for the summary and the log (times in s)."""
+
+    phases: list[tuple[str, float, float | None]] = field(default_factory=list)   # (phase, wall, vehicle)
+    failsafes: list[tuple[str, str, float | None]] = field(default_factory=list)   # (kind, reason, vehicle t)
+    errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
+    #: vehicle time the trajectory phase began (scores count from here + score_after_s)
+    trajectory_t0: float | None = None
+
+
+class FlightDirector:
+    """One flight. See the module docstring.
+
+    Args:
+        config: the ground settings.
+        nominal: nominal vehicle parameters (what the controllers are told).
+        controller: the controller configuration (laws, gains, limits).
+        trajectory: the path to fly (started from the vehicle's state).
+        profile: "px4", "ardupilot", "quadii" or None to detect it from the HEARTBEAT.
+        baud: the serial baud rate, for the link budget (None on UDP/TCP).
+        signed: frames carry signatures (for the link budget).
+    """
+
+    def __init__(self, config: GroundConfig, nominal: VehicleParams, controller: ControllerConfig,
+                 trajectory: Trajectory, *, profile: str | None = None, baud: int | None = None,
+                 signed: bool = False) -> None:
+        self.config = config
+        self.nominal = nominal
+        self.controller_config = controller
+        self.trajectory = trajectory
+        self.baud = baud
+        self.signed = signed
+        self._profile_name = profile
+        self.profile: VehicleProfile | None = profile_by_name(profile) if profile else None
+        self.phase = Phase.CONNECT
+        self.outcome: Outcome | None = None
+        self.events: list[FlightEvent] = []
+        self.record = FlightRecord()
+        self.stats = FlightStats()
+        own = config.system_id
+        self._hb = HeartbeatSupervisor(gcs_heartbeat(), own_sysid=own)
+        self._commands = CommandSender(own_system=own, own_component=config.component_id,
+                                       timeout=config.command_timeout_s, tries=config.command_tries)
+        self._modes: ModeChanger | None = None
+        self._timesync = TimeSync(own_sysid=own)
+        self._statustext = StatusTextAssembler()
+        self.vehicle: tuple[int, int] | None = None
+        self.position_controller: PositionController = make_position_controller(
+            controller.position_law, nominal, controller.position)
+        self.law = controller.position_law
+        self.mapper = ThrustAttitudeMapper(nominal, controller.setpoint)
+        # telemetry
+        self.last_state: VehicleState | None = None
+        self.last_attitude: Quat | None = None
+        self.last_telemetry_wall: float | None = None
+        self.battery_v: float | None = None
+        self.landed_state: int | None = None
+        self._rate_window: list[float] = []
+        # flight state
+        self._phase_since = 0.0
+        self._plan: Trajectory | None = None
+        self._plan_t0 = 0.0
+        self._land_started_t: float | None = None
+        self._touchdown_since: float | None = None
+        self._aborting = False
+        self._failsafe_landing = False
+        self._stale = False
+        self._stale_next_send = 0.0
+        self._killed = False
+        self.last_setpoint: AttitudeThrustSetpoint | None = None
+        self.last_command: PositionCommand | None = None
+        self.last_reference: ReferenceSample | None = None
+        self._out: list[Message] = []
+        self._streamed_since: float | None = None
+        self._started = False
+
+    # ================================================================== helpers
+    @property
+    def finished(self) -> bool:
+        return self.phase in (Phase.DONE, Phase.FAILED)
+
+    @property
+    def vehicle_time(self) -> float | None:
+        return self.last_state.t if self.last_state else None
+
+    def _event(self, now: float, kind: str, text: str) -> None:
+        ev = FlightEvent(now, self.vehicle_time, kind, text)
+        self.events.append(ev)
+        level = {"error": logging.ERROR, "failsafe": logging.WARNING, "warning": logging.WARNING}.get(
+            kind, logging.INFO)
+        log.log(level, "%s: %s", kind, text)
+
+    def _enter(self, phase: Phase, now: float, why: str = "") -> None:
+        self.phase = phase
+        self._phase_since = now
+        self.record.phases.append((phase.value, now, self.vehicle_time))
+        self._event(now, "phase", f"{phase.value}" + (f": {why}" if why else ""))
+
+    def _fail(self, outcome: Outcome, now: float, text: str) -> None:
+        self._event(now, "error", text)
+        self.outcome = outcome
+        self._enter(Phase.FAILED, now, text)
+
+    def _failsafe(self, now: float, kind: str, reason: str, action: str) -> None:
+        self.record.failsafes.append((kind, reason, self.vehicle_time))
+        self._event(now, "failsafe", f"{kind}: {reason} -> {action}")
+
+    def take_events(self) -> list[FlightEvent]:
+        out = self.events
+        self.events = []
+        return out
+
+    # ================================================================== input
+    def on_frame(self, rx: Received, now: float) -> list[Message]:
+        """One decoded frame from the link; returns what to send now."""
+        if not self._started:
+            self._start(now)
+        if self.vehicle is not None and (rx.sysid, rx.compid) != self.vehicle:
+            if rx.sysid != self.vehicle[0]:
+                self.stats.foreign_frames += 1
+                return self._take_out()
+        self._hb.on_message(rx, now)
+        self._commands.on_message(rx, now)
+        if self._modes is not None:
+            self._modes.on_message(rx, now)
+        self._out += self._timesync.on_message(rx, now)
+        m = rx.message
+        if isinstance(m, LocalPosition):
+            self._on_position(m, rx.nonfinite, now)
+        elif isinstance(m, AttitudeQuaternion):
+            if not rx.nonfinite:
+                self.last_attitude = m.attitude
+        elif isinstance(m, SysStatus):
+            self.battery_v = m.battery_voltage
+        elif isinstance(m, ExtendedSysState):
+            self.landed_state = m.landed_state
+        elif isinstance(m, StatusText):
+            for ev in self._statustext.on_message(rx):
+                self._event(now, "statustext", f"vehicle: {ev.line}")
+        return self._take_out()
+
+    def _take_out(self) -> list[Message]:
+        out = self._out
+        self._out = []
+        return out
+
+    def _start(self, now: float) -> None:
+        self._started = True
+        self._enter(Phase.CONNECT, now, "waiting for the vehicle's HEARTBEAT")
+
+    # ================================================================== telemetry and control
+    def _on_position(self, m: LocalPosition, nonfinite: bool, now: float) -> None:
+        if nonfinite or not all(math.isfinite(v) for v in (*m.position, *m.velocity, m.t)):
+            self.stats.telemetry_rejected += 1
+            return
+        if self.last_state is not None and m.t <= self.last_state.t:
+            self.stats.telemetry_rejected += 1      # old or duplicated sample: time must advance
+            return
+        att = self.last_attitude or (1.0, 0.0, 0.0, 0.0)
+        state = VehicleState(t=m.t, position=m.position, velocity=m.velocity, attitude=att)
+        self.last_state = state
+        self.stats.telemetry_samples += 1
+        self.last_telemetry_wall = now
+        self._rate_window.append(now)
+        if self._stale:
+            self._stale = False
+            self._event(now, "info", "telemetry back")
+            if self.phase in FLYING:
+                self._begin_land(now, from_state=True, why="after stale telemetry")
+        if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM, Phase.DONE):
+            self._send_idle(state)
+        elif self.phase in FLYING:
+            self._control(state, now)
+
+    def _send_idle(self, state: VehicleState) -> None:
+        yaw = euler_from_quat(state.attitude)[2]
+        self._send_setpoint(AttitudeThrustSetpoint(t=state.t, attitude=quat_from_euler(0.0, 0.0, yaw),
+                                                   body_rates=(0.0, 0.0, 0.0), thrust=0.0, collective=0.0))
+
+    def _streamed_for(self) -> float:
+        """Vehicle seconds of setpoint streaming so far (PX4 counts in its own time)."""
+        if self._streamed_since is None or self.last_state is None:
+            return 0.0
+        return self.last_state.t - self._streamed_since
+
+    def _send_setpoint(self, sp: AttitudeThrustSetpoint) -> None:
+        assert self.vehicle is not None
+        if self._streamed_since is None:
+            self._streamed_since = sp.t
+        self.last_setpoint = sp
+        self.stats.setpoints_sent += 1
+        self._out.append(SetAttitudeTarget.from_setpoint(sp, self.vehicle[0], self.vehicle[1]))
+
+    def _control(self, state: VehicleState, now: float) -> None:
+        assert self._plan is not None
+        t = state.t
+        ref = self._plan.sample(t - self._plan_t0)
+        ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
+                              ref.yaw_rate, ref.yaw_accel)
+        self.last_reference = ref
+        if self._outside_fence(state.position) and not self._failsafe_landing:
+            self._failsafe(now, "geofence", f"position {_fmt(state.position)} m outside the box", "land")
+            self._failsafe_landing = True
+            self._begin_land(now, from_state=True, why="geofence")
+            return self._control(state, now)
+        try:
+            cmd = self.position_controller.update(t, state, ref)
+            fault = self._estimator_fault()
+            if fault:
+                raise ControlError(fault)
+            sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
+        except ControlError as err:
+            self._controller_fault(now, str(err))
+            cmd = self.position_controller.update(t, state, ref)
+            sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
+        self.last_command = cmd
+        if self.phase is Phase.TRAJECTORY:
+            self.record.errors.append((t, (state.position[0] - ref.position[0],
+                                           state.position[1] - ref.position[1],
+                                           state.position[2] - ref.position[2])))
+        if self.phase is Phase.LAND and self._touchdown(state, now):
+            self._event(now, "info", f"touchdown at {_fmt(state.position)} m")
+            self._enter(Phase.DISARM, now, "touchdown")
+            assert self._modes is not None
+            self._modes.request_arm(now, arm=False)
+            self._send_idle(state)
+            return
+        self._send_setpoint(sp)
+
+    def _estimator_fault(self) -> str:
+        c = self.position_controller
+        if isinstance(c, IIAdaptivePositionController) and c.projection_active:
+            return c.projection_active
+        return ""
+
+    def _controller_fault(self, now: float, why: str) -> None:
+        """Switch to the nominal law (bumpless: its integral starts from the I&I's), or land."""
+        old = self.position_controller
+        if self.config.on_estimator_fault == "nominal" and self.law != "nominal":
+            self._failsafe(now, "controller", why, "switch to the nominal controller (eq. 47)")
+            new = NominalPositionController(self.nominal, self.controller_config.position)
+            if isinstance(old, IIAdaptivePositionController):
+                new.e_I = list(old.e_I)
+            self.position_controller = new
+            self.law = "nominal"
+        else:
+            self._failsafe(now, "controller", why, "land with the nominal controller")
+            self.position_controller = make_position_controller("nominal", self.nominal,
+                                                                self.controller_config.position)
+            self.law = "nominal"
+            if self.phase is not Phase.LAND:
+                self._failsafe_landing = True
+                self._begin_land(now, from_state=True, why="controller fault")
+
+    def _outside_fence(self, p: Vec3) -> bool:
+        lo, hi = self.config.geofence_min_m, self.config.geofence_max_m
+        return any(not lo[i] <= p[i] <= hi[i] for i in range(3))
+
+    def _touchdown(self, state: VehicleState, now: float) -> bool:
+        cfg = self.config
+        if self.landed_state == int(LandedState.ON_GROUND) and state.position[2] < 0.1:
+            return True
+        low = state.position[2] < cfg.touchdown_height_m and abs(state.velocity[2]) < cfg.touchdown_speed_mps
+        if not low:
+            self._touchdown_since = None
+            return False
+        if self._touchdown_since is None:
+            self._touchdown_since = state.t
+        return state.t - self._touchdown_since >= cfg.touchdown_hold_s
+
+    # ================================================================== the plan
+    def _begin_takeoff(self, now: float) -> None:
+        assert self.last_state is not None
+        s = self.last_state
+        start = self.trajectory.sample(0.0)
+        climb = math.dist(s.position, start.position)
+        t_climb = max(2.0, climb / self.config.takeoff_speed_mps)
+        yaw0 = euler_from_quat(s.attitude)[2]
+        takeoff = GoTo(s.position, start.position, t_climb, yaw=yaw0)
+        duration = self.trajectory.duration if math.isfinite(self.trajectory.duration) else \
+            self.config.trajectory_duration_s
+        self._trajectory_duration = duration
+        path = StartFromState(self.trajectory, start.position, (0.0, 0.0, 0.0), yaw0, blend_s=3.0)
+        self._plan = Concat([takeoff, path])
+        self._plan_t0 = s.t
+        self._takeoff_s = t_climb
+        self.position_controller.reset()
+        self.mapper.reset()
+        self._enter(Phase.TAKEOFF, now, f"climbing {climb:.2f} m in {t_climb:.1f} s")
+
+    def _begin_land(self, now: float, *, from_state: bool, why: str) -> None:
+        """Descend from the reference (or, after a fault, from the measured state) to the ground."""
+        s = self.last_state
+        if s is None:
+            return
+        if from_state or self.last_reference is None:
+            p0, v0 = s.position, s.velocity
+        else:
+            p0, v0 = self.last_reference.position, self.last_reference.velocity
+        height = max(p0[2], 0.0) + 0.1
+        t_down = max(2.0, height / self.config.land_speed_mps)
+        target = (p0[0], p0[1], -0.1)      # below the ground so the vehicle is pressed onto it
+        yaw = euler_from_quat(s.attitude)[2]
+        descent = GoTo(p0, target, t_down, yaw=yaw, shape="linear")
+        self._plan = StartFromState(descent, p0, v0, yaw, blend_s=1.0)
+        self._plan_t0 = s.t
+        self._land_started_t = s.t
+        self._touchdown_since = None
+        self._enter(Phase.LAND, now, why)
+
+    # ================================================================== time
+    def poll(self, now: float) -> list[Message]:
+        """Timeouts, phase transitions and periodic messages; returns what to send now."""
+        if not self._started:
+            self._start(now)
+        self._out += self._hb.poll(now)
+        self._out += self._commands.poll(now)
+        if self._modes is not None:
+            self._out += self._modes.poll(now)
+        if self.vehicle is not None:
+            self._out += self._timesync.poll(now)
+        for ev in self._hb.events():
+            self._event(now, "warning" if ev.kind.value != "found" else "info", f"vehicle {ev.kind.value}")
+        for r in self._commands.results():
+            if r.status not in (CommandStatus.ACCEPTED, CommandStatus.IN_PROGRESS):
+                self._event(now, "warning", f"command {r.command}: {r.status.value}")
+        self._step(now)
+        return self._take_out()
+
+    def _step(self, now: float) -> None:
+        cfg = self.config
+        phase = self.phase
+        if phase is Phase.CONNECT:
+            peer = self._hb.peer
+            if peer is not None:
+                self._identify(peer, now)
+            elif now - self._phase_since > cfg.heartbeat_timeout_s:
+                self._fail(Outcome.NO_VEHICLE, now,
+                           f"no vehicle HEARTBEAT within {cfg.heartbeat_timeout_s:g} s: check --connect, "
+                           "the cable or radio, and that the vehicle is powered")
+        elif phase is Phase.PREFLIGHT:
+            if now - self._phase_since >= cfg.preflight_window_s:
+                problems = self._preflight_problems(now)
+                if problems:
+                    self._fail(Outcome.PREFLIGHT_FAILED, now, "preflight failed: " + "; ".join(problems))
+                else:
+                    self._event(now, "info", "preflight checks passed")
+                    self._streamed_since = None
+                    self._enter(Phase.STREAM, now, "streaming setpoints before OFFBOARD")
+        elif phase is Phase.STREAM:
+            if self._aborting:
+                self._finish_abort(now)
+            elif self._streamed_for() >= cfg.stream_before_offboard_s and self.stats.setpoints_sent >= 2:
+                assert self._modes is not None
+                self._modes.request_arm(now, arm=True)
+                self._enter(Phase.ARM, now)
+            elif self.stats.setpoints_sent == 0 and now - self._phase_since > cfg.mode_timeout_s:
+                self._fail(Outcome.FAILED, now, "no position telemetry to answer with setpoints")
+        elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
+            self._change_results(now)
+        if self.phase in FLYING:
+            self._flight_checks(now)
+
+    def _identify(self, peer: tuple[int, int], now: float) -> None:
+        self.vehicle = peer
+        hb = self._hb.peer_heartbeat
+        if self.profile is None:
+            self.profile = detect_profile(hb) if hb is not None else None
+            if self.profile is None:
+                self._fail(Outcome.REFUSED, now, f"vehicle {peer[0]}: unknown autopilot "
+                           f"{hb.autopilot if hb else '?'}; pass --profile px4|ardupilot|quadii")
+                return
+        self._modes = ModeChanger(self.profile, peer[0], peer[1], own_system=self.config.system_id,
+                                  own_component=self.config.component_id, timeout=self.config.mode_timeout_s,
+                                  ack_timeout=self.config.command_timeout_s, tries=self.config.command_tries)
+        if hb is not None:
+            self._modes.on_message(Received(hb, peer[0], peer[1], 0, 0, 2, False, None, b""), now)
+        self._event(now, "info", f"vehicle {peer[0]}/{peer[1]} found, profile {self.profile.name}")
+        for msg_id, hz in ((MSG_LOCAL_POSITION_NED, self.config.telemetry_hz),
+                           (MSG_ATTITUDE_QUATERNION, self.config.telemetry_hz),
+                           (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0)):
+            self._commands.submit(set_message_interval(peer[0], peer[1], msg_id, hz))
+        self._rate_window.clear()
+        self._enter(Phase.PREFLIGHT, now, "checking telemetry, battery and link")
+
+    def _preflight_problems(self, now: float) -> list[str]:
+        cfg = self.config
+        problems = []
+        window = [t for t in self._rate_window if now - t <= cfg.preflight_window_s]
+        rate = len(window) / cfg.preflight_window_s
+        if rate < cfg.min_rate_fraction * cfg.telemetry_hz:
+            problems.append(f"position telemetry at {rate:.0f} Hz, expected {cfg.telemetry_hz:.0f} Hz "
+                            f"(at least {cfg.min_rate_fraction:.0%})")
+        s = self.last_state
+        if s is None:
+            problems.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
+        if cfg.require_battery and self.battery_v is None:
+            problems.append("the vehicle reports no battery state (SYS_STATUS)")
+        elif self.battery_v is not None and self.battery_v < cfg.battery_min_v:
+            problems.append(f"battery {self.battery_v:.2f} V below {cfg.battery_min_v:.2f} V")
+        if self.baud is not None:
+            budget = self.link_budget()
+            if budget is not None and not budget.fits:
+                problems.append(budget.message)
+        return problems
+
+    def link_budget(self) -> LinkBudget | None:
+        """The serial link budget at the configured rates (None on network links)."""
+        if self.baud is None:
+            return None
+        hz = self.config.telemetry_hz
+        uplink = [(MSG_SET_ATTITUDE_TARGET, hz), (MSG_HEARTBEAT, 1.0)]
+        downlink = [(MSG_LOCAL_POSITION_NED, hz), (MSG_ATTITUDE_QUATERNION, hz), (MSG_HEARTBEAT, 1.0),
+                    (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0)]
+        return link_budget(self.baud, uplink, downlink, signed=self.signed, margin=self.config.link_budget_margin)
+
+    def _change_results(self, now: float) -> None:
+        assert self._modes is not None
+        for r in self._modes.results():
+            if self.phase is Phase.ARM:
+                if r.confirmed:
+                    self._event(now, "info", "armed (confirmed by HEARTBEAT)")
+                    if self._aborting:
+                        self._finish_abort(now)
+                        return
+                    self._modes.request_offboard(now)
+                    self._enter(Phase.OFFBOARD, now)
+                else:
+                    self._fail(Outcome.REFUSED, now, f"arming failed: {r.detail}")
+            elif self.phase is Phase.OFFBOARD:
+                if r.confirmed:
+                    self._event(now, "info", f"{self.profile.offboard_mode if self.profile else 'offboard'} "
+                                "confirmed by HEARTBEAT")
+                    if self._aborting:
+                        self._finish_abort(now)
+                        return
+                    self._begin_takeoff(now)
+                else:
+                    self._fail(Outcome.REFUSED, now, f"offboard mode failed: {r.detail}")
+                    self._modes.request_arm(now, arm=False)
+            elif self.phase is Phase.DISARM:
+                if r.confirmed:
+                    self._event(now, "info", "disarmed (confirmed by HEARTBEAT)")
+                    self.outcome = self._landed_outcome()
+                    self._enter(Phase.DONE, now, "landed and disarmed")
+                elif self._killed:
+                    self._modes.request_arm(now, arm=False, force=True)
+                else:
+                    self._event(now, "warning", f"disarm not confirmed ({r.detail}); retrying")
+                    self._modes.request_arm(now, arm=False)
+
+    def _landed_outcome(self) -> Outcome:
+        if self._killed:
+            return Outcome.KILLED
+        if self._aborting:
+            return Outcome.ABORTED_LANDED
+        if self.record.failsafes:
+            return Outcome.FAILSAFE_LANDED
+        return Outcome.COMPLETED
+
+    def _flight_checks(self, now: float) -> None:
+        cfg = self.config
+        s = self.last_state
+        if s is None:
+            return
+        last = self.last_telemetry_wall
+        if last is not None and now - last > cfg.telemetry_stale_s:
+            if not self._stale:
+                self._stale = True
+                self._failsafe(now, "telemetry_stale", f"no position for {now - last:.2f} s",
+                               "level attitude, slow descent")
+            if now >= self._stale_next_send:
+                self._stale_next_send = now + 0.02
+                self._send_stale_descent(s, now - last)
+            return
+        if self.phase is Phase.TRAJECTORY and s.t - self._plan_t0 >= self._takeoff_s + self._trajectory_duration:
+            self._begin_land(now, from_state=False, why="trajectory complete")
+        elif self.phase is Phase.TAKEOFF and s.t - self._plan_t0 >= self._takeoff_s:
+            self.record.trajectory_t0 = s.t
+            self._enter(Phase.TRAJECTORY, now, f"flying for {self._trajectory_duration:.1f} s")
+        elif self.phase is Phase.LAND and self._land_started_t is not None and \
+                s.t - self._land_started_t > cfg.land_timeout_s:
+            self._event(now, "warning", f"no touchdown within {cfg.land_timeout_s:g} s; disarming")
+            self._enter(Phase.DISARM, now, "land timeout")
+            assert self._modes is not None
+            self._modes.request_arm(now, arm=False)
+
+    def _send_stale_descent(self, s: VehicleState, silence: float) -> None:
+        mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
+        hover = mb * self.nominal.gravity_mps2 / self.nominal.max_collective
+        thrust = min(max(self.config.stale_descent_thrust_ratio * hover, 0.0), 1.0)
+        yaw = euler_from_quat(s.attitude)[2]
+        self._send_setpoint(AttitudeThrustSetpoint(
+            t=s.t + silence, attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),
+            thrust=thrust, collective=self.nominal.normalized_to_collective(thrust)))
+
+    # ================================================================== the operator
+    def abort(self, now: float, why: str = "operator abort") -> None:
+        """Abort the flight: land if flying, disarm if armed on the ground, else stop."""
+        if self.finished or self._aborting:
+            return
+        self._aborting = True
+        self._failsafe(now, "abort", why, "land and disarm")
+        if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
+            self._begin_land(now, from_state=False, why=why)
+        elif self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            self.outcome = Outcome.ABORTED_LANDED
+            self._enter(Phase.DONE, now, "aborted before arming")
+
+    def _finish_abort(self, now: float) -> None:
+        if self._modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
+            self._modes.request_arm(now, arm=False)
+            self._enter(Phase.DISARM, now, "aborted on the ground")
+        else:
+            self.outcome = Outcome.ABORTED_LANDED
+            self._enter(Phase.DONE, now, "aborted before arming")
+
+    def kill(self, now: float) -> None:
+        """Disarm immediately, in the air too (the kill switch)."""
+        if self._killed or self._modes is None:
+            return
+        self._killed = True
+        self._failsafe(now, "kill", "second abort", "disarm now (force)")
+        self._modes.request_arm(now, arm=False, force=True)
+        self._enter(Phase.DISARM, now, "kill switch")
+
+    # ================================================================== summary
+    def summary(self, score_after_s: float = 10.0) -> dict[str, object]:
+        """Scores and what happened (the ``--json`` of ``quadii fly``).
+
+        Errors are measured position minus reference (world ENU, m) during the trajectory
+        phase, from ``score_after_s`` after it began (take-off and landing are not scored).
+        """
+        t0 = self.record.trajectory_t0
+        errs = [e for t, e in self.record.errors if t0 is not None and t - t0 >= score_after_s]
+        rms, mx = [math.nan] * 3, [math.nan] * 3
+        if errs:
+            for i in range(3):
+                col = [e[i] for e in errs]
+                rms[i] = math.sqrt(sum(v * v for v in col) / len(col))
+                mx[i] = max(abs(v) for v in col)
+        mb = self.last_command.mb_estimate if self.last_command else math.nan
+        return {
+            "outcome": self.outcome.name.lower() if self.outcome is not None else None,
+            "exit_code": int(self.outcome) if self.outcome is not None else None,
+            "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": score_after_s,
+            "phases": [{"phase": p, "t_wall_s": w, "t_vehicle_s": v} for p, w, v in self.record.phases],
+            "failsafes": [{"kind": k, "reason": r, "t_vehicle_s": t} for k, r, t in self.record.failsafes],
+            "landed": self.outcome in (Outcome.COMPLETED, Outcome.FAILSAFE_LANDED, Outcome.ABORTED_LANDED),
+            "disarmed": self.phase is Phase.DONE,
+            "position_law": self.law,
+            "setpoints_sent": self.stats.setpoints_sent,
+            "telemetry_samples": self.stats.telemetry_samples,
+        }
+
+
+def _fmt(v: Vec3) -> str:
+    return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"

@@ -1,0 +1,157 @@
+"""The ground's I/O loop: transport <-> codec <-> :class:`FlightDirector`, plus the operator.
+
+The loop answers every telemetry frame as soon as it is decoded (the setpoint
+leaves in the same iteration), polls the director for timeouts and periodic
+messages every few milliseconds, hands every raw frame and every event to the
+recorder (the flight log) and the status display, and turns the operator's
+interrupts into an abort (first) or the kill switch (second).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+from link.codec import MavlinkCodec
+from link.messages import Message, Received
+from link.transport import Transport
+from quadii.errors import LinkError
+from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
+
+log = logging.getLogger(__name__)
+
+#: Longest wait for incoming bytes per iteration, s (the director is polled at least this often).
+POLL_S = 0.005
+
+
+class Recorder(Protocol):
+    """Where the runner reports what happens (the flight log; tests use a list)."""
+
+    def frame_in(self, rx: Received, wall_s: float) -> None: ...
+
+    def frame_out(self, frame: bytes, message: Message, wall_s: float) -> None: ...
+
+    def after_frame(self, director: FlightDirector, rx: Received, wall_s: float) -> None: ...
+
+    def event(self, event: FlightEvent) -> None: ...
+
+
+class GroundRunner:
+    """Runs one flight over one transport.
+
+    Args:
+        transport: the link to the vehicle.
+        director: the flight.
+        recorder: optional flight log.
+        on_event: called with every event (the console).
+        on_tick: called every iteration with the director (the live status display).
+        clock: monotonic wall clock, s.
+        reopen: called to reopen the transport after it died; None: a dead link ends the run.
+        reopen_for_s: how long to keep trying to reopen, wall s.
+    """
+
+    def __init__(self, transport: Transport, director: FlightDirector, *, recorder: Recorder | None = None,
+                 on_event: Callable[[FlightEvent], None] | None = None,
+                 on_tick: Callable[[FlightDirector], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic,
+                 reopen: Callable[[], Transport] | None = None, reopen_for_s: float = 5.0) -> None:
+        self.transport = transport
+        self.director = director
+        cfg = director.config
+        self.codec = MavlinkCodec(cfg.system_id, cfg.component_id)
+        self.recorder = recorder
+        self.on_event = on_event
+        self.on_tick = on_tick
+        self.clock = clock
+        self.reopen = reopen
+        self.reopen_for_s = reopen_for_s
+        self.interrupts = 0
+        self._handled_interrupts = 0
+        self.link_error: str | None = None
+
+    def interrupt(self) -> None:
+        """The operator pressed Ctrl-C (or SIGTERM came): abort first, kill on the second."""
+        self.interrupts += 1
+
+    def _send(self, messages: list[Message]) -> None:
+        for m in messages:
+            frame = self.codec.encode(m)
+            self.transport.send(frame)
+            if self.recorder is not None:
+                self.recorder.frame_out(frame, m, self.clock())
+
+    def _events(self) -> None:
+        for ev in self.director.take_events():
+            if self.recorder is not None:
+                self.recorder.event(ev)
+            if self.on_event is not None:
+                self.on_event(ev)
+
+    def _operator(self, now: float) -> None:
+        while self._handled_interrupts < self.interrupts:
+            self._handled_interrupts += 1
+            if self._handled_interrupts == 1:
+                self.director.abort(now, "operator interrupt (Ctrl-C / SIGTERM)")
+            else:
+                self.director.kill(now)
+
+    def run(self, max_wall_s: float | None = None) -> Outcome:
+        """Fly until the director finishes (or ``max_wall_s`` passes: then abort, land, finish)."""
+        d = self.director
+        start = self.clock()
+        deadline_hit = False
+        while not d.finished:
+            now = self.clock()
+            if max_wall_s is not None and now - start > max_wall_s and not deadline_hit:
+                deadline_hit = True
+                d.abort(now, f"run time limit of {max_wall_s:g} s")
+            self._operator(now)
+            try:
+                self._send(d.poll(now))
+                data = self.transport.recv(timeout=POLL_S)
+            except LinkError as err:
+                if not self._recover(err):
+                    break
+                continue
+            if data:
+                for rx in self.codec.feed(data):
+                    wall = self.clock()
+                    if self.recorder is not None:
+                        self.recorder.frame_in(rx, wall)
+                    out = d.on_frame(rx, wall)
+                    try:
+                        self._send(out)
+                    except LinkError as err:
+                        if not self._recover(err):
+                            break
+                    if self.recorder is not None:
+                        self.recorder.after_frame(d, rx, wall)
+            self._events()
+            if self.on_tick is not None:
+                self.on_tick(d)
+        self._events()
+        if d.outcome is None:
+            return Outcome.FAILED
+        return d.outcome
+
+    def _recover(self, err: LinkError) -> bool:
+        """The link died: say so, try to reopen it for a while. False if it stays dead."""
+        self.link_error = str(err)
+        log.error("link error: %s", err)
+        if self.reopen is None:
+            return False
+        t0 = self.clock()
+        while self.clock() - t0 < self.reopen_for_s:
+            self._operator(self.clock())
+            try:
+                self.transport = self.reopen()
+                log.warning("link reopened after %.1f s", self.clock() - t0)
+                return True
+            except LinkError:
+                time.sleep(0.2)
+            # keep the director's timers (stale telemetry -> descent) running meanwhile
+            self.director.poll(self.clock())
+            self._events()
+        return False
