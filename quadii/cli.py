@@ -141,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     veh.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
     veh.set_defaults(func=_sim)
+
+    from quadii.ground.fly_command import add_fly_parser
+    add_fly_parser(sub)
     return parser
 
 

@@ -209,6 +209,22 @@ class FlightDirector:
         return self.phase in (Phase.DONE, Phase.FAILED)
 
     @property
+    def mode_name(self) -> str | None:
+        """The vehicle's mode from its latest HEARTBEAT."""
+        return self._modes.current_mode() if self._modes is not None else None
+
+    @property
+    def armed(self) -> bool | None:
+        hb = self._modes.last_heartbeat if self._modes is not None else None
+        return None if hb is None else hb.armed
+
+    @property
+    def rtt_s(self) -> float | None:
+        """Round-trip time of the link from TIMESYNC (minimum-RTT filter), s."""
+        rtt = self._timesync.rtt_ns
+        return None if rtt is None else rtt / 1e9
+
+    @property
     def vehicle_time(self) -> float | None:
         return self.last_state.t if self.last_state else None
 
@@ -662,6 +678,7 @@ class FlightDirector:
         """
         t0 = self.record.trajectory_t0
         errs = [e for t, e in self.record.errors if t0 is not None and t - t0 >= score_after_s]
+        wall0 = self.record.phases[0][1] if self.record.phases else 0.0
         rms, mx = [math.nan] * 3, [math.nan] * 3
         if errs:
             for i in range(3):
@@ -673,7 +690,7 @@ class FlightDirector:
             "outcome": self.outcome.name.lower() if self.outcome is not None else None,
             "exit_code": int(self.outcome) if self.outcome is not None else None,
             "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": score_after_s,
-            "phases": [{"phase": p, "t_wall_s": w, "t_vehicle_s": v} for p, w, v in self.record.phases],
+            "phases": [{"phase": p, "t_wall_s": w - wall0, "t_vehicle_s": v} for p, w, v in self.record.phases],
             "failsafes": [{"kind": k, "reason": r, "t_vehicle_s": t} for k, r, t in self.record.failsafes],
             "landed": self.outcome in (Outcome.COMPLETED, Outcome.FAILSAFE_LANDED, Outcome.ABORTED_LANDED),
             "disarmed": self.phase is Phase.DONE,

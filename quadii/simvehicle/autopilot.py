@@ -132,6 +132,11 @@ class SimVehicleConfig:
     offboard_timeout_s: float = 0.5
     rates_hz: dict[int, float] = field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
     battery_capacity_mah: float = 250.0
+    #: misbehaviours, for testing the ground's refusals: commands never acknowledged
+    #: (nor executed), a mode change ACKed but never made, streams never sent.
+    ignore_commands: frozenset[int] = frozenset()
+    fake_mode_change: bool = False
+    disabled_streams: frozenset[int] = frozenset()
 
 
 @dataclass
@@ -314,6 +319,8 @@ class SimAutopilot:
     def _on_command(self, cmd: CommandLong, rx: Received) -> list[Message]:
         self.counters.commands += 1
         c = cmd.command
+        if c in self.config.ignore_commands:
+            return []
         if c == MavCmd.COMPONENT_ARM_DISARM:
             return [self._ack(cmd, rx, self._arm_disarm(cmd))]
         if c == MavCmd.DO_SET_MODE:
@@ -380,6 +387,8 @@ class SimAutopilot:
         self._status(MavSeverity.INFO, why)
 
     def _set_mode(self, cmd: CommandLong) -> MavResult:
+        if self.config.fake_mode_change:
+            return MavResult.ACCEPTED
         if not math.isfinite(cmd.param1) or not int(cmd.param1) & MavModeFlag.CUSTOM_MODE_ENABLED:
             return MavResult.ACCEPTED          # PX4: ACK without effect (confirm from HEARTBEAT)
         main = int(cmd.param2) if math.isfinite(cmd.param2) else -1
@@ -509,7 +518,8 @@ class SimAutopilot:
         self._hb.own = self._heartbeat()
         out += self._hb.poll(now)
         every = self._every
-        due = [msg_id for msg_id, n in every.items() if k % n == 0]
+        due = [msg_id for msg_id, n in every.items()
+               if k % n == 0 and msg_id not in self.config.disabled_streams]
         if not due:
             return out
         meas = None

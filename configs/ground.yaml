@@ -1,0 +1,26 @@
+# Ground settings of `quadii fly` (every key optional; these are the defaults).
+system_id: 255                 # the ground's MAVLink address (as QGroundControl)
+component_id: 190
+heartbeat_timeout_s: 10.0      # wait for the vehicle's first HEARTBEAT (wall clock)
+command_timeout_s: 1.0         # per COMMAND_LONG try
+command_tries: 3
+mode_timeout_s: 5.0            # a mode or arming change must show in HEARTBEAT within this
+telemetry_hz: 100.0            # LOCAL_POSITION_NED and ATTITUDE_QUATERNION rate asked of the vehicle
+min_rate_fraction: 0.8         # preflight: telemetry must arrive at >= 80 % of that rate
+preflight_window_s: 1.0        # how long the rates are measured before arming
+stream_before_offboard_s: 1.2  # setpoints streamed (vehicle time) before OFFBOARD; PX4 wants > 1 s
+battery_min_v: 3.6             # refuse to arm below this battery voltage (1S LiPo)
+require_battery: true          # refuse to arm when the vehicle reports no battery
+takeoff_speed_mps: 0.5         # mean climb speed to the trajectory's start
+land_speed_mps: 0.3
+touchdown_height_m: 0.03       # touchdown: below this height and slower than touchdown_speed_mps
+touchdown_speed_mps: 0.1       # for touchdown_hold_s, or the vehicle reports ON_GROUND
+touchdown_hold_s: 0.5
+land_timeout_s: 30.0           # vehicle time
+trajectory_duration_s: 30.0    # how long to fly an endless trajectory (sinusoids, circle), vehicle time
+telemetry_stale_s: 0.3         # no position this long (wall) -> level, slowly descending attitude
+stale_descent_thrust_ratio: 0.9   # ... at this fraction of the estimated hover thrust
+geofence_min_m: [-3.0, -3.0, -0.5]   # world ENU box; leaving it -> land
+geofence_max_m: [3.0, 3.0, 3.0]
+on_estimator_fault: nominal    # nominal: switch to eq. (47); land: land with it
+link_budget_margin: 0.8        # the configured rates may use at most 80 % of a serial link

@@ -1,0 +1,210 @@
+"""``quadii fly``: connect, check, arm, take off, fly, land, disarm — over MAVLink.
+
+``--sim`` starts the loopback vehicle (``quadii sim``) as a child process on a
+free UDP port on 127.0.0.1 and flies it over real MAVLink bytes: the same code
+path as a real vehicle, only the connection differs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from types import FrameType
+
+from link.transport import Transport, open_transport
+from quadii.control.gains import ControllerConfig, load_controller_config
+from quadii.errors import ConfigError, LinkError
+from quadii.ground.config import GroundConfig, load_ground_config
+from quadii.ground.flight import FlightDirector, Outcome
+from quadii.ground.runner import GroundRunner, Recorder
+from quadii.ground.status import StatusView
+from quadii.model.params import VehicleParams, load_vehicle
+from quadii.sim.scenario import CONFIG_DIR
+from quadii.trajectory import NAMED_TRAJECTORIES, Trajectory, load_trajectory, named_trajectory
+
+CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
+DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
+
+
+def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    fly = sub.add_parser("fly", help="fly a trajectory offboard over MAVLink (--sim: the built-in vehicle)")
+    where = fly.add_mutually_exclusive_group()
+    where.add_argument("--connect", help="the vehicle: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+                                         "serial:/dev/ttyUSB0:115200, /dev/ttyACM0:921600, ...")
+    where.add_argument("--sim", action="store_true", help="start the loopback simulated vehicle and fly it")
+    fly.add_argument("--vehicle", default=str(CONFIG_DIR / "vehicles" / "paper-table1.yaml"),
+                     help="nominal vehicle parameters (what the controller is told)")
+    fly.add_argument("--trajectory", default="paper-case1",
+                     help=f"trajectory file (YAML) or name: {', '.join(NAMED_TRAJECTORIES)}")
+    fly.add_argument("--controller", choices=sorted(CONTROLLER_PAIRS), help="position law (default: the file's)")
+    fly.add_argument("--controller-config", default=str(CONFIG_DIR / "controllers" / "paper-section5.yaml"),
+                     help="controller gains and limits")
+    fly.add_argument("--config", default=str(CONFIG_DIR / "ground.yaml"), help="ground settings (timeouts, "
+                     "geofence, failsafes)")
+    fly.add_argument("--profile", choices=["px4", "ardupilot", "quadii"],
+                     help="vehicle profile (default: from the HEARTBEAT's autopilot)")
+    fly.add_argument("--duration", type=float, help="seconds to fly an endless trajectory (default: config)")
+    fly.add_argument("--baud", type=int, help="baud rate for the link budget when not in the connection string")
+    fly.add_argument("--log", help="MCAP log path (default logs/YYYYMMDD-HHMMSS-<vehicle>.mcap)")
+    fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
+    fly.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    fly.add_argument("--quiet", action="store_true", help="only failsafes and errors on the screen")
+    fly.add_argument("--sim-scenario", default=str(DEFAULT_SIM_SCENARIO),
+                     help="with --sim: the simulated world (vehicle, disturbances, sensors)")
+    fly.add_argument("--lockstep", action="store_true",
+                     help="with --sim: lockstep simulation (as fast as the two sides exchange messages)")
+    fly.add_argument("--max-time", type=float, default=600.0,
+                     help="abort and land after this many wall seconds (default 600)")
+    fly.set_defaults(func=run_fly)
+
+
+def _trajectory(spec: str) -> Trajectory:
+    if spec in NAMED_TRAJECTORIES:
+        return named_trajectory(spec)
+    path = Path(spec)
+    if not path.exists():
+        raise ConfigError(f"--trajectory {spec!r}: no such file and not one of {', '.join(NAMED_TRAJECTORIES)}")
+    return load_trajectory(path)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@contextlib.contextmanager
+def simulated_vehicle(scenario: str, lockstep: bool) -> Iterator[str]:
+    """Start ``quadii sim`` as a child process; yields the ground's connection string."""
+    port = _free_udp_port()
+    cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
+           "--scenario", scenario]
+    if lockstep:
+        cmd.append("--lockstep")
+    err = tempfile.TemporaryFile()
+    # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    try:
+        time.sleep(0.3)
+        if child.poll() is not None:
+            err.seek(0)
+            raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
+        yield f"udpout:127.0.0.1:{port}"
+    finally:
+        if child.poll() is None:
+            child.send_signal(signal.SIGINT)
+            try:
+                child.wait(timeout=3)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+        err.close()
+
+
+def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
+    cfg_path = Path(args.config)
+    config = load_ground_config(cfg_path) if cfg_path.exists() else GroundConfig()
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigError(f"--duration {args.duration}: expected seconds > 0")
+        config = replace(config, trajectory_duration_s=args.duration)
+    nominal = load_vehicle(args.vehicle)
+    controller = load_controller_config(args.controller_config)
+    if args.controller:
+        controller = replace(controller, position_law=CONTROLLER_PAIRS[args.controller])
+    return config, nominal, controller, _trajectory(args.trajectory)
+
+
+def run_fly(args: argparse.Namespace) -> int:
+    config, nominal, controller, trajectory = _load(args)
+    if not args.sim and not args.connect:
+        raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    with contextlib.ExitStack() as stack:
+        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep)) if args.sim \
+            else args.connect
+        transport: Transport = open_transport(conn, baud=args.baud)
+        stack.callback(transport.close)
+        baud = getattr(transport, "baudrate", None)
+        director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
+                                  baud=baud if isinstance(baud, int) else None)
+        recorder = _open_log(args, stack, director, nominal, controller, conn)
+        live = sys.stderr.isatty() and not args.quiet and not args.json
+        runner_box: list[GroundRunner] = []
+
+        def link_stats() -> tuple[int, int, int]:
+            c = runner_box[0].codec.counters if runner_box else None
+            return (c.frames_received, c.frames_dropped, c.crc_errors) if c else (0, 0, 0)
+
+        view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
+                          log_size=getattr(recorder, "size_bytes", None))
+        runner = GroundRunner(transport, director, recorder=recorder, on_event=view.event, on_tick=view.tick,
+                              reopen=(lambda: open_transport(conn, baud=args.baud)) if not args.sim else None)
+        runner_box.append(runner)
+
+        def on_signal(signum: int, frame: FrameType | None) -> None:
+            runner.interrupt()
+
+        old_int = signal.signal(signal.SIGINT, on_signal)
+        old_term = signal.signal(signal.SIGTERM, on_signal)
+        try:
+            outcome = runner.run(max_wall_s=args.max_time)
+        finally:
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
+            view.close(director)
+        summary = director.summary()
+        summary["log_path"] = getattr(recorder, "path", None)
+        summary["link_error"] = runner.link_error
+        if args.json:
+            print(json.dumps(summary, default=str))
+        else:
+            _print_summary(summary)
+        if runner.link_error and outcome is Outcome.FAILED:
+            return 3
+        return int(outcome)
+
+
+def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: FlightDirector,
+              nominal: VehicleParams, controller: ControllerConfig, conn: str) -> Recorder | None:
+    if args.no_log:
+        return None
+    try:
+        from quadii.ground.flight_recorder import open_flight_recorder
+    except ImportError:       # the flight log package is optional until it lands
+        return None
+    recorder: Recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv)
+    stack.callback(recorder.close)  # type: ignore[attr-defined]
+    return recorder
+
+
+def _failsafe_kinds(failsafes: object) -> str:
+    if not isinstance(failsafes, list) or not failsafes:
+        return "none"
+    return ", ".join(str(f.get("kind")) for f in failsafes if isinstance(f, dict))
+
+
+def _print_summary(s: dict[str, object]) -> None:
+    def cm(v: object) -> str:
+        if not isinstance(v, list):
+            return "-"
+        return " ".join("   -  " if not math.isfinite(float(x)) else f"{100 * float(x):6.2f}" for x in v)
+
+    lines = [f"outcome: {s['outcome']} (exit code {s['exit_code']})",
+             f"tracking error (cm, x y z), trajectory phase after {s['score_after_s']} s:",
+             f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}",
+             f"m/b estimate {float(s['mb_estimate']):.4g}, position law {s['position_law']}",  # type: ignore[arg-type]
+             f"failsafes: {_failsafe_kinds(s['failsafes'])}",
+             f"log: {s.get('log_path') or 'none'}"]
+    print("\n".join(lines))
