@@ -22,8 +22,9 @@ estimates):
   message object from field values, so neither gets a pre-built object for free.
   The two sides produce byte-identical frames (checked before timing).
 * ``quadii dec``: ``MavlinkCodec.feed(frame)`` -> ``[Received]`` with the typed message in
-  ENU/FLU (framing, CRC check, sequence tracking, pymavlink field unpacking, the
-  typed conversion and the non-finite check).
+  ENU/FLU (framing, CRC check, sequence tracking, field unpacking, the typed conversion
+  and the non-finite check), on a vehicle codec for setpoints and a ground codec for
+  telemetry.
 * ``bare dec``: ``MAVLink(None).parse_buffer(frame)`` -> ``[pymavlink message]``
   (``parse_char`` framing, CRC check, unpacking; no frame conversion).
 * ``e+d``: encode + decode, the sum of the two best-of-N costs.
@@ -320,12 +321,17 @@ def measure_round(w: Workload, row: Row, order: int) -> None:
     """One round of the four measurements of a workload, in a rotating order."""
 
     def q_enc() -> None:
-        ns = sum(_paused_gc(lambda s=s: t_quadii_encode(MavlinkCodec(*s[0]), s[1])) for s in w.encode_sides)
+        ns = 0
+        for sender, typed, _bare in w.encode_sides:
+            codec = MavlinkCodec(*sender)
+            ns += _paused_gc(lambda: t_quadii_encode(codec, typed))  # noqa: B023 (called at once)
         row.q_enc.append(ns / 1000.0 / w.n_messages)
 
     def b_enc() -> None:
-        ns = sum(_paused_gc(lambda s=s: t_bare_encode(dialect.MAVLink(None, *s[0]), s[2]))
-                 for s in w.encode_sides)
+        ns = 0
+        for sender, _typed, bare in w.encode_sides:
+            mav = dialect.MAVLink(None, *sender)
+            ns += _paused_gc(lambda: t_bare_encode(mav, bare))  # noqa: B023 (called at once)
         row.b_enc.append(ns / 1000.0 / w.n_messages)
 
     def q_dec() -> None:

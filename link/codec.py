@@ -29,8 +29,11 @@ Design decisions, and the pymavlink traps they avoid:
   The price of restarting inside a corrupted frame: a false start whose claimed length
   runs past the end of the buffered data holds the frames behind it until enough bytes
   arrive to refute it (at most 279 bytes, i.e. one telemetry burst later).
-* Only verified frames go to pymavlink's ``MAVLink.decode`` (which unpacks fields); any
-  exception from it is counted as a decode error and never escapes.
+* Only verified frames are unpacked, with the dialect's own generated struct and message
+  class exactly as pymavlink's ``MAVLink.decode`` unpacks them (zero padding of truncated
+  MAVLink 2 payloads, field order, arrays, string stripping), but without ``decode``
+  checking the CRC a second time: per-id specs are built once at import. Any exception
+  while unpacking or converting is counted as a decode error and never escapes.
 * Signing: outgoing frames are signed by pymavlink (``MAVLink.signing`` fields). Incoming
   signatures are checked here rather than in pymavlink, which records a stream's
   timestamp *before* checking the signature, so one forged frame with a future timestamp
@@ -42,6 +45,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import operator
 import re
 import struct
 from collections import deque
@@ -749,21 +753,117 @@ _MSG_IDS: dict[type, int] = {
 }
 
 
-def _has_nonfinite(m: Any) -> bool:
-    for name in m.get_fieldnames():
-        value = getattr(m, name, None)
-        if isinstance(value, float):
-            if not math.isfinite(value):
-                return True
-        elif isinstance(value, list):
-            for item in value:
-                if isinstance(item, float) and not math.isfinite(item):
-                    return True
+# ---------------------------------------------------------------- receive specs
+# Per message id, everything the receive path needs, worked out once from the dialect's
+# generated class: the CRC_EXTRA byte, the payload struct, where each constructor
+# argument sits in the unpacked tuple, which of them are NUL-padded strings and which
+# tuple items are floats. Unpacking a verified frame with it gives exactly the field
+# values ``MAVLink.decode`` gives (same struct, same zero padding of truncated MAVLink 2
+# payloads, same field order, arrays and string stripping; the tests check this for
+# every message of the dialect), without ``decode`` checking the CRC a second time and
+# re-parsing the header.
+
+
+def _never_nonfinite(t: tuple[Any, ...]) -> bool:
     return False
 
 
-def _crc16(data: bytes) -> int:
-    return int(_dialect.x25crc(data).crc)
+@dataclass(frozen=True, slots=True)
+class _RxSpec:
+    cls: Any
+    name: str
+    #: the one-byte CRC_EXTRA the frame CRC is seeded with after the header and payload
+    crc_extra: bytes
+    #: payload size of the struct (longer payloads are cut, shorter ones zero padded)
+    size: int
+    unpack: Callable[[bytes], tuple[Any, ...]]
+    #: constructor arguments (pymavlink's field order) from the unpacked tuple
+    args: Callable[[tuple[Any, ...]], Any]
+    #: positions of NUL-padded ``char[]`` arguments (pymavlink strips trailing NULs)
+    strip: tuple[int, ...]
+    #: whether any float in the unpacked tuple is NaN or infinite
+    nonfinite: Callable[[tuple[Any, ...]], bool]
+
+
+def _argument_getter(keys: list[int | slice]) -> Callable[[tuple[Any, ...]], Any]:
+    if all(isinstance(k, int) for k in keys):
+        idx = [k for k in keys if isinstance(k, int)]
+        if len(idx) == 1:
+            only = idx[0]
+            return lambda t: (t[only],)
+        return operator.itemgetter(*idx)
+    return lambda t: [t[k] if k.__class__ is int else list(t[k]) for k in keys]
+
+
+def _build_rx_spec(cls: Any) -> _RxSpec:
+    unpacker = cls.unpacker
+    size = int(unpacker.size)
+    # Item types of a struct are fixed by its format: unpack zeros once to learn them.
+    sample = unpacker.unpack(bytes(size))
+    orders, lengths = list(cls.orders), list(cls.lengths)
+    keys: list[int | slice] = []
+    if sum(lengths) == len(lengths):
+        keys = list(orders)  # no arrays: argument i is item orders[i]
+    else:
+        for order in orders:  # as MAVLink.decode: arrays become lists, char[] stay bytes
+            n = lengths[order]
+            tip = sum(lengths[:order])
+            keys.append(tip if n == 1 or isinstance(sample[tip], bytes) else slice(tip, tip + n))
+    strip = tuple(i for i, k in enumerate(keys) if isinstance(k, int) and isinstance(sample[k], bytes))
+    floats = [i for i, v in enumerate(sample) if isinstance(v, float)]
+    nonfinite: Callable[[tuple[Any, ...]], bool]
+    if not floats:
+        nonfinite = _never_nonfinite
+    elif len(floats) == 1:
+        one = floats[0]
+        nonfinite = lambda t: not math.isfinite(t[one])  # noqa: E731
+    else:
+        pick = operator.itemgetter(*floats)
+        nonfinite = lambda t: not all(map(math.isfinite, pick(t)))  # noqa: E731
+    return _RxSpec(
+        cls=cls,
+        name=str(cls.msgname),
+        crc_extra=bytes((int(cls.crc_extra),)),
+        size=size,
+        unpack=unpacker.unpack,
+        args=_argument_getter(keys),
+        strip=strip,
+        nonfinite=nonfinite,
+    )
+
+
+#: Every message of the dialect (a few ms at import; the tests build and check them all).
+_RX_SPECS: dict[int, _RxSpec] = {msg_id: _build_rx_spec(cls) for msg_id, cls in _MAP.items()}
+
+
+def _unpack(spec: _RxSpec, frame: bytes, hlen: int, plen: int) -> tuple[Any, Any]:
+    """(pymavlink message, unpacked tuple) of a verified frame, as ``MAVLink.decode``."""
+    size = spec.size
+    # MAVLink 2 strips trailing zero bytes: put them back (and cut an oversized payload).
+    payload = frame[hlen : hlen + size] if plen >= size else frame[hlen : hlen + plen] + bytes(size - plen)
+    t = spec.unpack(payload)
+    args = spec.args(t)
+    if spec.strip:
+        args = list(args)
+        for i in spec.strip:
+            args[i] = args[i].rstrip(b"\x00")
+    return spec.cls(*args), t
+
+
+def _frame_crc_x25(body: bytes, crc_extra: bytes) -> int:
+    crc = _dialect.x25crc(body)
+    crc.accumulate(crc_extra)
+    return int(crc.crc)
+
+
+def _frame_crc_fast(body: bytes, crc_extra: bytes) -> int:
+    return int(_mcrf4xx(crc_extra, _mcrf4xx(body, 0xFFFF)))
+
+
+# CRC-16/MCRF4XX of a frame's header and payload, then its CRC_EXTRA byte: pymavlink's
+# x25crc, called straight through fastcrc when pymavlink found it (it then uses it too).
+_mcrf4xx: Any = getattr(_dialect, "mcrf4xx", None)
+_frame_crc: Callable[[bytes, bytes], int] = _frame_crc_x25 if _mcrf4xx is None else _frame_crc_fast
 
 
 # ------------------------------------------------------------------------ codec
@@ -796,11 +896,9 @@ class MavlinkCodec:
         self.component_id = component_id
         # Transmit side: pymavlink packs, we own the sequence number.
         self._tx: Any = _dialect.MAVLink(None, system_id, component_id)
-        # Receive side: a separate instance, used only for .decode() of verified
-        # frames, with signing off (signatures are checked here, see module docstring).
-        self._rx: Any = _dialect.MAVLink(None)
-        self._buf = bytearray()
-        self._pos = 0
+        # Receive side: bytes held for an incomplete frame (or a frame start not yet
+        # refuted), and whether the last byte consumed ended a verified frame.
+        self._buf = b""
         self._in_sync = True
         self._events: deque[Received] = deque()
         self._counters = CodecCounters()
@@ -913,8 +1011,10 @@ class MavlinkCodec:
         if not data:
             return
         self._counters.bytes_received += len(data)
-        self._buf += data
-        self._parse()
+        chunk = data if type(data) is bytes else bytes(data)
+        # Parse immutable bytes: a frame is then one slice (no copy at all when a datagram
+        # is exactly one frame). What is held between calls is < 281 bytes.
+        self._parse(self._buf + chunk if self._buf else chunk)
 
     def next_event(self) -> Received | None:
         """The oldest decoded frame not yet taken, or None."""
@@ -934,86 +1034,85 @@ class MavlinkCodec:
     @property
     def buffered(self) -> int:
         """Bytes held waiting for the rest of a frame."""
-        return len(self._buf) - self._pos
+        return len(self._buf)
 
     # ---------------------------------------------------------------- framing
 
-    def _skip(self, n: int) -> None:
-        self._pos += n
-        self._counters.garbage_bytes += n
-        self._in_sync = False
-
-    def _parse(self) -> None:
-        buf = self._buf
+    def _parse(self, buf: bytes) -> None:
         c = self._counters
-        while True:
-            pos = self._pos
-            avail = len(buf) - pos
-            if avail <= 0:
-                break
-            stx = buf[pos]
-            if stx != _STX_V2 and stx != _STX_V1:
-                # One scan to the nearest start byte (two find() calls could each run to
-                # the end of a large buffer: quadratic on long garbage).
-                match = _STX_RE.search(buf, pos)
-                nxt = match.start() if match is not None else len(buf)
-                self._skip(nxt - pos)
-                continue
-            if stx == _STX_V2:
-                if avail < _HEADER_V2:
-                    break
-                plen = buf[pos + 1]
-                iflags = buf[pos + 2]
-                if iflags & ~_IFLAG_SIGNED:
-                    c.bad_frames += 1
-                    self._skip(1)
+        n = len(buf)
+        pos = 0  # everything before pos is consumed
+        in_sync = self._in_sync
+        search = _STX_RE.search
+        specs = _RX_SPECS
+        try:
+            while pos < n:
+                stx = buf[pos]
+                if stx == _STX_V2:
+                    if n - pos < _HEADER_V2:
+                        break
+                    iflags = buf[pos + 2]
+                    if iflags & ~_IFLAG_SIGNED:
+                        c.bad_frames += 1
+                        c.garbage_bytes += 1
+                        pos += 1
+                        in_sync = False
+                        continue
+                    hlen = _HEADER_V2
+                    msg_id = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
+                    signed = bool(iflags & _IFLAG_SIGNED)
+                    version = 2
+                elif stx == _STX_V1:
+                    if n - pos < _HEADER_V1:
+                        break
+                    hlen = _HEADER_V1
+                    msg_id = buf[pos + 5]
+                    signed = False
+                    version = 1
+                else:
+                    # One scan to the nearest start byte (two find() calls could each run
+                    # to the end of a large buffer: quadratic on long garbage).
+                    match = search(buf, pos)
+                    nxt = match.start() if match is not None else n
+                    c.garbage_bytes += nxt - pos
+                    pos = nxt
+                    in_sync = False
                     continue
-                hlen = _HEADER_V2
-                msg_id = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
-                signed = bool(iflags & _IFLAG_SIGNED)
+                plen = buf[pos + 1]
+                end = pos + hlen + plen  # the CRC's offset
                 total = hlen + plen + _CRC_LEN + (_SIGNATURE_LEN if signed else 0)
-                version = 2
-            else:
-                if avail < _HEADER_V1:
+                if n - pos < total:
                     break
-                plen = buf[pos + 1]
-                hlen = _HEADER_V1
-                msg_id = buf[pos + 5]
-                signed = False
-                total = hlen + plen + _CRC_LEN
-                version = 1
-            if avail < total:
-                break
-            frame = bytes(buf[pos : pos + total])
-            cls = _MAP.get(msg_id)
-            if cls is None:
-                # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where a
-                # verified frame ended and the next frame starts right after it (wait for
-                # that byte). While hunting for sync, a 0xFD almost always claims an
-                # unknown 24-bit id; accepting it would eat the real frames behind it.
-                if not self._in_sync:
-                    self._skip(1)
-                    continue
-                if avail == total:
-                    break
-                if buf[pos + total] not in (_STX_V2, _STX_V1):
-                    self._skip(1)
-                    continue
-            else:
-                end = hlen + plen
-                crc = frame[end] | (frame[end + 1] << 8)
-                if _crc16(frame[1:end] + bytes((int(cls.crc_extra),))) != crc:
+                spec = specs.get(msg_id)
+                if spec is None:
+                    # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where
+                    # a verified frame ended and the next frame starts right after it (wait
+                    # for that byte). While hunting for sync, a 0xFD almost always claims
+                    # an unknown 24-bit id; accepting it would eat the real frames behind it.
+                    if not in_sync or (
+                        n - pos > total and buf[pos + total] != _STX_V2 and buf[pos + total] != _STX_V1
+                    ):
+                        c.garbage_bytes += 1
+                        pos += 1
+                        in_sync = False
+                        continue
+                    if n - pos == total:
+                        break
+                elif _frame_crc(buf[pos + 1 : end], spec.crc_extra) != buf[end] | (buf[end + 1] << 8):
                     c.crc_errors += 1
-                    self._skip(1)
+                    c.garbage_bytes += 1
+                    pos += 1
+                    in_sync = False
                     continue
-            # The frame is well formed: consume it whatever happens next.
-            self._pos = pos + total
-            self._in_sync = True
-            self._deliver(frame, msg_id, version, signed, cls)
-        # Compact the buffer once per call rather than per frame.
-        if self._pos:
-            del buf[: self._pos]
-            self._pos = 0
+                # The frame is well formed: consume it whatever happens next.
+                frame = buf[pos : pos + total]
+                pos += total
+                in_sync = True
+                self._deliver(frame, msg_id, version, hlen, plen, signed, spec)
+        finally:
+            # Also when a user callback (allow_unsigned) raised: resume after the frame.
+            self._in_sync = in_sync
+            self._buf = buf[pos:] if pos else buf
 
     def _check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
         assert self._key is not None
@@ -1035,7 +1134,16 @@ class MavlinkCodec:
             self._tx.signing.timestamp = ts
         return True
 
-    def _deliver(self, frame: bytes, msg_id: int, version: int, signed: bool, cls: Any) -> None:
+    def _deliver(
+        self,
+        frame: bytes,
+        msg_id: int,
+        version: int,
+        hlen: int,
+        plen: int,
+        signed: bool,
+        spec: _RxSpec | None,
+    ) -> None:
         c = self._counters
         if version == 2:
             seq, sysid, compid = frame[4], frame[5], frame[6]
@@ -1057,15 +1165,15 @@ class MavlinkCodec:
         self._track_sequence(sysid, compid, seq)
 
         nonfinite = False
-        if cls is None:
+        if spec is None:
             message: Message = Unknown(msg_id, f"UNKNOWN_{msg_id}")
             c.unknown_ids += 1
         else:
             try:
-                pm = self._rx.decode(bytearray(frame))
+                pm, fields = _unpack(spec, frame, hlen, plen)
                 decoder = _DECODERS.get(msg_id)
-                message = decoder(pm) if decoder is not None else Unknown(msg_id, str(cls.msgname))
-                nonfinite = _has_nonfinite(pm)
+                message = decoder(pm) if decoder is not None else Unknown(msg_id, spec.name)
+                nonfinite = spec.nonfinite(fields)
             except Exception as err:  # no bad frame may escape the codec
                 c.decode_errors += 1
                 logger.debug("cannot decode message id %d: %s", msg_id, err)
