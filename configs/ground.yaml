@@ -19,6 +19,7 @@ touchdown_hold_s: 0.5
 land_timeout_s: 30.0           # vehicle time
 trajectory_duration_s: 30.0    # how long to fly an endless trajectory (sinusoids, circle), vehicle time
 telemetry_stale_s: 0.3         # no position this long (wall) -> level, slowly descending attitude
+vehicle_lost_s: 10.0           # nothing heard this long in flight -> give up (exit 3); the vehicle lands itself
 stale_descent_thrust_ratio: 0.9   # ... at this fraction of the estimated hover thrust
 geofence_min_m: [-3.0, -3.0, -0.5]   # world ENU box; leaving it -> land
 geofence_max_m: [3.0, 3.0, 3.0]

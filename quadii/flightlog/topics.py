@@ -491,7 +491,7 @@ _SPECS: tuple[TopicSpec, ...] = (
         }, required=["t_s", "phase", "previous"]),
         "on event", None,
         "flight phase changes (also mirrored on /log)",
-        "",
+        "t_s vehicle time, s",
         log_line=_phase_line,
     ),
     TopicSpec(
@@ -504,7 +504,7 @@ _SPECS: tuple[TopicSpec, ...] = (
         }, required=["t_s", "kind", "reason", "action"]),
         "on event", None,
         "failsafe events (also mirrored on /log)",
-        "",
+        "t_s vehicle time, s",
         log_line=_failsafe_line,
     ),
     TopicSpec(
@@ -572,8 +572,10 @@ TOPICS: Mapping[str, TopicSpec] = with_topics({}, *_SPECS)
 
 def topic_table_markdown(topics: Mapping[str, TopicSpec] = TOPICS) -> str:
     """The topic table of ``README_TOPICS.md`` (Markdown), generated from the catalogue."""
-    lines = ["| topic | schema | rate | what | units / frames |", "|---|---|---|---|---|"]
+    lines = ["| topic | schema | rate | what it holds (fields) | units / frames |", "|---|---|---|---|---|"]
     for spec in topics.values():
+        fields = ", ".join(f"`{name}`" for name in spec.schema.get("properties", {}))
         units = spec.units.replace("|", "\\|")
-        lines.append(f"| `{spec.name}` | `{spec.schema_name}` | {spec.rate} | {spec.summary} | {units} |")
+        what = f"{spec.summary}; {fields}"
+        lines.append(f"| `{spec.name}` | `{spec.schema_name}` | {spec.rate} | {what} | {units} |")
     return "\n".join(lines) + "\n"

@@ -107,6 +107,7 @@ class LogStats:
         flushes: flushes to the operating system so far.
         last_flush_s: ground wall clock (Unix epoch) of the last flush, s; ``None`` before.
         max_flush_gap_s: longest time between two flushes, s.
+        writer_cpu_s: CPU time the writer thread has used so far, s (updated at each flush).
         error: the write error that stopped logging, ``None`` if none.
         closed: ``close()`` has completed.
     """
@@ -123,6 +124,7 @@ class LogStats:
     flushes: int
     last_flush_s: float | None
     max_flush_gap_s: float
+    writer_cpu_s: float
     error: str | None
     closed: bool
 
@@ -312,6 +314,7 @@ class FlightLogWriter:
         self._flushes = 0
         self._last_flush_wall: float | None = None
         self._max_flush_gap = 0.0
+        self._cpu_s = 0.0
         self._error: str | None = None
         self._channels: dict[str, int] = {}
         self._schemas: dict[tuple[str, bytes], int] = {}
@@ -460,6 +463,7 @@ class FlightLogWriter:
             flushes=self._flushes,
             last_flush_s=self._last_flush_wall,
             max_flush_gap_s=self._max_flush_gap,
+            writer_cpu_s=self._cpu_s,
             error=self._error,
             closed=self._close_done,
         )
@@ -693,6 +697,7 @@ class FlightLogWriter:
         self._last_flush_mono = now
         self._last_flush_wall = time.time()
         self._bytes = self._stream.tell()
+        self._cpu_s = time.thread_time()
 
     def _fsync(self) -> None:
         try:
@@ -734,6 +739,7 @@ class FlightLogWriter:
             self._stream.close()
         except Exception as err:
             self._fail(err)
+        self._cpu_s = time.thread_time()
 
 
 def _mcap_version() -> str:

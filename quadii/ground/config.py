@@ -34,6 +34,8 @@ class GroundConfig:
         land_timeout_s: landing must finish within this, vehicle s.
         trajectory_duration_s: how long to fly an endless trajectory, vehicle s.
         telemetry_stale_s: no position sample for this long (wall) -> stale-telemetry failsafe.
+        vehicle_lost_s: no frame at all from the vehicle for this long (wall) in flight -> give up
+            (exit code 3): the vehicle's own offboard-loss failsafe has to land it.
         stale_descent_thrust_ratio: during stale telemetry: level attitude and this fraction
             of the last hover thrust (a slow descent).
         geofence_min_m, geofence_max_m: the box the vehicle must stay in, world ENU, m.
@@ -62,6 +64,7 @@ class GroundConfig:
     land_timeout_s: float = 30.0
     trajectory_duration_s: float = 30.0
     telemetry_stale_s: float = 0.3
+    vehicle_lost_s: float = 10.0
     stale_descent_thrust_ratio: float = 0.9
     geofence_min_m: tuple[float, float, float] = (-3.0, -3.0, -0.5)
     geofence_max_m: tuple[float, float, float] = (3.0, 3.0, 3.0)
@@ -99,6 +102,7 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         trajectory_duration_s=node.number("trajectory_duration_s", d.trajectory_duration_s, minimum=0.1,
                                           unit="s"),
         telemetry_stale_s=node.number("telemetry_stale_s", d.telemetry_stale_s, minimum=0.01, unit="s"),
+        vehicle_lost_s=node.number("vehicle_lost_s", d.vehicle_lost_s, minimum=0.5, unit="s"),
         stale_descent_thrust_ratio=node.number("stale_descent_thrust_ratio", d.stale_descent_thrust_ratio,
                                                minimum=0.0, maximum=1.0),
         geofence_min_m=(fence_min[0], fence_min[1], fence_min[2]),

@@ -94,6 +94,7 @@ class Outcome(enum.IntEnum):
 
     COMPLETED = 0
     FAILED = 1
+    LINK_LOST = 3
     NO_VEHICLE = 4
     PREFLIGHT_FAILED = 5
     REFUSED = 6
@@ -135,6 +136,7 @@ class FlightRecord:
     errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
     #: vehicle time the trajectory phase began (scores count from here + score_after_s)
     trajectory_t0: float | None = None
+    references: list[tuple[float, Vec3]] = field(default_factory=list)           # (vehicle t, xi_d)
 
 
 class FlightDirector:
@@ -360,6 +362,7 @@ class FlightDirector:
             sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
         self.last_command = cmd
         if self.phase is Phase.TRAJECTORY:
+            self.record.references.append((t, ref.position))
             self.record.errors.append((t, (state.position[0] - ref.position[0],
                                            state.position[1] - ref.position[1],
                                            state.position[2] - ref.position[2])))
@@ -607,6 +610,11 @@ class FlightDirector:
         cfg = self.config
         s = self.last_state
         if s is None:
+            return
+        seen = self._hb.last_seen
+        if seen is not None and now - seen > cfg.vehicle_lost_s:
+            self._fail(Outcome.LINK_LOST, now, f"vehicle lost: nothing heard for {now - seen:.1f} s; "
+                       "its own failsafe must land it")
             return
         last = self.last_telemetry_wall
         if last is not None and now - last > cfg.telemetry_stale_s:
