@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import base64
 import json
+import math
 import os
 import re
 import struct
@@ -70,7 +71,7 @@ class RawFrame:
 
     Attributes:
         log_time_ns: the message's log time, ns (ground wall clock).
-        wall_time_s: ground wall clock when received or sent, s.
+        wall_time_s: ground wall clock when received or sent, s (NaN if it was not finite).
         vehicle_time_s: vehicle time it carries, s, or None.
         msg_id, msg_name, sysid, compid, seq: header fields as logged.
         data: the frame's bytes.
@@ -146,7 +147,8 @@ class FlightLogData:
         out = []
         for t, p in self.messages.get(f"/mavlink/{direction}", []):
             out.append(RawFrame(
-                log_time_ns=t, wall_time_s=float(p["wall_time_s"]), vehicle_time_s=p.get("vehicle_time_s"),
+                log_time_ns=t, wall_time_s=math.nan if p.get("wall_time_s") is None else float(p["wall_time_s"]),
+                vehicle_time_s=p.get("vehicle_time_s"),
                 msg_id=int(p["msg_id"]), msg_name=str(p.get("msg_name", "")), sysid=int(p["sysid"]),
                 compid=int(p["compid"]), seq=int(p["seq"]), data=base64.b64decode(p["data_b64"])))
         return out
@@ -195,8 +197,11 @@ def _records(f: IO[bytes], size: int, state: FlightLogData) -> Iterator[Any]:
     state.clean = footer_seen
 
 
+OnRecord = Callable[["Channel | None", "Schema | None", "Message | Metadata"], None]
+
+
 def _scan(path: str | os.PathLike[str], *, decode: bool, topics: Iterable[str] | None = None,
-          on_message: Any = None) -> tuple[FlightLogData, dict[str, int]]:
+          on_message: OnRecord | None = None) -> tuple[FlightLogData, dict[str, int]]:
     p = Path(path)
     state = FlightLogData(path=p)
     wanted = None if topics is None else set(topics)
@@ -312,7 +317,7 @@ def recover_log(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> Fli
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
 
-        def copy(ch: Channel | None, sch: Schema | None, record: Any) -> None:
+        def copy(ch: Channel | None, sch: Schema | None, record: Message | Metadata) -> None:
             if isinstance(record, Metadata):
                 writer.add_metadata(record.name, record.metadata)
                 return

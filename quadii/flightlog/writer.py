@@ -30,6 +30,7 @@ arrays and scalars are accepted and converted, ``bytes`` become base64 strings).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import itertools
 import json
@@ -41,12 +42,13 @@ import shlex
 import sys
 import threading
 import time
+import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Literal
+from typing import IO, Any, Literal, Protocol, cast
 
 import mcap
 from mcap.writer import CompressionType
@@ -64,14 +66,31 @@ from quadii.flightlog.topics import (
     TopicSpec,
 )
 
-__all__ = ["LOG_FORMAT", "FlightLogWriter", "LogStats", "flight_metadata"]
+__all__ = ["LOG_FORMAT", "BinarySink", "FlightLogWriter", "LogStats", "Opener", "flight_metadata"]
 
 logger = logging.getLogger(__name__)
 
 #: Value of the ``format`` key of the ``quadii`` metadata record.
 LOG_FORMAT = "quadii-flightlog/1"
 
-Opener = Callable[[Path], IO[bytes]]
+
+
+class BinarySink(Protocol):
+    """What the writer needs of its file (a binary file object has it; tests inject others).
+
+    ``fileno()`` is optional: without it there is no ``os.fsync``.
+    """
+
+    def write(self, data: bytes, /) -> int: ...
+
+    def flush(self) -> None: ...
+
+    def tell(self) -> int: ...
+
+    def close(self) -> None: ...
+
+
+Opener = Callable[[Path], BinarySink]
 MetadataArg = Mapping[str, "str | Mapping[str, Any]"]
 
 # queue item kinds
@@ -83,6 +102,15 @@ _STOP = 3
 _DROP_WARNING_INTERVAL_S = 5.0
 _MAX_DEPTH = 32
 _SEQ_MASK = 0xFFFFFFFF
+_U64_MAX = 2**64 - 1
+_LIVE: weakref.WeakSet[FlightLogWriter] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_live_writers() -> None:
+    """At interpreter exit, close writers still open (the thread is a daemon)."""
+    for writer in list(_LIVE):
+        writer.close(timeout_s=5.0)
 
 try:  # mcap >= 1.6 has Writer.flush() (finish the open chunk); older ones: write unchunked
     _HAS_CHUNK_FLUSH = callable(McapWriter.flush)
@@ -327,7 +355,7 @@ class FlightLogWriter:
         self._stream = self._open(self.path, create_dirs, overwrite, opener)
         try:
             self._mcap = McapWriter(
-                self._stream,
+                cast(IO[bytes], self._stream),
                 compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                              "none": CompressionType.NONE}[compression],
                 use_chunking=self._chunked,
@@ -350,6 +378,7 @@ class FlightLogWriter:
         self._last_stats_mono = self._last_flush_mono
         self._thread = threading.Thread(target=self._run, name=f"flightlog:{self.path.name}", daemon=True)
         self._thread.start()
+        _LIVE.add(self)
 
     # ------------------------------------------------------------------ caller side
 
@@ -372,7 +401,7 @@ class FlightLogWriter:
         """
         if topic not in self._topics:
             raise ValueError(f"unknown flight log topic {topic!r} (not in the catalogue)")
-        t = self._clock() if log_time_ns is None else log_time_ns
+        t = int(self._clock() if log_time_ns is None else log_time_ns)
         return self._put((_MSG, topic, t, next(self._seq), payload))
 
     def write_raw_frame(
@@ -407,7 +436,7 @@ class FlightLogWriter:
             topic = "/mavlink/tx"
         else:
             raise ValueError(f"direction = {direction!r}: expected 'rx' or 'tx'")
-        log_time = round(wall_time_s * 1e9)
+        log_time = round(wall_time_s * 1e9) if math.isfinite(wall_time_s) else int(self._clock())
         return self._put((_FRAME, topic, log_time, next(self._seq),
                           (bytes(frame), wall_time_s, vehicle_time_s, msg_id, msg_name, sysid, compid, seq)))
 
@@ -495,6 +524,16 @@ class FlightLogWriter:
                 return self.stats
             if not self._close_done:
                 self._close_done = True
+                _LIVE.discard(self)
+                late = 0  # put by a thread racing with close(), after the writer thread ended
+                while True:
+                    try:
+                        self._queue.get_nowait()
+                    except queue.Empty:
+                        break
+                    late += 1
+                with self._lock:
+                    self._drop_closed += late
                 s = self.stats
                 if s.dropped:
                     logger.warning("flight log %s: closed; %d message(s) written, %d dropped "
@@ -520,7 +559,7 @@ class FlightLogWriter:
     # ------------------------------------------------------------------ set-up
 
     @staticmethod
-    def _open(path: Path, create_dirs: bool, overwrite: bool, opener: Opener | None) -> IO[bytes]:
+    def _open(path: Path, create_dirs: bool, overwrite: bool, opener: Opener | None) -> BinarySink:
         parent = path.parent
         if not parent.is_dir():
             if parent.exists():
@@ -602,12 +641,15 @@ class FlightLogWriter:
             self._mcap.add_metadata(topic, payload)
 
     def _write_message(self, topic: str, log_time: int, seq: int, payload: Mapping[str, Any]) -> None:
+        if not 0 <= log_time <= _U64_MAX:  # would corrupt the chunk half-way through the record
+            self._invalid(topic, ValueError(f"log time {log_time} ns out of range"))
+            return
         try:
-            data = self._encode(payload).encode("utf-8")
+            data = self._encode(payload).encode("utf-8", "replace")
         except ValueError:  # NaN or inf (or a circular payload)
             counter = [0]
             try:
-                data = self._encode(_sanitize(payload, counter)).encode("utf-8")
+                data = self._encode(_sanitize(payload, counter)).encode("utf-8", "replace")
             except (TypeError, ValueError) as err:
                 self._invalid(topic, err)
                 return
@@ -700,9 +742,12 @@ class FlightLogWriter:
         self._cpu_s = time.thread_time()
 
     def _fsync(self) -> None:
+        fileno = getattr(self._stream, "fileno", None)
+        if fileno is None:
+            return
         try:
-            fd = self._stream.fileno()
-        except (AttributeError, OSError, ValueError):  # not a real file (tests)
+            fd = fileno()
+        except (OSError, ValueError):  # not a real file
             return
         os.fsync(fd)
 

@@ -262,10 +262,9 @@ class FlightDirector:
         """One decoded frame from the link; returns what to send now."""
         if not self._started:
             self._start(now)
-        if self.vehicle is not None and (rx.sysid, rx.compid) != self.vehicle:
-            if rx.sysid != self.vehicle[0]:
-                self.stats.foreign_frames += 1
-                return self._take_out()
+        if self.vehicle is not None and rx.sysid != self.vehicle[0]:
+            self.stats.foreign_frames += 1      # another system on the link: never flown by it
+            return self._take_out()
         self._hb.on_message(rx, now)
         self._commands.on_message(rx, now)
         if self._modes is not None:

@@ -93,7 +93,7 @@ def simulated_vehicle(scenario: str, lockstep: bool) -> Iterator[str]:
            "--scenario", scenario]
     if lockstep:
         cmd.append("--lockstep")
-    err = tempfile.TemporaryFile()
+    err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
     # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
     child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
     try:

@@ -18,6 +18,7 @@ exactly as the in-process closed loop does, so a lockstep MAVLink flight and a
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -143,7 +144,5 @@ class SimVehicleRunner:
             log.error("sim vehicle: link failed", exc_info=True)
             raise
         finally:
-            try:
+            with contextlib.suppress(LinkError):
                 self._flush()
-            except LinkError:
-                pass

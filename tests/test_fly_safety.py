@@ -1,0 +1,195 @@
+"""`quadii fly`'s refusals and failsafes against the loopback vehicle (real UDP, lockstep).
+
+Every refusal ends in a clear message and its exit code, never in arming after a
+failed check; every failsafe is an event, and the flight ends landed and disarmed.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import replace
+
+import pytest
+
+from link.transport import SerialTransport, Transport, open_transport
+from quadii.ground.config import GroundConfig
+from quadii.ground.flight import FlightDirector, Outcome
+from quadii.ground.runner import GroundRunner
+from quadii.simvehicle.autopilot import SimVehicleConfig
+from quadii.trajectory import Hover, named_trajectory
+
+from .mavlink_harness import FdTransport, default_parts, fly, scenario, sim_thread
+
+FAST = GroundConfig(trajectory_duration_s=8.0, heartbeat_timeout_s=5.0, mode_timeout_s=2.0,
+                    command_timeout_s=0.3, command_tries=2)
+
+
+class CuttableTransport(Transport):
+    """Wraps a transport; while ``cut`` is set nothing goes through in either direction."""
+
+    def __init__(self, inner: Transport) -> None:
+        super().__init__(f"cuttable({inner.description})")
+        self.inner = inner
+        self.cut = threading.Event()
+
+    def fileno(self) -> int | None:
+        return self.inner.fileno()
+
+    def _send(self, data: bytes) -> bool:
+        if self.cut.is_set():
+            return False
+        self.inner.send(data)
+        return True
+
+    def _recv(self, timeout: float) -> bytes:
+        data = self.inner.recv(timeout)
+        return b"" if self.cut.is_set() else data
+
+    def _close(self) -> None:
+        self.inner.close()
+
+
+def _udp_pair() -> tuple[Transport, Transport]:
+    vehicle = open_transport("udpin:127.0.0.1:0")
+    port = vehicle.local_address[1]  # type: ignore[attr-defined]
+    return vehicle, open_transport(f"udpout:127.0.0.1:{port}")
+
+
+def _run(sim_config: SimVehicleConfig | None = None, ground: GroundConfig = FAST, name: str = "paper-case1",
+         **kw: object) -> tuple[Outcome, FlightDirector, object, list[str]]:
+    vehicle, ground_t = _udp_pair()
+    with sim_thread(vehicle, scenario(name), config=sim_config) as handle:
+        outcome, director, events = fly(ground_t, config=ground, **kw)  # type: ignore[arg-type]
+    assert not handle.error, handle.error
+    return outcome, director, handle, [f"{e.kind}: {e.text}" for e in events]
+
+
+def test_vehicle_that_never_acks_arming_is_not_flown() -> None:
+    outcome, _director, handle, events = _run(SimVehicleConfig(ignore_commands=frozenset({400})))
+    assert outcome is Outcome.REFUSED and int(outcome) == 6
+    assert any("arming failed" in e for e in events), events
+    assert not handle.autopilot.armed                       # type: ignore[attr-defined]
+
+
+def test_mode_change_acked_but_never_shown_is_refused_and_disarmed() -> None:
+    outcome, _director, handle, events = _run(SimVehicleConfig(fake_mode_change=True))
+    assert outcome is Outcome.REFUSED
+    assert any("offboard mode failed" in e for e in events), events
+    time.sleep(0.2)
+    assert handle.autopilot.mode != (6, 0)                  # type: ignore[attr-defined]
+    assert handle.autopilot.world.state.position[2] == 0.0  # type: ignore[attr-defined]
+
+
+def test_no_position_telemetry_fails_preflight_without_arming() -> None:
+    outcome, _director, handle, events = _run(SimVehicleConfig(disabled_streams=frozenset({32})))
+    assert outcome is Outcome.PREFLIGHT_FAILED and int(outcome) == 5
+    assert any("preflight failed" in e and "position telemetry" in e for e in events), events
+    assert handle.autopilot.counters.commands_unsupported == 0   # type: ignore[attr-defined]
+    assert not handle.autopilot.armed                             # type: ignore[attr-defined]
+    assert handle.autopilot.counters.commands <= 4               # type: ignore[attr-defined]  (rate requests only)
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
+def test_link_budget_that_does_not_fit_fails_preflight() -> None:
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    ground = SerialTransport(path, 9600)
+    os.close(slave)
+    with sim_thread(FdTransport(master), scenario("paper-case1")) as handle:
+        outcome, _, events = fly(ground, config=FAST, baud=9600)
+    assert outcome is Outcome.PREFLIGHT_FAILED
+    text = "\n".join(e.text for e in events)
+    assert "preflight failed" in text and "9600" in text, text
+    assert not handle.autopilot.armed
+
+
+def test_link_cut_mid_flight_both_failsafes_fire() -> None:
+    vehicle, ground_t = _udp_pair()
+    cuttable = CuttableTransport(vehicle)
+    with sim_thread(cuttable, scenario("paper-case1")) as handle:
+        world = handle.world
+
+        def cutter() -> None:
+            while world.t < 12.0:       # well into the trajectory
+                time.sleep(0.001)
+            cuttable.cut.set()
+            time.sleep(4.0)             # longer than both sides' timeouts
+            cuttable.cut.clear()
+
+        th = threading.Thread(target=cutter, daemon=True)
+        th.start()
+        outcome, director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=20.0))
+        th.join(10)
+    texts = [f"{e.kind}: {e.text}" for e in events]
+    # ground: the stale-telemetry failsafe, with level descending setpoints sent meanwhile
+    assert any(e.kind == "failsafe" and "telemetry_stale" in e.text for e in events), texts
+    # vehicle: its own offboard-loss failsafe, then it landed and disarmed itself
+    assert handle.autopilot.counters.failsafes == 1
+    assert not handle.autopilot.armed and handle.autopilot.landed
+    assert outcome is Outcome.FAILSAFE_LANDED and int(outcome) == 7, texts
+    assert director.summary()["disarmed"] is True
+
+
+def _interrupt_at(vehicle_t: float, times: int = 1):  # type: ignore[no-untyped-def]
+    def hook(runner: GroundRunner) -> None:
+        fired = [0]
+        original = runner.on_tick
+
+        def tick(d: FlightDirector) -> None:
+            if original:
+                original(d)
+            t = d.vehicle_time
+            if t is None or fired[0] >= times:
+                return
+            # the first in the trajectory phase, a second one 0.5 s later (landing by then)
+            due = vehicle_t + 0.5 * fired[0]
+            if t >= due and (fired[0] > 0 or d.phase.value == "trajectory"):
+                fired[0] += 1
+                runner.interrupt()
+        runner.on_tick = tick
+    return hook
+
+
+def test_operator_abort_lands_and_disarms() -> None:
+    outcome, director, handle, events = _run(runner_hook=_interrupt_at(9.0),
+                                             ground=replace(FAST, trajectory_duration_s=30.0))
+    assert outcome is Outcome.ABORTED_LANDED and int(outcome) == 8
+    assert any("abort" in e for e in events)
+    s = director.summary()
+    assert s["landed"] and s["disarmed"]
+    assert not handle.autopilot.armed and handle.autopilot.landed      # type: ignore[attr-defined]
+
+
+def test_second_interrupt_disarms_in_the_air() -> None:
+    outcome, _director, handle, events = _run(runner_hook=_interrupt_at(9.0, times=2),
+                                             ground=replace(FAST, trajectory_duration_s=30.0))
+    assert outcome is Outcome.KILLED and int(outcome) == 9
+    assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
+    assert any("kill" in e for e in events)
+
+
+def test_geofence_breach_lands() -> None:
+    far = Hover((5.0, 0.0, 1.0))          # outside the default 3 m box
+    outcome, _director, handle, events = _run(trajectory=far, ground=replace(FAST, takeoff_speed_mps=1.0))
+    assert any("geofence" in e for e in events), events
+    assert outcome is Outcome.FAILSAFE_LANDED
+    assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
+
+
+def test_estimate_out_of_bounds_switches_to_nominal() -> None:
+    nominal, controller = default_parts()
+    # the realistic vehicle's m/b is 1.53x nominal: a 0.9-1.1x bound must trip
+    narrow = replace(controller.position, mb_bounds_ratio=(0.8, 1.1))
+    vehicle, ground_t = _udp_pair()
+    with sim_thread(vehicle, scenario("paper-case1-realistic")):
+        director = FlightDirector(FAST, nominal, replace(controller, position=narrow),
+                                  named_trajectory("paper-case1"))
+        seen: list[str] = []
+        outcome = GroundRunner(ground_t, director, on_event=lambda e: seen.append(e.text)).run(max_wall_s=60)
+        ground_t.close()
+    texts = seen
+    assert any("switch to the nominal controller" in t for t in texts), texts
+    assert director.law == "nominal"
+    assert outcome is Outcome.FAILSAFE_LANDED
