@@ -78,7 +78,8 @@ class OnboardAttitudeLoop:
         if sp is None:
             return None
         th = self._theta_d
-        if self._t_prop is not None and t > self._t_prop:
+        w = sp.body_rates
+        if self._t_prop is not None and t > self._t_prop and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0):
             dt = t - self._t_prop
             d_phi, d_theta, d_psi = euler_rates(th[0], th[1], sp.body_rates)   # eq. (2)
             th[0] += dt * d_phi

@@ -39,6 +39,7 @@ _Deriv = Callable[[float, float, float, float, float, float, float, float, float
                    tuple[float, ...], tuple[float, ...]], tuple[float, ...]]
 
 
+
 class RigidBodyState(NamedTuple):
     """The simulated vehicle's true state (a NamedTuple: immutable and cheap to build at 1 kHz).
 
@@ -77,6 +78,11 @@ class QuadrotorDynamics:
         self._tm = params.motor.time_constant_s
         self._wmin = params.motor.omega_min_radps
         self._wmax = params.motor.omega_max_radps
+        self._b = params.thrust_coefficient
+        self._k_rp = params.roll_pitch_torque_factor
+        self._cd = params.drag_coefficient
+        self._jr = params.rotor_inertia_kgm2
+        self._s1, self._s2, self._s3, self._s4 = ROTOR_SPIN
         self._deriv = self._make_deriv()
 
     def clamp_command(self, omega_cmd: Rotor4) -> Rotor4:
@@ -103,18 +109,21 @@ class QuadrotorDynamics:
         """
         c1, c2, c3, c4 = self.clamp_command(omega_cmd)
         r1, r2, r3, r4 = state.rotor_speeds
+        forces = self._rotor_forces
         if self._tm > 0.0:
             # exact first-order response to a held command, at the RK4 stage times
             e_half = math.exp(-0.5 * dt / self._tm)
             e_full = e_half * e_half
-            w_start: tuple[float, ...] = (r1, r2, r3, r4)
-            w_half: tuple[float, ...] = (c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,
-                                         c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half)
-            w_end: tuple[float, ...] = (c1 + (r1 - c1) * e_full, c2 + (r2 - c2) * e_full,
-                                        c3 + (r3 - c3) * e_full, c4 + (r4 - c4) * e_full)
+            f_start = forces(r1, r2, r3, r4)
+            f_half = forces(c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,
+                            c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half)
+            w_end: Rotor4 = (c1 + (r1 - c1) * e_full, c2 + (r2 - c2) * e_full,
+                             c3 + (r3 - c3) * e_full, c4 + (r4 - c4) * e_full)
+            f_end = forces(*w_end)
         else:
             # ideal motors follow the command at once
-            w_start = w_half = w_end = (c1, c2, c3, c4)
+            w_end = (c1, c2, c3, c4)
+            f_start = f_half = f_end = forces(c1, c2, c3, c4)
 
         px, py, pz = state.position
         vx, vy, vz = state.velocity
@@ -122,80 +131,85 @@ class QuadrotorDynamics:
         ox, oy, oz = state.body_rates
         dist = (*torque_disturbance, *force_disturbance)
         deriv = self._deriv
-
-        a = deriv(vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, w_start, dist)
         h = 0.5 * dt
-        b = deriv(vx + h * a[3], vy + h * a[4], vz + h * a[5],
-                  qw + h * a[6], qx + h * a[7], qy + h * a[8], qz + h * a[9],
-                  ox + h * a[10], oy + h * a[11], oz + h * a[12], w_half, dist)
-        c = deriv(vx + h * b[3], vy + h * b[4], vz + h * b[5],
-                  qw + h * b[6], qx + h * b[7], qy + h * b[8], qz + h * b[9],
-                  ox + h * b[10], oy + h * b[11], oz + h * b[12], w_half, dist)
-        d = deriv(vx + dt * c[3], vy + dt * c[4], vz + dt * c[5],
-                  qw + dt * c[6], qx + dt * c[7], qy + dt * c[8], qz + dt * c[9],
-                  ox + dt * c[10], oy + dt * c[11], oz + dt * c[12], w_end, dist)
+        # classical RK4; stage k: (acceleration, quaternion rate, angular acceleration)
+        ax1, ay1, az1, dw1, dx1, dy1, dz1, ox1, oy1, oz1 = deriv(
+            vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, f_start, dist)
+        vx2, vy2, vz2 = vx + h * ax1, vy + h * ay1, vz + h * az1
+        ax2, ay2, az2, dw2, dx2, dy2, dz2, ox2, oy2, oz2 = deriv(
+            vx2, vy2, vz2, qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1,
+            ox + h * ox1, oy + h * oy1, oz + h * oz1, f_half, dist)
+        vx3, vy3, vz3 = vx + h * ax2, vy + h * ay2, vz + h * az2
+        ax3, ay3, az3, dw3, dx3, dy3, dz3, ox3, oy3, oz3 = deriv(
+            vx3, vy3, vz3, qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2,
+            ox + h * ox2, oy + h * oy2, oz + h * oz2, f_half, dist)
+        vx4, vy4, vz4 = vx + dt * ax3, vy + dt * ay3, vz + dt * az3
+        ax4, ay4, az4, dw4, dx4, dy4, dz4, ox4, oy4, oz4 = deriv(
+            vx4, vy4, vz4, qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3,
+            ox + dt * ox3, oy + dt * oy3, oz + dt * oz3, f_end, dist)
         s = dt / 6.0
-        nqw = qw + s * (a[6] + 2.0 * (b[6] + c[6]) + d[6])
-        nqx = qx + s * (a[7] + 2.0 * (b[7] + c[7]) + d[7])
-        nqy = qy + s * (a[8] + 2.0 * (b[8] + c[8]) + d[8])
-        nqz = qz + s * (a[9] + 2.0 * (b[9] + c[9]) + d[9])
+        nqw = qw + s * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+        nqx = qx + s * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+        nqy = qy + s * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+        nqz = qz + s * (dz1 + 2.0 * (dz2 + dz3) + dz4)
         n = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
         new = RigidBodyState(
-            position=(px + s * (a[0] + 2.0 * (b[0] + c[0]) + d[0]),
-                      py + s * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
-                      pz + s * (a[2] + 2.0 * (b[2] + c[2]) + d[2])),
-            velocity=(vx + s * (a[3] + 2.0 * (b[3] + c[3]) + d[3]),
-                      vy + s * (a[4] + 2.0 * (b[4] + c[4]) + d[4]),
-                      vz + s * (a[5] + 2.0 * (b[5] + c[5]) + d[5])),
+            position=(px + s * (vx + 2.0 * (vx2 + vx3) + vx4),
+                      py + s * (vy + 2.0 * (vy2 + vy3) + vy4),
+                      pz + s * (vz + 2.0 * (vz2 + vz3) + vz4)),
+            velocity=(vx + s * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+                      vy + s * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+                      vz + s * (az1 + 2.0 * (az2 + az3) + az4)),
             attitude=(nqw * n, nqx * n, nqy * n, nqz * n),
-            body_rates=(ox + s * (a[10] + 2.0 * (b[10] + c[10]) + d[10]),
-                        oy + s * (a[11] + 2.0 * (b[11] + c[11]) + d[11]),
-                        oz + s * (a[12] + 2.0 * (b[12] + c[12]) + d[12])),
-            rotor_speeds=(w_end[0], w_end[1], w_end[2], w_end[3]),
+            body_rates=(ox + s * (ox1 + 2.0 * (ox2 + ox3) + ox4),
+                        oy + s * (oy1 + 2.0 * (oy2 + oy3) + oy4),
+                        oz + s * (oz1 + 2.0 * (oz2 + oz3) + oz4)),
+            rotor_speeds=w_end,
             on_ground=False,
         )
         if new.position[2] > 0.0:
             return new
         return self._ground_contact(new)
 
+    def _rotor_forces(self, w1: float, w2: float, w3: float, w4: float) -> tuple[float, ...]:
+        """(thrust N, tau_1..3 N m of eq. 7, J_r omega_r) for rotor speeds w (rad/s)."""
+        q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+        k = self._k_rp
+        return (self._b * (q1 + q2 + q3 + q4), k * (-q1 - q2 + q3 + q4), k * (-q1 + q2 + q3 - q4),
+                self._cd * (q1 - q2 + q3 - q4),
+                self._jr * (self._s1 * w1 + self._s2 * w2 + self._s3 * w3 + self._s4 * w4))
+
     def _make_deriv(self) -> _Deriv:
         """The right-hand side with every parameter bound as a local (no attribute lookups)."""
         p = self.params
         inv_m = 1.0 / p.mass_kg
-        b, g = p.thrust_coefficient, p.gravity_mps2
-        k_rp, cd = p.roll_pitch_torque_factor, p.drag_coefficient
+        g = p.gravity_mps2
         jx, jy, jz = p.inertia_kgm2
         ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
         jzy, jxz, jyx = jz - jy, jx - jz, jy - jx
-        jr = p.rotor_inertia_kgm2
         kx, ky, kz = p.translational_damping
         kr, kp, kq = p.rotational_damping
-        s1, s2, s3, s4 = ROTOR_SPIN
 
         def deriv(vx: float, vy: float, vz: float, qw: float, qx: float, qy: float, qz: float,
-                  ox: float, oy: float, oz: float, w: tuple[float, ...],
+                  ox: float, oy: float, oz: float, f: tuple[float, ...],
                   dist: tuple[float, ...]) -> tuple[float, ...]:
-            """Time derivative of (position, velocity, quaternion, body rates)."""
-            w1, w2, w3, w4 = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
-            thrust = b * (w1 + w2 + w3 + w4)  # N, along body z (eq. 7)
+            """(xi_ddot, q_dot, Omega_dot) for the state and the rotor forces f."""
+            thrust, tau1, tau2, tau3, jr_or = f
             # R e3: third column of the rotation matrix of q (eq. 1)
             zx = 2.0 * (qx * qz + qw * qy)
             zy = 2.0 * (qy * qz - qw * qx)
             zz = 1.0 - 2.0 * (qx * qx + qy * qy)
-            # torques of eq. (7); gyroscopic tau_g = J_r omega_r (Omega x e3)
-            jr_or = jr * (s1 * w[0] + s2 * w[1] + s3 * w[2] + s4 * w[3])
             return (
-                vx, vy, vz,
-                (thrust * zx - kx * vx + dist[3]) * inv_m,                               # (10)
+                (thrust * zx - kx * vx + dist[3]) * inv_m,                                 # (10)
                 (thrust * zy - ky * vy + dist[4]) * inv_m,
                 (thrust * zz - kz * vz + dist[5]) * inv_m - g,
-                -0.5 * (qx * ox + qy * oy + qz * oz),                                    # q_dot
+                -0.5 * (qx * ox + qy * oy + qz * oz),                                      # q_dot
                 0.5 * (qw * ox + qy * oz - qz * oy),
                 0.5 * (qw * oy - qx * oz + qz * ox),
                 0.5 * (qw * oz + qx * oy - qy * ox),
-                (k_rp * (-w1 - w2 + w3 + w4) - jr_or * oy - kr * ox + dist[0] - jzy * oy * oz) * ijx,
-                (k_rp * (-w1 + w2 + w3 - w4) + jr_or * ox - kp * oy + dist[1] - jxz * ox * oz) * ijy,
-                (cd * (w1 - w2 + w3 - w4) - kq * oz + dist[2] - jyx * ox * oy) * ijz,   # (4)
+                (tau1 - jr_or * oy - kr * ox + dist[0] - jzy * oy * oz) * ijx,             # (4), (6)
+                (tau2 + jr_or * ox - kp * oy + dist[1] - jxz * ox * oz) * ijy,
+                (tau3 - kq * oz + dist[2] - jyx * ox * oy) * ijz,
             )
 
         return deriv

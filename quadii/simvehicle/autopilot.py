@@ -187,6 +187,7 @@ class SimAutopilot:
         self._descent_thrust = 0.0
         self._descent_integral = 0.0
         self._descent_yaw = 0.0
+        self._descending = False      # the descent loop has been seeded (see _start_descent)
         self._used_mah = 0.0
 
     # ------------------------------------------------------------------ state
@@ -379,6 +380,7 @@ class SimAutopilot:
 
     def _disarm(self, why: str) -> None:
         self.armed = False
+        self._descending = False
         self.world.motors_enabled = False
         self.world.onboard.reset()
         self.failsafe = False
@@ -401,6 +403,7 @@ class SimAutopilot:
                 self._status(MavSeverity.CRITICAL, "Switching to Offboard rejected: no setpoints")
                 return MavResult.TEMPORARILY_REJECTED
             self.failsafe = False
+            self._descending = False
         self.mode = wanted
         if wanted == LAND and self.armed and not self.landed:
             self._enter_descent("land mode")
@@ -481,12 +484,21 @@ class SimAutopilot:
                     self._disarm("Disarmed: no take-off")
                 else:
                     self.world.onboard.setpoint = None      # on the ground: motors idle
+                self._descending = False
             else:
+                if not self._descending:
+                    # e.g. MAVSDK's offboard.stop() switches to HOLD (AUTO.LOITER) in the air
+                    self._start_descent(f"{self.mode_name()} in the air")
                 self._descend()
 
     def _enter_descent(self, why: str) -> None:
         if self.mode != LAND:
             self.mode = LAND
+        self._start_descent(why)
+
+    def _start_descent(self, why: str) -> None:
+        """Seed the descent loop from the current thrust and heading (any mode but OFFBOARD)."""
+        self._descending = True
         sp = self.world.onboard.setpoint
         self._descent_thrust = sp.thrust if sp else self.world.scenario.nominal.thrust_to_normalized(
             self.world.scenario.nominal.hover_collective)
