@@ -204,6 +204,10 @@ class FlightDirector:
         self._out: list[Message] = []
         self._streamed_since: float | None = None
         self._started = False
+        #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
+        self.flight_duration_s: float | None = None
+        #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
+        self.mb_true: float | None = None
 
     # ================================================================== helpers
     @property
@@ -424,8 +428,11 @@ class FlightDirector:
         t_climb = max(2.0, climb / self.config.takeoff_speed_mps)
         yaw0 = euler_from_quat(s.attitude)[2]
         takeoff = GoTo(s.position, start.position, t_climb, yaw=yaw0)
-        duration = self.trajectory.duration if math.isfinite(self.trajectory.duration) else \
-            self.config.trajectory_duration_s
+        # a finite trajectory is flown to its end and its end point held for the rest of
+        # flight_duration_s (the paper's case 2 holds (1, 1, 1)); an endless one is cut there
+        duration = self.config.trajectory_duration_s
+        if math.isfinite(self.trajectory.duration) and self.flight_duration_s is None:
+            duration = self.trajectory.duration
         self._trajectory_duration = duration
         path = StartFromState(self.trajectory, start.position, (0.0, 0.0, 0.0), yaw0, blend_s=3.0)
         self._plan = Concat([takeoff, path])
@@ -693,10 +700,18 @@ class FlightDirector:
                 rms[i] = math.sqrt(sum(v * v for v in col) / len(col))
                 mx[i] = max(abs(v) for v in col)
         mb = self.last_command.mb_estimate if self.last_command else math.nan
+        vt = [v for _, _, v in self.record.phases if v is not None]
+        sim_seconds = (vt[-1] - vt[0]) if len(vt) >= 2 else 0.0
+        wall_seconds = (self.record.phases[-1][1] - wall0) if self.record.phases else 0.0
+        diverged = any(k in ("geofence", "controller") for k, _, _ in self.record.failsafes)
         return {
             "outcome": self.outcome.name.lower() if self.outcome is not None else None,
             "exit_code": int(self.outcome) if self.outcome is not None else None,
             "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": score_after_s,
+            "mb_true": self.mb_true if self.mb_true is not None else math.nan,
+            "sim_seconds": sim_seconds, "wall_seconds": wall_seconds,
+            "realtime_factor": sim_seconds / wall_seconds if wall_seconds > 0 else math.nan,
+            "diverged": diverged,
             "phases": [{"phase": p, "t_wall_s": w - wall0, "t_vehicle_s": v} for p, w, v in self.record.phases],
             "failsafes": [{"kind": k, "reason": r, "t_vehicle_s": t} for k, r, t in self.record.failsafes],
             "landed": self.outcome in (Outcome.COMPLETED, Outcome.FAILSAFE_LANDED, Outcome.ABORTED_LANDED),

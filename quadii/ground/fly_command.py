@@ -54,7 +54,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      "geofence, failsafes)")
     fly.add_argument("--profile", choices=["px4", "ardupilot", "quadii"],
                      help="vehicle profile (default: from the HEARTBEAT's autopilot)")
-    fly.add_argument("--duration", type=float, help="seconds to fly an endless trajectory (default: config)")
+    fly.add_argument("--duration", type=float,
+                     help="seconds of the trajectory phase (default: a finite trajectory's length, "
+                          "else trajectory_duration_s of the config); a finite one then holds its end point")
     fly.add_argument("--baud", type=int, help="baud rate for the link budget when not in the connection string")
     fly.add_argument("--log", help="MCAP log path (default logs/YYYYMMDD-HHMMSS-<vehicle>.mcap)")
     fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
@@ -139,6 +141,10 @@ def run_fly(args: argparse.Namespace) -> int:
         baud = getattr(transport, "baudrate", None)
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
                                   baud=baud if isinstance(baud, int) else None)
+        director.flight_duration_s = args.duration
+        if args.sim:
+            from quadii.sim.scenario import load_scenario
+            director.mb_true = load_scenario(args.sim_scenario).true.mass_over_thrust
         recorder = _open_log(args, stack, director, nominal, controller, conn)
         live = sys.stderr.isatty() and not args.quiet and not args.json
         runner_box: list[GroundRunner] = []
