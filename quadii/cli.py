@@ -13,11 +13,13 @@ import argparse
 import json
 import logging
 import math
+import os
 import sys
 from collections.abc import Sequence
 
 from quadii import __version__, exitcodes
 from quadii.errors import ConfigError, LinkError, QuadiiError
+from quadii.flightlog.errors import LogError
 
 log = logging.getLogger("quadii")
 
@@ -68,6 +70,17 @@ def _sim(args: argparse.Namespace) -> int:
     print(f"quadii sim: vehicle {config.system_id} ({scenario.name}, attitude law "
           f"{world.onboard.controller.name}) on {args.connect}, {mode}; Ctrl-C to stop", flush=True)
     stop = threading.Event()
+    if args.stop_with_parent:
+        parent = os.getppid()
+
+        def watch_parent() -> None:
+            # the ground that started us died (even by SIGKILL): the vehicle's own failsafe has
+            # had its chance; do not linger as an orphan
+            while not stop.wait(0.5):
+                if os.getppid() != parent:
+                    stop.set()
+
+        threading.Thread(target=watch_parent, daemon=True).start()
     try:
         runner.run(duration_s=args.duration, stop=stop)
     except KeyboardInterrupt:
@@ -140,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
     veh.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     veh.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
+    veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 
     from quadii.ground.fly_command import add_fly_parser
@@ -165,6 +179,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code
     except ConfigError as err:
         print(f"quadii: config error: {err}", file=sys.stderr)
+        return exitcodes.BAD_INPUT
+    except LogError as err:
+        print(f"quadii: log error: {err}", file=sys.stderr)
         return exitcodes.BAD_INPUT
     except LinkError as err:
         print(f"quadii: link error: {err}", file=sys.stderr)

@@ -36,6 +36,40 @@ def test_fly_sim_case1_completes(tmp_path: Path) -> None:
     mb, mb_true = float(s["mb_estimate"]), float(s["mb_true"])  # type: ignore[arg-type]
     assert abs(mb / mb_true - 1.0) < 0.1
     assert s["failsafes"] == [] and s["diverged"] is False
+    _check_log(tmp_path / "c1.mcap", s)
+
+
+DOCUMENTED_TOPICS = {
+    "/vehicle/local_position", "/vehicle/attitude", "/vehicle/pose", "/vehicle/heartbeat", "/vehicle/sys_status",
+    "/vehicle/extended_sys_state", "/vehicle/attitude_target", "/vehicle/onboard_estimates",
+    "/vehicle/statustext", "/ground/reference", "/ground/setpoint", "/ground/controller", "/ground/phase",
+    "/ground/link", "/ground/log_stats", "/mavlink/rx", "/mavlink/tx", "/log",
+}
+
+
+def _check_log(path: Path, summary: dict[str, object]) -> None:
+    """The log opens with the plain mcap reader and holds the documented topics at their rates."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary_rec = reader.get_summary()
+        assert summary_rec is not None                                   # closed cleanly
+        for _schema, channel, _message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert DOCUMENTED_TOPICS <= set(counts), DOCUMENTED_TOPICS - set(counts)
+    phases = summary["phases"]
+    assert isinstance(phases, list)
+    t0, t1 = phases[0]["t_vehicle_s"] or 0.0, phases[-1]["t_vehicle_s"]
+    span = float(t1) - float(t0)
+    # 100 Hz telemetry and one setpoint per position sample: counts consistent with duration x rate
+    assert counts["/vehicle/local_position"] == pytest.approx(100 * span, rel=0.1)
+    assert counts["/ground/setpoint"] <= counts["/vehicle/local_position"]
+    assert counts["/ground/setpoint"] == pytest.approx(100 * span, rel=0.15)
+    assert counts["/vehicle/heartbeat"] == pytest.approx(span, abs=3)
+    assert counts["/ground/phase"] == len(phases)
+    assert counts["/mavlink/rx"] >= counts["/vehicle/local_position"] + counts["/vehicle/attitude"]
 
 
 def test_fly_sim_case2_with_fan_completes(tmp_path: Path) -> None:
@@ -70,6 +104,45 @@ def test_sigint_mid_trajectory_lands_and_disarms(tmp_path: Path) -> None:
     s = json.loads(out)
     assert s["outcome"] == "aborted_landed" and s["landed"] is True and s["disarmed"] is True
     assert any(f["kind"] == "abort" for f in s["failsafes"])    # type: ignore[index, union-attr]
+    from quadii.flightlog import read_log
+    data = read_log(log)
+    assert data.clean
+    failsafes = data.payloads("/ground/failsafe")
+    assert any(p["kind"] == "abort" for p in failsafes)
+    phases = [p["phase"] for p in data.payloads("/ground/phase")]
+    assert phases[-3:] == ["land", "disarm", "done"], phases
+
+
+def test_sigkill_loses_at_most_the_last_flush(tmp_path: Path) -> None:
+    """A killed ground process leaves a log readable up to its last flush (<= 250 ms before the kill)."""
+    from quadii.flightlog import read_log, recover_log
+
+    log = tmp_path / "kill.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--json", "--duration", "60",
+                             "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if "phase" in line and "trajectory" in line:
+                break
+        time.sleep(1.3)
+        kill_ns = time.time_ns()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    data = read_log(log)
+    assert data.truncated and not data.clean
+    last = data.last_log_time_ns()
+    assert last is not None
+    lost_s = (kill_ns - last) / 1e9
+    assert lost_s <= 0.35, f"lost {lost_s:.3f} s of log"         # 250 ms flush + scheduling slack
+    assert data.counts()["/vehicle/local_position"] > 100
+    # and it can be rewritten into a clean, indexed file
+    fixed = tmp_path / "fixed.mcap"
+    recover_log(log, fixed)
+    assert read_log(fixed).clean
 
 
 @pytest.mark.parametrize("args,message", [

@@ -459,7 +459,7 @@ _SPECS: tuple[TopicSpec, ...] = (
         "/ground/controller",
         message_schema("quadii.ControllerInternals",
                        "The position law's internals after each step (Controller.internals()). Extra "
-                       "signals of a law appear as additional numeric properties.", {
+                       "signals of a law appear as additional number or number-array properties.", {
                            "t_s": number("vehicle time of the step, s"),
                            "law": string('position law: "ii" (I&I adaptive, eqs. 14-19) or "nominal" '
                                          "(eq. 47)"),
@@ -476,7 +476,7 @@ _SPECS: tuple[TopicSpec, ...] = (
                            "mb_estimate": number("m/b used (theta_hat_23 + beta_23; nominal for eq. 47), "
                                                  "kg rad^2/(N s^2) = rad^2/m"),
                        }, required=["t_s", "law", "e_I", "e_P", "e_D", "r", "u", "mb_estimate"],
-                       additional={"type": "number"}),
+                       additional={"type": ["number", "array"], "items": {"type": "number"}}),
         _LOOP, 100.0,
         "controller internals: e_I, e_P, e_D, theta_hat, beta, r, u, the m/b estimate",
         "world ENU; m s, m, m/s; 1/s; rad^2/m; m/s^2; rad^2/s^2",

@@ -5,7 +5,8 @@
 without ever blocking: when the queue is full the message is dropped and counted. One
 background thread serializes (JSON) and writes them with :class:`mcap.writer.Writer`.
 
-Crash safety: every ``flush_interval_s`` (0.25 s) the thread closes the MCAP chunk in
+Crash safety: at least every ``flush_interval_s`` (0.25 s; the timer runs at 0.9 x that, so
+that a late wake-up stays within it) the thread closes the MCAP chunk in
 progress (``mcap.writer.Writer.flush()``: finish the chunk, write it, flush the stream) so
 everything handed to the writer up to then is in the operating system's file: a process
 killed with SIGKILL loses at most the last ``flush_interval_s`` (plus whatever is still
@@ -102,6 +103,7 @@ _STOP = 3
 _DROP_WARNING_INTERVAL_S = 5.0
 _MAX_DEPTH = 32
 _SEQ_MASK = 0xFFFFFFFF
+_FLUSH_AIM = 0.9  # the flush timer runs at 0.9 x flush_interval_s
 _U64_MAX = 2**64 - 1
 _LIVE: weakref.WeakSet[FlightLogWriter] = weakref.WeakSet()
 
@@ -264,7 +266,8 @@ class FlightLogWriter:
         queue_size: capacity of the queue between callers and the writer thread, messages
             (10000 = several seconds of a whole flight's traffic).
         flush_interval_s: the longest time, s, between two flushes of the data to the
-            operating system (the crash-loss window). At most 0.25 s is the requirement.
+            operating system (the crash-loss window; the timer aims at 0.9 x this so that a
+            late wake-up stays within it). At most 0.25 s is the requirement.
         clock: the ground wall clock, ns since the Unix epoch (``time.time_ns``); the
             default ``log_time`` of messages and the start time.
         topics: the topic catalogue (default :data:`quadii.flightlog.topics.TOPICS`).
@@ -599,7 +602,8 @@ class FlightLogWriter:
     def _run(self) -> None:
         q = self._queue
         handle = self._handle
-        interval = self._flush_interval
+        # aim early so that a late wake-up (GIL, scheduler) still flushes within flush_interval_s
+        interval = self._flush_interval * _FLUSH_AIM
         monotonic = time.monotonic
         next_flush = self._last_flush_mono + interval
         stopping = False

@@ -27,7 +27,8 @@ from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.flight import FlightDirector, Outcome
-from quadii.ground.runner import GroundRunner, Recorder
+from quadii.ground.flight_recorder import FlightRecorder
+from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR
@@ -92,7 +93,7 @@ def simulated_vehicle(scenario: str, lockstep: bool) -> Iterator[str]:
     """Start ``quadii sim`` as a child process; yields the ground's connection string."""
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
-           "--scenario", scenario]
+           "--scenario", scenario, "--stop-with-parent"]
     if lockstep:
         cmd.append("--lockstep")
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
@@ -154,7 +155,7 @@ def run_fly(args: argparse.Namespace) -> int:
             return (c.frames_received, c.frames_dropped, c.crc_errors) if c else (0, 0, 0)
 
         view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
-                          log_size=getattr(recorder, "size_bytes", None))
+                          log_size=recorder.size_bytes if recorder is not None else None)
         runner = GroundRunner(transport, director, recorder=recorder, on_event=view.event, on_tick=view.tick,
                               reopen=(lambda: open_transport(conn, baud=args.baud)) if not args.sim else None)
         runner_box.append(runner)
@@ -171,7 +172,7 @@ def run_fly(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, old_term)
             view.close(director)
         summary = director.summary()
-        summary["log_path"] = getattr(recorder, "path", None)
+        summary["log_path"] = recorder.path if recorder is not None else None
         summary["link_error"] = runner.link_error
         if args.json:
             print(json.dumps(summary, default=str))
@@ -183,15 +184,13 @@ def run_fly(args: argparse.Namespace) -> int:
 
 
 def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: FlightDirector,
-              nominal: VehicleParams, controller: ControllerConfig, conn: str) -> Recorder | None:
+              nominal: VehicleParams, controller: ControllerConfig, conn: str) -> FlightRecorder | None:
     if args.no_log:
         return None
-    try:
-        from quadii.ground.flight_recorder import open_flight_recorder
-    except ImportError:       # the flight log package is optional until it lands
-        return None
-    recorder: Recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv)
-    stack.callback(recorder.close)  # type: ignore[attr-defined]
+    from quadii.ground.flight_recorder import open_flight_recorder
+
+    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv)
+    stack.callback(recorder.close)
     return recorder
 
 
