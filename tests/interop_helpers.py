@@ -143,9 +143,10 @@ def child(argv: Sequence[str], name: str, *, cwd: Path = ROOT, env: dict[str, st
 
 
 def sim_argv(connect: str, *, speed: float = 1.0, extra: Sequence[str] = ()) -> list[str]:
-    """``python -m quadii.cli -v sim --connect CONNECT --speed SPEED`` (the default scenario, paper-case1)."""
+    """``python -m quadii.cli -v sim --connect CONNECT --speed SPEED`` (the default scenario, paper-case1);
+    the sim also stops by itself should the test process die without ending it."""
     return [sys.executable, "-m", "quadii.cli", "-v", "sim", "--connect", connect, "--speed", f"{speed:g}",
-            *extra]
+            "--stop-with-parent", *extra]
 
 
 def sim_env() -> dict[str, str]:

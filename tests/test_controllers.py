@@ -209,3 +209,24 @@ def test_ii_estimates_are_projected_into_their_bounds(nominal: VehicleParams) ->
     assert min(seen) >= 0.8 * mb_n - 1e-6 and max(seen) <= 1.2 * mb_n + 1e-6
     assert max(seen) == pytest.approx(1.2 * mb_n) or min(seen) == pytest.approx(0.8 * mb_n)
     assert max(abs(v) for v in c.e_I) <= max(PositionGains().integral_limit_m_s) + 1e-12
+
+
+def test_controller_config_dump_round_trips_exactly() -> None:
+    """The controller YAML logged with a flight rebuilds the same configuration (replay needs it)."""
+    import yaml
+
+    from quadii.configio import ConfigNode
+    from quadii.control.gains import (
+        ControllerConfig,
+        controller_config_from_config,
+        dump_controller_config,
+        load_controller_config,
+    )
+
+    from .conftest import CONFIGS
+    base = load_controller_config(CONFIGS / "controllers" / "paper-section5.yaml")
+    odd = ControllerConfig("nominal", "nominal", PositionGains(k_P=(0.1 + 0.2, 4.0, 1 / 3)), SetpointLimits(),
+                           AttitudeGains(epsilon=0.07))
+    for c in (base, odd):
+        again = controller_config_from_config(ConfigNode(yaml.safe_load(dump_controller_config(c)), "dump"))
+        assert again == c

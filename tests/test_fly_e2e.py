@@ -28,7 +28,7 @@ def _fly(*args: str, timeout: float = 240.0) -> tuple[int, dict[str, object], st
 def test_fly_sim_case1_completes(tmp_path: Path) -> None:
     code, s, err = _fly("--trajectory", "paper-case1", "--duration", "25", "--log", str(tmp_path / "c1.mcap"))
     assert code == 0, err
-    assert FLY_KEYS <= set(s), set(s) ^ FLY_KEYS
+    assert set(s) >= FLY_KEYS, set(s) ^ FLY_KEYS
     assert s["outcome"] == "completed" and s["landed"] is True and s["disarmed"] is True
     assert [p["phase"] for p in s["phases"]][-1] == "done"      # type: ignore[index, union-attr]
     rms = s["rms_error_m"]
@@ -58,7 +58,7 @@ def _check_log(path: Path, summary: dict[str, object]) -> None:
         assert summary_rec is not None                                   # closed cleanly
         for _schema, channel, _message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    assert DOCUMENTED_TOPICS <= set(counts), DOCUMENTED_TOPICS - set(counts)
+    assert set(counts) >= DOCUMENTED_TOPICS, DOCUMENTED_TOPICS - set(counts)
     phases = summary["phases"]
     assert isinstance(phases, list)
     t0, t1 = phases[0]["t_vehicle_s"] or 0.0, phases[-1]["t_vehicle_s"]

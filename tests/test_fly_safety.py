@@ -125,6 +125,7 @@ def test_link_cut_mid_flight_both_failsafes_fire() -> None:
     texts = [f"{e.kind}: {e.text}" for e in events]
     # ground: the stale-telemetry failsafe, with level descending setpoints sent meanwhile
     assert any(e.kind == "failsafe" and "telemetry_stale" in e.text for e in events), texts
+    assert director.stats.stale_descent_setpoints > 50      # >= 1 s of level descent commands at 50 Hz
     # vehicle: its own offboard-loss failsafe, then it landed and disarmed itself
     assert handle.autopilot.counters.failsafes == 1
     assert not handle.autopilot.armed and handle.autopilot.landed

@@ -192,3 +192,34 @@ def controller_config_from_config(node: ConfigNode) -> ControllerConfig:
 
 def load_controller_config(path: str | Path) -> ControllerConfig:
     return controller_config_from_config(ConfigNode.load(path))
+
+
+def dump_controller_config(c: ControllerConfig) -> str:
+    """The YAML text of a controller configuration in the file format that
+    :func:`load_controller_config` reads (logged with every flight, so a replay can rebuild it).
+
+    Floats are written with ``repr`` precision, so the round trip is exact.
+    """
+    import yaml
+
+    p, s, a = c.position, c.setpoint, c.attitude
+    data = {
+        "position": {
+            "law": c.position_law, "k_p": list(p.k_P), "k_i": list(p.k_I), "k_d": list(p.k_D),
+            "gamma_1": list(p.gamma_1), "gamma_2": list(p.gamma_2), "sigma_1": list(p.sigma_1),
+            "sigma_2": list(p.sigma_2), "mb_estimator": p.mb_estimator,
+            "theta_hat_1_initial": list(p.theta_hat_1_initial), "theta_hat_2_initial": p.theta_hat_2_initial,
+            "mb_bounds_ratio": list(p.mb_bounds_ratio), "damping_bounds_per_s": list(p.damping_bounds_per_s),
+            "integral_limit_m_s": list(p.integral_limit_m_s),
+        },
+        "setpoint": {
+            "tilt_max_deg": math.degrees(s.tilt_max_rad), "thrust_min": s.thrust_min, "thrust_max": s.thrust_max,
+            "rate_feedforward_filter_s": s.rate_feedforward_filter_s,
+        },
+        "attitude": {
+            "law": c.attitude_law, "lambda": list(a.Lambda), "k_s": list(a.k_s), "l_omega": list(a.l_Omega),
+            "gamma_eta": list(a.gamma_eta), "sigma_eta": list(a.sigma_eta), "epsilon": a.epsilon,
+            "eta_max": a.eta_max, "disturbance_max": a.disturbance_max,
+        },
+    }
+    return yaml.safe_dump(data, sort_keys=False)

@@ -124,6 +124,7 @@ class FlightStats:
     telemetry_samples: int = 0
     telemetry_rejected: int = 0
     setpoints_sent: int = 0
+    stale_descent_setpoints: int = 0
     foreign_frames: int = 0
 
 
@@ -648,6 +649,7 @@ class FlightDirector:
         mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
         hover = mb * self.nominal.gravity_mps2 / self.nominal.max_collective
         thrust = min(max(self.config.stale_descent_thrust_ratio * hover, 0.0), 1.0)
+        self.stats.stale_descent_setpoints += 1
         yaw = euler_from_quat(s.attitude)[2]
         self._send_setpoint(AttitudeThrustSetpoint(
             t=s.t + silence, attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),

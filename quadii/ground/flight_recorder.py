@@ -29,15 +29,15 @@ from link.messages import (
     StatusText,
     SysStatus,
 )
-from quadii.control.gains import ControllerConfig
+from quadii.control.gains import ControllerConfig, dump_controller_config
 from quadii.flightlog import FlightLogWriter, default_log_path, flight_metadata
 from quadii.flightlog import payloads as pl
 from quadii.ground.flight import FlightDirector, FlightEvent
 from quadii.model.params import VehicleParams, dump_vehicle
 from quadii.rotation import euler_from_quat
-from quadii.sim.scenario import CONFIG_DIR
 
-LOG_DIR = CONFIG_DIR.parent / "logs"
+#: Flight logs go to ./logs (relative to where quadii runs) unless --log says otherwise.
+LOG_DIR = Path("logs")
 
 
 def _ns() -> int:
@@ -160,17 +160,34 @@ class FlightRecorder:
 
 def open_flight_recorder(path: str | None, director: FlightDirector, nominal: VehicleParams,
                          controller: ControllerConfig, connection: str,
-                         argv: list[str] | None = None) -> FlightRecorder:
-    """Open the log (``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap`` unless ``path``); LogError if it cannot."""
+                         argv: list[str] | None = None, sim_scenario: str | None = None) -> FlightRecorder:
+    """Open the log (``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap`` unless ``path``); LogError if it cannot.
+
+    With ``sim_scenario`` (``fly --sim``) the simulated world is recorded too: its scenario
+    text, the true m/b and the fan windows, so plots can show the truth and shade the wind.
+    """
     log_path = Path(path) if path else default_log_path(LOG_DIR, nominal.name)
+    extra: dict[str, dict[str, object]] = {}
     config = {
         "vehicle": dump_vehicle(nominal),
-        "controller": yaml.safe_dump(_plain(controller), sort_keys=False),
+        "controller": dump_controller_config(controller),
         "ground": yaml.safe_dump(_plain(director.config), sort_keys=False),
         "connection": connection,
     }
+    if sim_scenario is not None:
+        from quadii.sim.scenario import load_scenario
+
+        sc = load_scenario(sim_scenario)
+        config["sim_scenario"] = Path(sim_scenario).read_text(encoding="utf-8")
+        extra["simulation"] = {
+            "scenario": sc.name, "mb_true": repr(sc.true.mass_over_thrust),
+            "true_vehicle": dump_vehicle(sc.true),
+            "fan_windows_s": repr(sc.disturbance.fan_windows),
+            "note": "fan windows are in the simulator's time, which is the vehicle time of the telemetry",
+        }
     metadata = flight_metadata(vehicle_name=nominal.name, controller_law=f"{controller.position_law}",
-                               config=config, command_line=argv, connection=connection)
+                               config=config, command_line=argv, connection=connection,
+                               attitude_law=controller.attitude_law, extra=extra)
     writer = FlightLogWriter(log_path, metadata=metadata)
     return FlightRecorder(writer, director)
 

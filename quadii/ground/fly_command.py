@@ -189,7 +189,8 @@ def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: F
         return None
     from quadii.ground.flight_recorder import open_flight_recorder
 
-    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv)
+    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv,
+                                    sim_scenario=args.sim_scenario if args.sim else None)
     stack.callback(recorder.close)
     return recorder
 
