@@ -158,6 +158,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from quadii.ground.fly_command import add_fly_parser
     add_fly_parser(sub)
+    from quadii.tools.replay_command import add_replay_parser
+    add_replay_parser(sub)
     return parser
 
 

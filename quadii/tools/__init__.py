@@ -1,0 +1,1 @@
+"""Tools on flight logs: replay, plot, log info/export/recover/import."""

@@ -1,0 +1,301 @@
+"""Controller re-run on a flight log: the logged telemetry in, the setpoints compared.
+
+The flight director logs every control step: the telemetry sample it answered
+(``/vehicle/local_position``), the reference it used (``/ground/reference``), the
+law's internals (``/ground/controller``) and the setpoint it sent
+(``/ground/setpoint``), all stamped with the sample's vehicle time ``t_s``, plus
+the events that change the controller (``/ground/phase``: take-off resets the law
+and the thrust/attitude mapper; ``/ground/controller.law`` changes when a failsafe
+switched to the nominal law). :func:`replay` feeds the same inputs, in logged
+order, to a controller built from the configuration in the log's metadata and
+compares the outputs. Same software version, same config: bit for bit.
+
+With another configuration (``overrides``) it is a *what-if*: the telemetry is
+fixed (the vehicle is not re-simulated), so the outputs show what the other
+law would have commanded on the same inputs, not how the flight would have gone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quadii.configio import ConfigNode
+from quadii.control.base import PositionCommand
+from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.gains import controller_config_from_config
+from quadii.control.ii_position import IIAdaptivePositionController
+from quadii.control.nominal_position import NominalPositionController
+from quadii.control.setpoint import ThrustAttitudeMapper
+from quadii.errors import ConfigError, ControlError, QuadiiError
+from quadii.flightlog import FlightLogWriter, read_log
+from quadii.flightlog.fastread import iter_topic_messages
+from quadii.flightlog import payloads as pl
+from quadii.model.params import VehicleParams, vehicle_from_config
+from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
+
+
+
+class ReplayError(QuadiiError):
+    """The log cannot be replayed (not a flight, no control steps, no configuration)."""
+
+
+@dataclass
+class ReplayResult:
+    """What a replay found.
+
+    Attributes:
+        frames: control steps re-run (telemetry samples answered by the position law).
+        compared: setpoints compared (idle setpoints at touchdown are not the law's).
+        mismatches: steps whose output differs from the log.
+        max_abs_diff: the largest difference over u (rad^2/s^2) and the setpoint fields
+            (quaternion, rad/s, thrust), in their own units.
+        max_rel_diff_u: the largest relative difference of u.
+        wall_s: time spent re-running, s (reading the log excluded).
+        read_s: time spent reading the log, s.
+        what_if: the configuration differs from the logged one.
+        outputs: (t, law, internals, setpoint) of every step, with ``keep_outputs``.
+    """
+
+    frames: int = 0
+    compared: int = 0
+    mismatches: int = 0
+    max_abs_diff: float = 0.0
+    max_rel_diff_u: float = 0.0
+    wall_s: float = 0.0
+    read_s: float = 0.0
+    what_if: bool = False
+    first_mismatch_t: float | None = None
+    outputs: list[tuple[float, str, dict[str, Any], AttitudeThrustSetpoint]] = field(default_factory=list)
+    log_times_ns: list[int] = field(default_factory=list)
+
+    @property
+    def identical(self) -> bool:
+        return self.mismatches == 0 and self.frames > 0
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def logged_config(metadata: Mapping[str, Mapping[str, str]], path: Path) -> tuple[VehicleParams, dict[str, Any]]:
+    """The nominal vehicle and the raw controller mapping recorded with the flight."""
+    cfg = metadata.get("config", {})
+    if "vehicle" not in cfg or "controller" not in cfg:
+        raise ReplayError(f"{path}: no vehicle/controller configuration in the log's metadata "
+                          "(expected a log written by quadii fly)")
+    try:
+        vehicle = vehicle_from_config(ConfigNode(yaml.safe_load(cfg["vehicle"]), f"{path} [metadata vehicle]"))
+        controller = yaml.safe_load(cfg["controller"])
+    except yaml.YAMLError as err:
+        raise ReplayError(f"{path}: unreadable configuration in the metadata: {err}") from err
+    if not isinstance(controller, dict):
+        raise ReplayError(f"{path}: the metadata's controller configuration is not a mapping")
+    return vehicle, controller
+
+
+def apply_sets(mapping: dict[str, Any], sets: Sequence[str]) -> dict[str, Any]:
+    """``section.key=value`` assignments (value in YAML) applied to a controller mapping.
+
+    The result is validated by the caller, so an unknown key or a bad value is a ConfigError
+    naming it. ``--set position.k_p=[5,5,50]``, ``--set position.law=nominal``.
+    """
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in mapping.items()}
+    for item in sets:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected section.key=value, e.g. position.k_p=[5,5,50]")
+        parts = key.strip().split(".")
+        if len(parts) != 2 or parts[0] not in ("position", "setpoint", "attitude"):
+            raise ConfigError(f"--set {item!r}: expected a key position.<name>, setpoint.<name> or "
+                              "attitude.<name>")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"--set {item!r}: the value is not valid YAML: {err}") from err
+        section = out.setdefault(parts[0], {})
+        if not isinstance(section, dict):
+            raise ConfigError(f"--set {item!r}: {parts[0]} is not a mapping in the logged configuration")
+        section[parts[1]] = value
+    return out
+
+
+def _state(p: Mapping[str, Any]) -> VehicleState:
+    return VehicleState(t=float(p["t_s"]), position=tuple(p["position_m"]),  # type: ignore[arg-type]
+                        velocity=tuple(p["velocity_mps"]))  # type: ignore[arg-type]
+
+
+def _reference(p: Mapping[str, Any]) -> ReferenceSample:
+    return ReferenceSample(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]),  # type: ignore[arg-type]
+                           tuple(p["acceleration_mps2"]), tuple(p["jerk_mps3"]),  # type: ignore[arg-type]
+                           float(p["yaw_rad"]), float(p["yaw_rate_radps"]))
+
+
+def _diff(a: Sequence[float], b: Sequence[Any]) -> float:
+    worst = 0.0
+    for x, y in zip(a, b, strict=True):
+        if y is None:          # JSON null: the logged value was not finite
+            return math.inf if math.isfinite(x) else 0.0
+        d = abs(x - float(y))
+        if d != d:
+            return math.inf
+        worst = max(worst, d)
+    return worst
+
+
+def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str | Path | None = None,
+           keep_outputs: bool = False, check_internals: bool = False) -> ReplayResult:
+    """Re-run the logged flight's position law (see the module docstring).
+
+    Args:
+        overrides: ``section.key=value`` changes to the logged controller configuration (a what-if).
+        config_file: a controller file to use instead of the logged configuration (a what-if).
+        keep_outputs: keep every replayed output (for :func:`write_what_if`).
+        check_internals: also compare the law's own output u with the logged internals.
+    """
+    p = Path(path)
+    t_read = time.perf_counter()
+    meta: dict[str, dict[str, str]] = {}
+    wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
+              "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
+    positions: dict[float, dict[str, Any]] = {}
+    setpoints: dict[float, dict[str, Any]] = {}
+    references: list[dict[str, Any]] = []
+    ref_log_ns: list[int] = []
+    takeoffs: list[float] = []
+    switches: list[float] = []
+    logged_u: dict[float, Any] = {}
+    for topic, log_ns, payload in iter_topic_messages(p, wanted, metadata=meta):
+        if topic == "/vehicle/local_position":
+            positions[payload["t_s"]] = payload
+        elif topic == "/ground/reference":
+            references.append(payload)
+            ref_log_ns.append(log_ns)
+        elif topic == "/ground/setpoint":
+            setpoints[payload["t_s"]] = payload
+        elif topic == "/ground/phase":
+            if payload.get("phase") == "takeoff" and payload.get("t_s") is not None:
+                takeoffs.append(payload["t_s"])
+        elif topic == "/ground/failsafe":
+            if payload.get("kind") == "controller" and payload.get("t_s") is not None:
+                switches.append(payload["t_s"])
+        else:
+            logged_u[payload["t_s"]] = payload.get("u")
+    read_s = time.perf_counter() - t_read
+    nominal, raw = logged_config(meta, p)
+    what_if = bool(overrides) or config_file is not None
+    if config_file is not None:
+        node = ConfigNode.load(config_file)
+        raw = {k: node.raw(k) for k in node}
+    raw = apply_sets(raw, overrides)
+    config = controller_config_from_config(ConfigNode(raw, f"{p} [controller]" if not what_if else "what-if"))
+    if not references:
+        raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
+
+    law = config.position_law
+    controller: PositionController = make_position_controller(law, nominal, config.position)
+    mapper = ThrustAttitudeMapper(nominal, config.setpoint)
+    result = ReplayResult(read_s=read_s, what_if=what_if)
+    reset_at = sorted(takeoffs)
+    switch_at = sorted(switches)
+    t0 = time.perf_counter()
+    for k, ref_payload in enumerate(references):
+        t = ref_payload["t_s"]
+        while reset_at and t >= reset_at[0]:
+            reset_at.pop(0)
+            controller.reset()
+            mapper.reset()
+        pos = positions.get(t)
+        if pos is None:
+            continue
+        state, ref = _state(pos), _reference(ref_payload)
+        cmd: PositionCommand | None
+        try:
+            cmd = controller.update(t, state, ref)
+        except ControlError:
+            cmd = None
+        if switch_at and t >= switch_at[0]:
+            # the flight switched to eq. (47) here (a failsafe): bumpless, from the I&I's e_I
+            switch_at.pop(0)
+            if law != "nominal":
+                new = NominalPositionController(nominal, config.position)
+                if isinstance(controller, IIAdaptivePositionController):
+                    new.e_I = list(controller.e_I)
+                controller, law = new, "nominal"
+                cmd = controller.update(t, state, ref)
+        if cmd is None:
+            raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s")
+        sp = mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
+        result.frames += 1
+        if keep_outputs or check_internals:
+            result.outputs.append((t, law, controller.internals(), sp))
+            result.log_times_ns.append(ref_log_ns[k])
+        logged = setpoints.get(t)
+        if logged is not None and (logged.get("collective_rad2ps2") or 0.0) != 0.0:
+            result.compared += 1
+            if sp.thrust == logged["thrust"] and list(sp.attitude) == logged["q_wxyz"] and \
+                    list(sp.body_rates) == logged["body_rates_radps"]:
+                continue                                   # bit for bit (the common case)
+            d = max(_diff(sp.attitude, logged["q_wxyz"]), _diff(sp.body_rates, logged["body_rates_radps"]),
+                    _diff((sp.thrust,), (logged["thrust"],)))
+            if d != 0.0:
+                result.mismatches += 1
+                if result.first_mismatch_t is None:
+                    result.first_mismatch_t = t
+                result.max_abs_diff = max(result.max_abs_diff, d)
+    result.wall_s = time.perf_counter() - t0
+    if check_internals:
+        _compare_u(result, logged_u)
+    return result
+
+
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """The metadata records of a log (cheap: chunks are skipped, not decompressed)."""
+    meta: dict[str, dict[str, str]] = {}
+    for _ in iter_topic_messages(path, (), metadata=meta):
+        pass
+    return meta
+
+
+def _compare_u(result: ReplayResult, logged: Mapping[float, Any]) -> None:
+    """u of every step against the logged internals (the law's own output, before the mapper)."""
+    for t, _law, internals, _sp in result.outputs:
+        u_log = logged.get(t)
+        u = internals.get("u")
+        if u_log is None or not isinstance(u, tuple):
+            continue
+        d = _diff(u, u_log)
+        if d != 0.0:
+            result.mismatches += 1
+            if result.first_mismatch_t is None:
+                result.first_mismatch_t = t
+        result.max_abs_diff = max(result.max_abs_diff, d)
+        scale = max(abs(float(v)) for v in u_log if v is not None) if any(v is not None for v in u_log) else 1.0
+        if scale > 0 and math.isfinite(d):
+            result.max_rel_diff_u = max(result.max_rel_diff_u, d / scale)
+
+
+def write_what_if(src: str | Path, dst: str | Path, result: ReplayResult, description: str) -> Path:
+    """A new log with the logged telemetry and reference and the replayed controller and setpoints."""
+    data = read_log(src, topics=("/vehicle/local_position", "/vehicle/attitude", "/ground/reference",
+                                 "/ground/phase", "/ground/failsafe"))
+    meta = {k: dict(v) for k, v in data.metadata.items()}
+    meta["replay"] = {"source": str(src), "what_if": description,
+                      "note": "telemetry is the logged flight's (fixed); the controller outputs are re-computed"}
+    out = Path(dst)
+    total = sum(len(m) for m in data.messages.values()) + 2 * len(result.outputs)
+    # offline: a queue that holds everything, so nothing is dropped however fast we write
+    with FlightLogWriter(out, metadata=meta, queue_size=total + 1000) as w:
+        for topic, msgs in data.messages.items():
+            for log_ns, payload in msgs:
+                w.write(topic, payload, log_time_ns=log_ns)
+        for (t, law, internals, sp), ns in zip(result.outputs, result.log_times_ns, strict=True):
+            w.write("/ground/controller", pl.controller(t, law, internals), log_time_ns=ns)
+            w.write("/ground/setpoint", pl.setpoint(sp), log_time_ns=ns)
+    return out

@@ -1,0 +1,87 @@
+"""`quadii replay`: a fresh flight log re-runs bit for bit; a what-if says so; bad input is one line."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from quadii.tools.replay import replay
+
+from .conftest import CONFIGS
+
+
+def _quadii(*args: str, timeout: float = 180.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "quadii.cli", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def flight_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    log = tmp_path_factory.mktemp("replay") / "flight.mcap"
+    out = _quadii("fly", "--sim", "--lockstep", "--duration", "12", "--log", str(log), "--quiet")
+    assert out.returncode == 0, out.stderr
+    return log
+
+
+def test_replay_of_a_fresh_log_is_bit_identical(flight_log: Path) -> None:
+    out = _quadii("replay", str(flight_log), "--check-internals")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "bit-identical" in out.stdout
+    r = replay(flight_log, check_internals=True)
+    assert r.frames > 1000 and r.compared > 1000 and r.mismatches == 0 and r.max_abs_diff == 0.0
+
+
+def test_replay_detects_a_changed_controller(flight_log: Path) -> None:
+    """The check can fail: a different gain set must not pass as identical."""
+    r = replay(flight_log, overrides=["position.k_d=[4, 4, 21]"])
+    assert r.what_if and r.mismatches > 0 and r.max_abs_diff > 0.0
+
+
+def test_what_if_changes_outputs_says_so_and_writes_a_log(flight_log: Path, tmp_path: Path) -> None:
+    out_log = tmp_path / "whatif.mcap"
+    out = _quadii("replay", str(flight_log), "--set", "position.law=nominal", "-o", str(out_log))
+    assert out.returncode == 0, out.stderr
+    assert "telemetry is the logged flight's, fixed" in out.stdout
+    assert "setpoints differ" in out.stdout
+    from quadii.flightlog import read_log
+    data = read_log(out_log)
+    assert data.clean
+    assert {c["law"] for c in data.payloads("/ground/controller")} == {"nominal"}
+    assert len(data.payloads("/ground/setpoint")) == len(data.payloads("/ground/reference")) > 1000
+    assert "replay" in data.metadata
+
+
+def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Path) -> None:
+    text = (CONFIGS / "controllers" / "paper-section5.yaml").read_text()
+    narrow = tmp_path / "narrow.yaml"
+    narrow.write_text(text.replace("mb_bounds_ratio: [0.5, 3.0]", "mb_bounds_ratio: [0.8, 1.1]"))
+    log = tmp_path / "switch.mcap"
+    out = _quadii("fly", "--sim", "--lockstep", "--duration", "10", "--controller-config", str(narrow),
+                  "--log", str(log), "--quiet")
+    assert out.returncode == 7, out.stderr          # a failsafe fired, landed and disarmed
+    r = replay(log, check_internals=True)
+    assert r.mismatches == 0 and r.frames > 500
+
+
+def test_bad_inputs_are_one_line_errors(tmp_path: Path, flight_log: Path) -> None:
+    text = tmp_path / "notes.txt"
+    text.write_text("not a flight log\n")
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    from quadii.flightlog import FlightLogWriter
+    grounded = tmp_path / "grounded.mcap"
+    with FlightLogWriter(grounded, metadata={"quadii": {"vehicle": "x"}}) as w:
+        w.write("/vehicle/heartbeat", {"type": 2, "autopilot": 12, "base_mode": 0, "custom_mode": 0,
+                                       "system_status": 3})
+    cases = [([str(text)], "not an MCAP"), ([str(empty)], "not an MCAP"),
+             ([str(grounded)], "configuration"), ([str(tmp_path / "missing.mcap")], "cannot read"),
+             ([str(flight_log), "--set", "position.k_q=1"], "position.k_q"),
+             ([str(flight_log), "--set", "k_p"], "section.key=value")]
+    for args, message in cases:
+        out = _quadii("replay", *args, timeout=60)
+        assert out.returncode != 0, args
+        assert message in out.stderr, (args, out.stderr)
+        assert "Traceback" not in out.stderr and out.stderr.strip().count("\n") == 0, out.stderr
