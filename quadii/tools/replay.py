@@ -35,11 +35,10 @@ from quadii.control.nominal_position import NominalPositionController
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
-from quadii.flightlog.fastread import iter_topic_messages
 from quadii.flightlog import payloads as pl
+from quadii.flightlog.fastread import iter_topic_messages
 from quadii.model.params import VehicleParams, vehicle_from_config
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
-
 
 
 class ReplayError(QuadiiError):
