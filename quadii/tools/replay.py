@@ -126,13 +126,12 @@ def apply_sets(mapping: dict[str, Any], sets: Sequence[str]) -> dict[str, Any]:
 
 
 def _state(p: Mapping[str, Any]) -> VehicleState:
-    return VehicleState(t=float(p["t_s"]), position=tuple(p["position_m"]),  # type: ignore[arg-type]
-                        velocity=tuple(p["velocity_mps"]))  # type: ignore[arg-type]
+    return VehicleState(t=float(p["t_s"]), position=tuple(p["position_m"]), velocity=tuple(p["velocity_mps"]))
 
 
 def _reference(p: Mapping[str, Any]) -> ReferenceSample:
-    return ReferenceSample(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]),  # type: ignore[arg-type]
-                           tuple(p["acceleration_mps2"]), tuple(p["jerk_mps3"]),  # type: ignore[arg-type]
+    return ReferenceSample(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]),
+                           tuple(p["acceleration_mps2"]), tuple(p["jerk_mps3"]),
                            float(p["yaw_rad"]), float(p["yaw_rate_radps"]))
 
 

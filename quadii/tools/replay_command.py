@@ -31,7 +31,8 @@ def run_replay(args: argparse.Namespace) -> int:
     if getattr(args, "serve", None):
         from quadii.tools.serve_replay import run_serve
 
-        return run_serve(args)
+        code: int = run_serve(args)
+        return code
     log = Path(args.log)
     what_if = bool(args.set) or args.config is not None
     result = replay(log, overrides=args.set, config_file=args.config, keep_outputs=what_if,
