@@ -25,3 +25,4 @@ geofence_min_m: [-3.0, -3.0, -0.5]   # world ENU box; leaving it -> land
 geofence_max_m: [3.0, 3.0, 3.0]
 on_estimator_fault: nominal    # nominal: switch to eq. (47); land: land with it
 link_budget_margin: 0.8        # the configured rates may use at most 80 % of a serial link
+check_plan_in_fence: true      # preflight refuses a trajectory that leaves the geofence

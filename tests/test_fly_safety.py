@@ -171,9 +171,17 @@ def test_second_interrupt_disarms_in_the_air() -> None:
     assert any("kill" in e for e in events)
 
 
+def test_trajectory_outside_the_geofence_is_refused_before_arming() -> None:
+    outcome, _director, handle, events = _run(trajectory=Hover((5.0, 0.0, 1.0)))
+    assert outcome is Outcome.PREFLIGHT_FAILED
+    assert any("leaves the geofence" in e for e in events), events
+    assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
+
+
 def test_geofence_breach_lands() -> None:
-    far = Hover((5.0, 0.0, 1.0))          # outside the default 3 m box
-    outcome, _director, handle, events = _run(trajectory=far, ground=replace(FAST, takeoff_speed_mps=1.0))
+    far = Hover((5.0, 0.0, 1.0))          # outside the default 3 m box (preflight plan check off)
+    outcome, _director, handle, events = _run(trajectory=far, ground=replace(FAST, takeoff_speed_mps=1.0,
+                                                                             check_plan_in_fence=False))
     assert any("geofence" in e for e in events), events
     assert outcome is Outcome.FAILSAFE_LANDED
     assert not handle.autopilot.armed                                  # type: ignore[attr-defined]

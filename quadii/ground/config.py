@@ -42,6 +42,7 @@ class GroundConfig:
         on_estimator_fault: "nominal" (switch to eq. 47) or "land" when the I&I estimate leaves
             its bounds or a non-finite value appears.
         link_budget_margin: the configured rates must use at most this fraction of the link.
+        check_plan_in_fence: preflight refuses a trajectory that leaves the geofence.
     """
 
     system_id: int = 255
@@ -69,6 +70,7 @@ class GroundConfig:
     geofence_min_m: tuple[float, float, float] = (-3.0, -3.0, -0.5)
     geofence_max_m: tuple[float, float, float] = (3.0, 3.0, 3.0)
     on_estimator_fault: str = "nominal"
+    check_plan_in_fence: bool = True
     link_budget_margin: float = 0.8
 
 
@@ -108,6 +110,7 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         geofence_min_m=(fence_min[0], fence_min[1], fence_min[2]),
         geofence_max_m=(fence_max[0], fence_max[1], fence_max[2]),
         on_estimator_fault=node.string("on_estimator_fault", d.on_estimator_fault, choices=("nominal", "land")),
+        check_plan_in_fence=node.boolean("check_plan_in_fence", d.check_plan_in_fence),
         link_budget_margin=node.number("link_budget_margin", d.link_budget_margin, minimum=0.1, maximum=1.0),
     )
     node.finish()

@@ -553,11 +553,29 @@ class FlightDirector:
             problems.append("the vehicle reports no battery state (SYS_STATUS)")
         elif self.battery_v is not None and self.battery_v < cfg.battery_min_v:
             problems.append(f"battery {self.battery_v:.2f} V below {cfg.battery_min_v:.2f} V")
+        outside = self._plan_outside_fence()
+        if outside:
+            problems.append(outside)
         if self.baud is not None:
             budget = self.link_budget()
             if budget is not None and not budget.fits:
                 problems.append(budget.message)
         return problems
+
+    def _plan_outside_fence(self) -> str:
+        """Where the trajectory leaves the geofence (sampled at 10 Hz), '' if it stays inside."""
+        if not self.config.check_plan_in_fence:
+            return ""
+        duration = self.flight_duration_s or (self.trajectory.duration if math.isfinite(self.trajectory.duration)
+                                              else self.config.trajectory_duration_s)
+        n = max(1, int(duration * 10))
+        for k in range(n + 1):
+            t = duration * k / n
+            p = self.trajectory.sample(t).position
+            if self._outside_fence(p):
+                return (f"the trajectory leaves the geofence at t = {t:.1f} s, position {_fmt(p)} m "
+                        f"(box {list(self.config.geofence_min_m)} .. {list(self.config.geofence_max_m)} m)")
+        return ""
 
     def link_budget(self) -> LinkBudget | None:
         """The serial link budget at the configured rates (None on network links)."""
