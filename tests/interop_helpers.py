@@ -16,7 +16,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from types import ModuleType
 
@@ -55,7 +55,7 @@ def free_port(kind: socket.SocketKind) -> int:
 class OutputWatcher:
     """Reads a child's text output in a thread; lets a test wait for a pattern in it."""
 
-    def __init__(self, stream: object, name: str) -> None:
+    def __init__(self, stream: Iterable[str], name: str) -> None:
         self.name = name
         self._lines: list[str] = []
         self._cond = threading.Condition()
@@ -63,9 +63,9 @@ class OutputWatcher:
         self._thread = threading.Thread(target=self._read, args=(stream,), name=f"watch-{name}", daemon=True)
         self._thread.start()
 
-    def _read(self, stream: object) -> None:
+    def _read(self, stream: Iterable[str]) -> None:
         try:
-            for line in stream:  # type: ignore[attr-defined]
+            for line in stream:
                 with self._cond:
                     self._lines.append(line)
                     self._cond.notify_all()

@@ -5,7 +5,7 @@ published as ``mavsdk`` up to 3.x. PyPI's ``mavsdk>=4`` is a different, native b
 The wheel ships a statically linked ``mavsdk_server`` (``mavsdk_grpc/bin/``), so nothing
 is downloaded at run time.
 
-The flight: connect, read one position and attitude sample, arm, stream
+The flight: connect, read one position and attitude sample and the health, arm, stream
 ``offboard.set_attitude`` (level, current heading, thrust above hover), ``offboard.start()``,
 climb, back to hover thrust, ``offboard.stop()`` (MAVSDK switches to HOLD), ``action.land()``,
 touchdown, disarm (or the sim's own disarm 1 s after touchdown). The sim runs in real time
@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 import pytest
 
-from link.messages import CommandLong, MavCmd, MavResult, Message, Received, SetAttitudeTarget
+from link.messages import CommandAck, CommandLong, MavCmd, MavResult, Message, Received, SetAttitudeTarget
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.scenario import load_scenario
 from quadii.sim.world import SimulatedWorld
@@ -35,9 +35,8 @@ from .interop_helpers import LOOPBACK, OutputWatcher, child, free_port, require_
 
 T = TypeVar("T")
 
-#: Nominal hover thrust of paper-case1 (README: normalized thrust, Table 1, 50000 rad/min).
-HOVER_THRUST = 0.476
-CLIMB_THRUST = 0.6
+SCENARIO = SCENARIOS / "paper-case1.yaml"          # the sim's default scenario
+CLIMB_THRUST = 0.6                                 # normalized; hover is about 0.476 (README)
 FLIGHT_TIMEOUT_S = 60.0
 
 
@@ -57,11 +56,18 @@ async def first(stream: AsyncIterator[T], what: str, timeout: float,
     try:
         return await asyncio.wait_for(scan(), timeout)
     except asyncio.TimeoutError:
-        raise AssertionError(f"{what}: not within {timeout:g} s (last value: {last or 'none'})") from None
+        seen = str(last[0]) if last else "none"      # MAVSDK's types have __str__, not __repr__
+        raise AssertionError(f"{what}: not within {timeout:g} s (last value: {seen})") from None
     finally:
         aclose = getattr(stream, "aclose", None)
         if aclose is not None:
             await aclose()
+
+
+def hover_thrust() -> float:
+    """The nominal hover thrust of the sim's vehicle, normalized (0.476 with Table 1)."""
+    nominal = load_scenario(SCENARIO).nominal
+    return float(nominal.thrust_to_normalized(nominal.hover_collective))
 
 
 async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
@@ -69,6 +75,8 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
     from mavsdk_grpc.offboard import Attitude
     from mavsdk_grpc.telemetry import FlightMode
 
+    hover = hover_thrust()
+    assert 0.4 < hover < CLIMB_THRUST
     t0 = time.monotonic()
 
     def note(text: str) -> None:
@@ -102,6 +110,10 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
                                                first(tel.armed(), "armed", 5.0),
                                                first(tel.in_air(), "in_air", 5.0))
     assert (mode, armed, in_air) == (FlightMode.POSCTL, False, False)
+    # SYS_STATUS: pre-arm checks pass, local position (optical flow) ok; no GPS on this vehicle
+    health = await first(tel.health(), "health armable", 5.0, lambda h: bool(h.is_armable))
+    note(f"health {health}")
+    assert health.is_local_position_ok and health.is_home_position_ok
 
     await drone.action.arm()
     await first(tel.armed(), "armed after arm()", 5.0, lambda a: a is True)
@@ -117,7 +129,7 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
 
     climbed = await first(tel.position_velocity_ned(), "climb to 0.3 m", 5.0,
                           lambda s: s.position.down_m < -0.3)
-    await drone.offboard.set_attitude(Attitude(0.0, 0.0, yaw, HOVER_THRUST))   # stop accelerating
+    await drone.offboard.set_attitude(Attitude(0.0, 0.0, yaw, hover))   # stop accelerating
     note(f"climbed: {climbed.position}, {climbed.velocity}")
     assert climbed.velocity.down_m_s < 0.0, "going up"
     assert abs(climbed.position.north_m) < 0.2 and abs(climbed.position.east_m) < 0.2, "a vertical climb"
@@ -125,7 +137,7 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
     assert abs(euler.roll_deg) < 5.0 and abs(euler.pitch_deg) < 5.0
     assert abs(math.remainder(euler.yaw_deg - yaw, 360.0)) < 5.0, "heading held"
     await airborne
-    # at hover thrust the climb goes on at about the same speed: 0.476 is hover, as the README says
+    # at hover thrust the climb goes on at about the same speed
     await asyncio.sleep(0.5)
     cruise = await first(tel.position_velocity_ned(), "position at hover thrust", 2.0)
     note(f"at hover thrust: {cruise.position}, {cruise.velocity}")
@@ -203,21 +215,21 @@ def _rx(message: Message, msg_id: int) -> Received:
 
 
 def _command(ap: SimAutopilot, command: int, *params: float) -> int:
+    """COMMAND_LONG to the sim (unused parameters 0); returns the result of its one COMMAND_ACK."""
     p = (*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)[:7]
     out = ap.handle(_rx(CommandLong(target_system=1, target_component=1, command=command, param1=p[0],
                                     param2=p[1], param3=p[2], param4=p[3], param5=p[4], param6=p[5],
                                     param7=p[6]), 76))
-    acks = [m for m in out if getattr(m, "command", None) == command]
-    assert len(acks) == 1
-    result: int = acks[0].result  # type: ignore[attr-defined]
-    return result
+    acks = [m for m in out if isinstance(m, CommandAck) and m.command == command]
+    assert len(acks) == 1, out
+    return acks[0].result
 
 
 def test_sim_descends_gently_when_mavsdk_offboard_stop_switches_to_hold() -> None:
     """``offboard.stop()`` is DO_SET_MODE AUTO.LOITER (HOLD) in the air: the sim descends at
     MPC_LAND_SPEED from the current thrust and heading (it used to fall at 2 m/s and turn to
     yaw 0: its descent loop was seeded only on the way into AUTO.LAND)."""
-    world = SimulatedWorld(load_scenario(SCENARIOS / "paper-case1.yaml"))
+    world = SimulatedWorld(load_scenario(SCENARIO))
     ap = SimAutopilot(world)
     q = quat_from_euler(0.0, 0.0, 0.5 * math.pi)        # turn north in the climb (ENU yaw)
     per_setpoint = round(0.05 / world.dt)             # MAVSDK's 20 Hz

@@ -106,8 +106,10 @@ MAV_AUTOPILOT_PX4 = 12
 MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT = 2
 MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET = 128
 MAV_PROTOCOL_CAPABILITY_MAVLINK2 = 8192
-#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow.
-SENSOR_BITS = 1 | 2 | 4 | 8 | 64
+#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow, and
+#: MAV_SYS_STATUS_PREARM_CHECK (pre-arm checks pass, as PX4 reports it: MAVSDK's
+#: ``health.is_armable`` and QGC's "Ready To Fly" read it).
+SENSOR_BITS = 1 | 2 | 4 | 8 | 64 | 0x10000000
 #: The home of PX4 SITL (Zurich), for tools that want a global position.
 HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
 
