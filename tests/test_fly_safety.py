@@ -202,3 +202,32 @@ def test_estimate_out_of_bounds_switches_to_nominal() -> None:
     assert any("switch to the nominal controller" in t for t in texts), texts
     assert director.law == "nominal"
     assert outcome is Outcome.FAILSAFE_LANDED
+
+
+def test_sim_refuses_offboard_before_a_second_of_setpoints() -> None:
+    """PX4's rule (DESIGN.md): OFFBOARD needs setpoints at >= 2 Hz for more than 1 s first."""
+    from link.messages import CommandLong, MavResult, Received, SetAttitudeTarget
+
+    from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle.autopilot import SimAutopilot
+
+    ap = SimAutopilot(SimulatedWorld(scenario("paper-case1")))
+
+    def rx(m: object) -> Received:
+        return Received(m, 255, 190, 0, 0, 2, False, None, b"")  # type: ignore[arg-type]
+
+    def offboard() -> int:
+        acks = ap.handle(rx(CommandLong(1, 1, 176, 0, 1.0, 6.0)))
+        return int(acks[0].result)   # type: ignore[attr-defined]
+
+    sp = SetAttitudeTarget(0.0, 1, 1, (1.0, 0.0, 0.0, 0.0), thrust=0.0)
+    for _ in range(60):              # 0.6 s of setpoints at 100 Hz
+        ap.handle(rx(sp))
+        for _ in range(10):
+            ap.tick()
+    assert offboard() == MavResult.TEMPORARILY_REJECTED
+    for _ in range(60):              # 1.2 s in all
+        ap.handle(rx(sp))
+        for _ in range(10):
+            ap.tick()
+    assert offboard() == MavResult.ACCEPTED

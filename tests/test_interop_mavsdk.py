@@ -119,9 +119,9 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
     await first(tel.armed(), "armed after arm()", 5.0, lambda a: a is True)
     note("armed")
 
-    # the setpoint must stream before the switch (PX4 and the sim want >= 2 Hz first)
+    # the setpoint must stream before the switch (PX4 and the sim want >= 2 Hz for more than 1 s)
     await drone.offboard.set_attitude(Attitude(0.0, 0.0, yaw, CLIMB_THRUST))
-    await asyncio.sleep(0.5)
+    await asyncio.sleep(1.3)
     await drone.offboard.start()
     note("offboard started")
     airborne = asyncio.ensure_future(first(tel.in_air(), "in_air in flight", 5.0, lambda a: a is True))
@@ -251,7 +251,7 @@ def test_sim_descends_gently_when_mavsdk_offboard_stop_switches_to_hold() -> Non
             abs(world.state.body_rates[2]) < 0.2
 
     assert _command(ap, MavCmd.COMPONENT_ARM_DISARM, 1.0) == MavResult.ACCEPTED
-    run(0.3)
+    run(1.2)                      # PX4 wants setpoints for more than 1 s before OFFBOARD
     assert _command(ap, MavCmd.DO_SET_MODE, 1.0, 6.0) == MavResult.ACCEPTED
     run(5.0, until=turned_and_climbed)
     assert turned_and_climbed()

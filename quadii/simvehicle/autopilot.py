@@ -176,12 +176,14 @@ class SimAutopilot:
         self._hb = HeartbeatSupervisor(self._heartbeat(), accept=is_gcs_heartbeat,
                                        own_sysid=self.config.system_id)
         self._timesync = TimeSync(own_sysid=self.config.system_id, send_requests=False)
+        self._hb_due: float | None = None
         self._every: dict[int, int] = {}
         for msg_id, hz in self.config.rates_hz.items():
             self._set_rate(msg_id, hz)
         self._pending: deque[Message] = deque()
         self._setpoint_times: deque[float] = deque(maxlen=8)
         self.last_setpoint_t: float | None = None
+        self._stream_start: float | None = None
         self.awaiting_answer = False
         self._ground_since: float | None = 0.0 if world.state.on_ground else None
         self._armed_at: float = 0.0
@@ -214,9 +216,10 @@ class SimAutopilot:
         return int(LandedState.IN_AIR)
 
     def setpoints_streaming(self, now: float) -> bool:
-        """Valid setpoints at >= 2 Hz over the last second (PX4's condition for OFFBOARD)."""
-        recent = [t for t in self._setpoint_times if now - t <= 1.0]
-        return len(recent) >= 2 and now - recent[-1] <= 0.5
+        """Valid setpoints at >= 2 Hz for more than a second (PX4's condition for OFFBOARD)."""
+        start = self._stream_start
+        last = self.last_setpoint_t
+        return start is not None and last is not None and now - last <= 0.5 and now - start > 1.0
 
     def _heartbeat(self) -> Heartbeat:
         base = int(MavModeFlag.CUSTOM_MODE_ENABLED) | 16          # custom mode, stabilize
@@ -247,22 +250,19 @@ class SimAutopilot:
         out: list[Message] = list(self._timesync.on_message(rx, now))
         m = rx.message
         if isinstance(m, SetAttitudeTarget):
-            self._on_setpoint(m)
-        elif isinstance(m, CommandLong):
-            if m.target_system in (0, self.config.system_id):
-                out += self._on_command(m, rx)
-            else:
+            self._on_setpoint(m)        # checks its own target (a wrong one is counted as rejected)
+        elif isinstance(m, (CommandLong, ParamRequestList, ParamRequestRead, ParamSet)):
+            if m.target_system not in (0, self.config.system_id):
                 self.counters.frames_ignored += 1
-        elif isinstance(m, ParamRequestList):
-            if m.target_system in (0, self.config.system_id):
+            elif isinstance(m, CommandLong):
+                out += self._on_command(m, rx)
+            elif isinstance(m, ParamRequestList):
                 out += [self._param_value(name) for name in self.params]
-        elif isinstance(m, ParamRequestRead):
-            if m.target_system in (0, self.config.system_id):
+            elif isinstance(m, ParamRequestRead):
                 name = m.param_id if m.param_index < 0 else self._param_name(m.param_index)
                 if name in self.params:
                     out.append(self._param_value(name))
-        elif isinstance(m, ParamSet):
-            if m.target_system in (0, self.config.system_id):
+            else:
                 out += self._on_param_set(m)
         out += self._drain_pending()
         return out
@@ -275,6 +275,8 @@ class SimAutopilot:
             return
         self.counters.setpoints_accepted += 1
         now = self.t
+        if self.last_setpoint_t is None or now - self.last_setpoint_t > 0.5:
+            self._stream_start = now          # a new stream (>= 2 Hz means gaps of at most 0.5 s)
         self._setpoint_times.append(now)
         self.last_setpoint_t = now
         self.awaiting_answer = False
@@ -295,9 +297,9 @@ class SimAutopilot:
             return "attitude_ignored"
         if not all(math.isfinite(v) for v in m.body_rates):
             return "non_finite_rates"
-        if not (m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE):
-            if not math.isfinite(m.thrust) or not 0.0 <= m.thrust <= 1.0:
-                return "thrust_out_of_range"
+        thrust_used = not m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE
+        if thrust_used and (not math.isfinite(m.thrust) or not 0.0 <= m.thrust <= 1.0):
+            return "thrust_out_of_range"
         return ""
 
     def _apply(self, m: SetAttitudeTarget) -> None:
@@ -529,8 +531,12 @@ class SimAutopilot:
     def _telemetry(self, k: int) -> list[Message]:
         out: list[Message] = []
         now = self.t
-        self._hb.own = self._heartbeat()
-        out += self._hb.poll(now)
+        if self._hb_due is None or now >= self._hb_due:
+            self._hb.own = self._heartbeat()       # fresh arm state / mode for the one that goes out
+            sent = self._hb.poll(now)
+            if sent:
+                self._hb_due = now + self._hb.period - 1e-9
+            out += sent
         every = self._every
         due = [msg_id for msg_id, n in every.items()
                if k % n == 0 and msg_id not in self.config.disabled_streams]
