@@ -61,14 +61,26 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle.runner import SimVehicleRunner
 
     scenario = load_scenario(args.scenario, seed=args.seed)
+    # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
+    from link.faults import fault_rngs, parse_fault_overrides
+    from link.transport import FaultyTransport, Transport
+    faults = parse_fault_overrides(args.fault or [], scenario.link_faults)
+    if args.lockstep and faults.holds_packets:
+        print("quadii sim: warning: delay/jitter/reorder/duplicate are in simulated time, which --lockstep holds "
+              "still while waiting for the ground's answer: each wait will time out (use real time)", file=sys.stderr)
+    # -- end link faults --
     world = SimulatedWorld(scenario, attitude_law=args.attitude_law)
     config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
     autopilot = SimAutopilot(world, config)
-    transport = open_transport(args.connect)
+    transport: Transport = open_transport(args.connect)
+    if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
+        tx_rng, rx_rng = fault_rngs(scenario.seed)
+        transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)
     runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed)
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
     print(f"quadii sim: vehicle {config.system_id} ({scenario.name}, attitude law "
-          f"{world.onboard.controller.name}) on {args.connect}, {mode}; Ctrl-C to stop", flush=True)
+          f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}; "
+          "Ctrl-C to stop", flush=True)
     stop = threading.Event()
     if args.stop_with_parent:
         parent = os.getppid()
@@ -90,6 +102,9 @@ def _sim(args: argparse.Namespace) -> int:
     c = autopilot.counters
     print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
+    if isinstance(transport, FaultyTransport):  # link faults: what each fault did
+        fs = transport.fault_stats
+        print(f"quadii sim: link faults: to the ground {fs.tx.describe()}; from the ground {fs.rx.describe()}")
     return exitcodes.OK
 
 
@@ -153,6 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
     veh.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     veh.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
+    veh.add_argument("--fault", action="append", metavar="KEY=VALUE",
+                     help="inject a link fault, both directions, over the scenario's link_faults (repeatable), "
+                          "e.g. --fault loss=0.05 --fault delay_s=0.02 --fault cut_at_s=10 --fault cut_for_s=2; "
+                          "keys: loss, burst_loss_enter/exit/bad, delay_s, jitter_s, jitter_distribution, reorder, "
+                          "reorder_delay_s, duplicate, corrupt_per_byte, cut_at_s, cut_for_s, cuts=AT:FOR,...; "
+                          "times in simulated s (see link/faults.py)")
     veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 
@@ -160,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_fly_parser(sub)
     from quadii.tools.replay_command import add_replay_parser
     add_replay_parser(sub)
+    from quadii.tools.plot_command import add_plot_parser
+    add_plot_parser(sub)
     return parser
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -37,6 +38,12 @@ def test_fly_sim_case1_completes(tmp_path: Path) -> None:
     assert abs(mb / mb_true - 1.0) < 0.1
     assert s["failsafes"] == [] and s["diverged"] is False
     _check_log(tmp_path / "c1.mcap", s)
+    # the hand-over from the path to the landing is gentle (a 1 s blend once asked for 16 deg)
+    from quadii.flightlog import read_log
+    data = read_log(tmp_path / "c1.mcap", topics=["/ground/setpoint", "/ground/phase"])
+    land = next(p["t_s"] for p in data.payloads("/ground/phase") if p["phase"] == "land")
+    tilt = max(max(abs(a) for a in p["euler_rad"][:2]) for p in data.payloads("/ground/setpoint") if p["t_s"] >= land)
+    assert tilt < math.radians(8.0)
 
 
 DOCUMENTED_TOPICS = {

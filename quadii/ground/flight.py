@@ -453,11 +453,14 @@ class FlightDirector:
         else:
             p0, v0 = self.last_reference.position, self.last_reference.velocity
         height = max(p0[2], 0.0) + 0.1
-        t_down = max(2.0, height / self.config.land_speed_mps)
+        # a minimum-jerk descent peaks at 1.875x its mean speed: time it so the peak is land_speed
+        t_down = max(3.0, 1.875 * height / self.config.land_speed_mps)
         target = (p0[0], p0[1], -0.1)      # below the ground so the vehicle is pressed onto it
         yaw = euler_from_quat(s.attitude)[2]
-        descent = GoTo(p0, target, t_down, yaw=yaw, shape="linear")
-        self._plan = StartFromState(descent, p0, v0, yaw, blend_s=1.0)
+        descent = GoTo(p0, target, t_down, yaw=yaw)
+        # the blend takes over the velocity the vehicle (or the reference) had: 3 s keeps the
+        # braking gentle (a 1 s blend from 0.35 m/s asked for ~2 m/s^2, 16 deg of tilt)
+        self._plan = StartFromState(descent, p0, v0, yaw, blend_s=3.0)
         self._plan_t0 = s.t
         self._land_started_t = s.t
         self._touchdown_since = None

@@ -48,7 +48,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      help="nominal vehicle parameters (what the controller is told)")
     fly.add_argument("--trajectory", default="paper-case1",
                      help=f"trajectory file (YAML) or name: {', '.join(NAMED_TRAJECTORIES)}")
-    fly.add_argument("--controller", choices=sorted(CONTROLLER_PAIRS), help="position law (default: the file's)")
+    fly.add_argument("--controller", choices=sorted(CONTROLLER_PAIRS),
+                     help="position law: ii (eqs. 17-19) or nominal (eq. 47); with --sim, nominal also runs the "
+                          "simulated firmware's nominal attitude law (eq. 32), as the paper's comparison does")
     fly.add_argument("--controller-config", default=str(CONFIG_DIR / "controllers" / "paper-section5.yaml"),
                      help="controller gains and limits")
     fly.add_argument("--config", default=str(CONFIG_DIR / "ground.yaml"), help="ground settings (timeouts, "
@@ -89,11 +91,13 @@ def _free_udp_port() -> int:
 
 
 @contextlib.contextmanager
-def simulated_vehicle(scenario: str, lockstep: bool) -> Iterator[str]:
+def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None) -> Iterator[str]:
     """Start ``quadii sim`` as a child process; yields the ground's connection string."""
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
            "--scenario", scenario, "--stop-with-parent"]
+    if attitude_law:
+        cmd += ["--attitude-law", attitude_law]
     if lockstep:
         cmd.append("--lockstep")
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
@@ -135,8 +139,13 @@ def run_fly(args: argparse.Namespace) -> int:
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
     with contextlib.ExitStack() as stack:
-        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep)) if args.sim \
-            else args.connect
+        # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
+        # firmware runs the attitude law that goes with --controller
+        sim_attitude = "nominal" if args.controller == "nominal" else None
+        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep, sim_attitude)) \
+            if args.sim else args.connect
+        if args.sim:
+            controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
         transport: Transport = open_transport(conn, baud=args.baud)
         stack.callback(transport.close)
         baud = getattr(transport, "baudrate", None)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from link.faults import NO_FAULTS, FaultConfig, faults_from_config  # the link_faults: mapping
 from quadii.configio import ConfigNode
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError
@@ -80,6 +81,8 @@ class Scenario:
     score_after_s: float
     seed: int
     start_from_state: bool
+    #: faults of the vehicle's MAVLink link (``quadii sim``): the ``link_faults:`` mapping, see link/faults.py
+    link_faults: FaultConfig = NO_FAULTS
 
     def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
         """The same scenario flown with other control laws."""
@@ -161,10 +164,11 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
             raise ConfigError(f"--duration {duration_s!r}: expected a number of seconds > 0")
         duration = duration_s
     score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
+    link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
-        start_from_state=start_from_state,
+        start_from_state=start_from_state, link_faults=link_faults,
     )
