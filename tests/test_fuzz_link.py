@@ -107,7 +107,7 @@ class Sender:
     mav: Any
 
     def pack(self, msg: Any, v1: bool) -> bytes:
-        frame = bytes(msg.pack(self.mav, force_mavlink1=v1 and msg.id in V1_CAPABLE))
+        frame = bytes(msg.pack(self.mav, force_mavlink1=v1 and type(msg).id in V1_CAPABLE))
         self.mav.seq = (self.mav.seq + 1) % 256
         return frame
 

@@ -309,9 +309,13 @@ def test_corruption_is_caught_by_the_mavlink_crc() -> None:
     assert a.fault_stats.tx.corrupted_bytes == a.stats.corrupted_bytes > 0
     assert corrupted > 50
     assert counters.crc_errors >= 0.8 * corrupted  # a hit on the start byte is garbage, not a CRC error
-    assert counters.frames_received == len(delivered) == n - corrupted  # no corrupted frame gets through
+    # no corrupted LOCAL_POSITION_NED gets through; a hit on the message id makes an id the codec
+    # does not know, whose CRC it cannot check: it is passed on as Unknown and counted
+    positions = [rx for rx in delivered if isinstance(rx.message, LocalPosition)]
+    assert len(positions) == n - corrupted
     intact = {bytes(f) for f in frames}
-    assert all(rx.raw in intact for rx in delivered)
+    assert all(rx.raw in intact for rx in positions)
+    assert len(delivered) - len(positions) == counters.unknown_ids
 
 
 # -- cuts -----------------------------------------------------------------------------------

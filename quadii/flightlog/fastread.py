@@ -23,6 +23,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any
 
 from quadii.flightlog.errors import LogError
+from quadii.flightlog.reader import FlightLogData, TopicInfo
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_CHANNEL = 0x04
@@ -127,3 +128,31 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
                 yield topic, u64(data, body + 6)[0], loads(data[body + 22:o])
         elif op == _OP_CHANNEL:
             channel_topic[u16(data, body)[0]] = _string(data, body + 4)[0]
+
+
+def fast_read_log(path: str | os.PathLike[str], topics: Iterable[str]) -> FlightLogData:
+    """:func:`quadii.flightlog.read_log` for a few topics, through the fast walker.
+
+    Same messages (per topic, file order) and metadata; ``clean`` when the file ends with a
+    footer and the closing magic; ``topics`` lists the wanted topics present (schemas not parsed).
+    """
+    from pathlib import Path
+
+    p = Path(path)
+    data = FlightLogData(path=p)
+    try:
+        data.file_size = p.stat().st_size
+    except OSError as err:
+        raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
+    for topic, log_ns, payload in iter_topic_messages(p, topics, metadata=data.metadata):
+        data.messages.setdefault(topic, []).append((log_ns, payload))
+    for topic in data.messages:
+        data.topics[topic] = TopicInfo(topic=topic, message_encoding="json", schema_name="", schema_encoding="",
+                                       schema=None)
+    with open(p, "rb") as f:
+        if data.file_size >= 2 * len(MAGIC):
+            f.seek(-len(MAGIC), os.SEEK_END)
+            data.clean = f.read() == MAGIC
+    data.truncated = not data.clean
+    data.error = None if data.clean else "file ends early"
+    return data

@@ -327,7 +327,7 @@ def format_info(info: LogInfo) -> str:
     if info.clean:
         lines.append("closed cleanly: yes (summary and index present)")
     else:
-        lines.append(f"closed cleanly: NO - the file ends early ({info.end_error}); "
+        lines.append(f"closed cleanly: NO - {info.end_error or 'the file ends early'}; "
                      f"'quadii log recover {info.path}' rewrites it as a complete, indexed MCAP")
     src = f" (imported from {info.source_format})" if info.source_format not in ("", "quadii") else ""
     lines.append(f"vehicle: {info.vehicle or '-'}{src}   controller: {info.controller or '-'}"

@@ -60,6 +60,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from link.codec import MavlinkCodec, message_name
 from link.frames import euler_ned_frd_to_enu_flu, frd_to_flu, ned_to_enu, quat_ned_frd_to_enu_flu
 from link.messages import (
@@ -607,8 +609,6 @@ def _held(times: Any, values: list[list[float]] | None, at: Any) -> list[list[fl
     """``values`` sampled at ``times`` (µs), held from the latest sample at or before each ``at``."""
     if values is None or not len(values):
         return None
-    import numpy as np
-
     idx = np.searchsorted(np.asarray(times), np.asarray(at), side="right") - 1
     return [values[i] if i >= 0 else [_NAN] * len(values[0]) for i in idx.tolist()]
 

@@ -1,6 +1,6 @@
 """Flight-log data for ``quadii plot``: the topics the figures need, as numpy arrays.
 
-:func:`load_flight` reads only the topics the figures use (``read_log(path, topics=...)``),
+:func:`load_flight` reads only the topics the figures use (``fast_read_log(path, topics=...)``),
 turns each into a time vector (vehicle time ``t_s``, s, sorted) and a value matrix (JSON
 ``null`` -> NaN), and checks that there is something to plot: a clear one-line
 :class:`PlotInputError` (a :class:`~quadii.flightlog.LogError`) names the file and what is
@@ -22,7 +22,8 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from quadii.flightlog import LogError, read_log
+from quadii.flightlog import LogError
+from quadii.flightlog.fastread import fast_read_log
 
 __all__ = [
     "PLOT_TOPICS",
@@ -312,7 +313,7 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
         raise PlotInputError(f"{p}: not an MCAP file (it starts with {head!r}, an MCAP file with "
                              f"{_MCAP_MAGIC!r})")
     try:
-        log = read_log(p, topics=PLOT_TOPICS)
+        log = fast_read_log(p, topics=PLOT_TOPICS)
     except PlotInputError:
         raise
     except LogError as err:

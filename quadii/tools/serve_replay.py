@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
 from link.codec import MavlinkCodec, message_name
 from link.transport import TcpServer, Transport, UdpIn, open_transport
 from quadii import exitcodes
@@ -272,20 +274,20 @@ def load_serve_records(
 def _resolve_timing(timing: Timing, command_line: str, frames: Sequence[RawFrame],
                     wall: Sequence[float]) -> tuple[Literal["wall", "vehicle"], str]:
     if timing == "wall":
-        return "wall", "receive times (--serve-timing wall)"
+        return "wall", "receive times: --serve-timing wall"
     if timing == "vehicle":
-        return "vehicle", "vehicle time (--serve-timing vehicle)"
+        return "vehicle", "vehicle time: --serve-timing vehicle"
     if timing != "auto":
         raise ConfigError(f"serve timing = {timing!r}: expected 'auto', 'wall' or 'vehicle'")
     if "--lockstep" in command_line.split():
-        return "vehicle", "vehicle time (the flight ran in lockstep)"
+        return "vehicle", "vehicle time: the flight ran in lockstep"
     points = _clock_points(frames, wall)
     if len(points) >= 2:
         w_span = points[-1][0] - points[0][0]
         v_span = points[-1][1] - points[0][1]
         if w_span > 0 and v_span > _LOCKSTEP_RATIO * w_span:
-            return "vehicle", (f"vehicle time (it ran {v_span / w_span:.1f}x faster than the wall clock: "
-                               "lockstep or a fast simulation)")
+            return "vehicle", (f"vehicle time: it ran {v_span / w_span:.1f}x faster than the wall clock "
+                               "(lockstep or a fast simulation)")
     return "wall", "receive times"
 
 
@@ -313,8 +315,6 @@ def _vehicle_times(frames: Sequence[RawFrame], wall: Sequence[float]) -> list[fl
     pts = _clock_points(frames, wall)
     if len(pts) < 2:
         return list(wall)
-    import numpy as np
-
     pw = np.array([p[0] for p in pts])
     pv = np.array([p[1] for p in pts])
     w = np.array(wall, dtype=float)
@@ -565,7 +565,7 @@ def run_serve(args: argparse.Namespace) -> int:
     def announce(recs: ServeRecords, link: Transport) -> None:
         waiting = " waiting for a peer;" if _has_no_peer(link) else ""
         span = _offsets([t for t, _ in recs.records])[-1]
-        print(f"quadii replay: serving {len(recs.records)} frames ({span:.1f} s of flight, paced by "
+        print(f"quadii replay: serving {len(recs.records)} frames ({span:.1f} s of flight; paced by "
               f"{recs.reason}) from {log_path} to {link.description} at x{speed:g}"
               f"{', looping' if loop else ''};{waiting} Ctrl-C to stop", flush=True)
 
