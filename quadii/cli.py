@@ -65,9 +65,9 @@ def _sim(args: argparse.Namespace) -> int:
     from link.faults import fault_rngs, parse_fault_overrides
     from link.transport import FaultyTransport, Transport
     faults = parse_fault_overrides(args.fault or [], scenario.link_faults)
-    if args.lockstep and faults.holds_packets:
-        print("quadii sim: warning: delay/jitter/reorder/duplicate are in simulated time, which --lockstep holds "
-              "still while waiting for the ground's answer: each wait will time out (use real time)", file=sys.stderr)
+    if args.lockstep and faults.delays_packets:
+        print("quadii sim: warning: delay_s/jitter_s/reorder are in simulated time, which --lockstep holds still "
+              "while waiting for the ground's answer: each wait will time out (use real time)", file=sys.stderr)
     # -- end link faults --
     world = SimulatedWorld(scenario, attitude_law=args.attitude_law)
     config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
@@ -183,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_replay_parser(sub)
     from quadii.tools.plot_command import add_plot_parser
     add_plot_parser(sub)
+    from quadii.tools.log_command import add_log_parser
+    add_log_parser(sub)
     return parser
 
 

@@ -77,6 +77,8 @@ _CLOCK_MSG_IDS = frozenset({30, 31, 32, 83})
 _LOCKSTEP_RATIO = 1.25
 #: Longest single wait on the link, s (the peer's frames are drained at least this often).
 _MAX_WAIT_S = 0.05
+#: The link's wait (``poll``) takes whole milliseconds, rounded up, s.
+_POLL_RESOLUTION_S = 0.001
 
 
 # ----------------------------------------------------------------------------- pacing core
@@ -422,9 +424,9 @@ def serve(
         speed: recorded seconds per wall second (2.0 = twice as fast), finite and > 0.
         loop: start over at the end until interrupted (or ``max_passes``).
         clock: the pacing clock, s (``time.monotonic``).
-        sleep: waits the given seconds; ``None`` (default) waits *on the link* instead, so the
-            peer's frames are read while waiting. An injected ``sleep`` is called between frames
-            and the link is polled without blocking.
+        sleep: waits the given seconds; ``None`` (default) waits *on the link* instead (in real
+            time, so ``clock`` must then be a real clock), so the peer's frames are read while
+            waiting. With an injected ``sleep`` the link is polled without blocking after each frame.
         timing: ``"auto"``, ``"wall"`` or ``"vehicle"`` (see the module docstring).
         start_s, duration_s: serve only this slice of the flight, s (on the chosen clock).
         baud: serial baud rate when ``conn`` has none.
@@ -456,7 +458,12 @@ def serve(
             _wait_for_peer(link, peer, clock, wait_for_peer_s)
 
             def wait_on_link(dt: float) -> None:
-                peer.read(min(dt, _MAX_WAIT_S))
+                # the link's wait (poll) rounds up to whole ms: wait on it only for all but the
+                # last ms, then sleep the rest (the pacer calls again until the frame is due)
+                if dt > 2 * _POLL_RESOLUTION_S:
+                    peer.read(min(dt - _POLL_RESOLUTION_S, _MAX_WAIT_S))
+                else:
+                    time.sleep(dt)
 
             pacer = FramePacer(recs.records, speed=speed, loop=loop, clock=clock,
                                sleep=sleep if sleep is not None else wait_on_link, max_passes=max_passes)
