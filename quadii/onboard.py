@@ -48,6 +48,7 @@ class OnboardAttitudeLoop:
         self.controller = make_attitude_controller(law, nominal, gains)
         self._w_min = nominal.motor.omega_min_radps ** 2
         self._w_max = nominal.motor.omega_max_radps ** 2
+        self._f_full = nominal.max_collective        # normalized thrust 1.0, rad^2/s^2
         self.reset()
 
     @property
@@ -105,7 +106,7 @@ class OnboardAttitudeLoop:
         meas = AttitudeMeasurement(euler=euler_from_quat(attitude), body_rates=body_rates,
                                    rotor_rate_sum=omega_r)
         tau = self.controller.update(t, meas, ref).tau_bar
-        collective = self.nominal.normalized_to_collective(self.setpoint.thrust)
+        collective = self.setpoint.thrust * self._f_full
         result = mix_with_limits(collective, tau, self._w_min, self._w_max)
         self.saturated = result.saturated
         w = result.omega_squared

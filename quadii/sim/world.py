@@ -55,6 +55,9 @@ class SimulatedWorld:
         self.attitude_every = scenario.rates.attitude_every
         self.state = initial_world_state(scenario)
         self.steps = 0
+        d = scenario.disturbance
+        self._disturbed = bool(d.fans or d.gust_torque.terms or any(d.gust_torque.bias) or d.force.terms
+                               or any(d.force.bias))
         self.motors_enabled = not self.state.on_ground   # a vehicle that starts in the air is flying
         self.omega_cmd: Rotor4 = self.state.rotor_speeds
         self.sensor.record(0.0, self.state)
@@ -84,7 +87,10 @@ class SimulatedWorld:
                 self.omega_cmd = self.onboard.step(t, att, rates, self.omega_cmd)
             else:
                 self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
-        torque, force = self.scenario.disturbance.evaluate(t)
-        self.state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
+        if self._disturbed:
+            torque, force = self.scenario.disturbance.evaluate(t)
+            self.state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
+        else:
+            self.state = self.dynamics.step(state, self.omega_cmd, self.dt)
         self.steps = k + 1
         self.sensor.record(self.steps * self.dt, self.state)
