@@ -38,9 +38,10 @@ Contract shared by all transports
 * ``close()`` is idempotent; ``send``/``recv`` after it raise
   :class:`LinkError`. Transports are context managers.
 * ``fileno()`` gives a descriptor for ``select``-style runners, or ``None``
-  (loopback, ``loop://``, fault wrappers with delay: poll with a timeout
-  instead). :class:`TcpServer`'s descriptor changes when a client connects;
-  ask again before each ``select``.
+  (loopback, ``loop://``, fault wrappers that can hold packets - delay,
+  jitter, reordering, duplication: poll with a timeout instead).
+  :class:`TcpServer`'s descriptor changes when a client connects; ask again
+  before each ``select``.
 * ``stats`` (:class:`TransportStats`) counts bytes and packets. Invariant:
   ``packets_sent + dropped_tx`` equals the number of non-empty ``send``
   calls that returned normally.
@@ -50,13 +51,16 @@ Contract shared by all transports
 Fault injection
 ---------------
 
-:class:`FaultConfig` (packet loss probability, fixed delay in seconds,
-per-byte corruption probability) drives both the in-process
+:class:`FaultConfig` (independent and Gilbert-Elliott burst loss, delay with
+uniform or normal jitter, reordering, duplication, per-byte corruption, link
+cuts; the semantics are in :mod:`link.faults`, which holds the fault model and
+whose public names are re-exported here) drives both the in-process
 :func:`loopback_pair` and :class:`FaultyTransport`, a wrapper that applies the
-same faults around any other transport (e.g. a real UDP link). Randomness comes
-only from a ``random.Random`` or ``numpy.random.Generator`` the caller seeds;
-time comes from an injectable clock (``time.monotonic`` by default), so tests
-can run on simulated time.
+same faults, both ways, around any other transport (e.g. a real UDP link
+between two processes). Randomness comes only from a ``random.Random`` or
+``numpy.random.Generator`` the caller seeds; time comes from an injectable
+clock (``time.monotonic`` by default), so tests and the simulated vehicle can
+run on simulated time. ``fault_stats`` on both counts what each fault did.
 
 Connection strings are parsed by :mod:`link.connection_string`;
 :func:`open_transport` opens one.
@@ -68,19 +72,15 @@ import errno
 import logging
 import math
 import os
-import random
 import select
 import socket
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections import deque
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from types import TracebackType
-from typing import NamedTuple, TypeAlias, TypeVar
+from typing import NamedTuple, TypeVar
 
-import numpy as np
 import serial
 
 from link.connection_string import (
@@ -88,12 +88,26 @@ from link.connection_string import (
     ConnectionSpec,
     parse_connection_string,
 )
+from link.faults import (
+    NO_FAULTS,
+    Clock,
+    FaultChannel,
+    FaultConfig,
+    FaultConfigError,
+    FaultCounters,
+    LinkFaultStats,
+    Rng,
+    wait_step,
+)
 from quadii.errors import LinkError
 
 __all__ = [
     "Clock",
     "FaultConfig",
+    "FaultConfigError",
+    "FaultCounters",
     "FaultyTransport",
+    "LinkFaultStats",
     "LoopbackPair",
     "LoopbackTransport",
     "Rng",
@@ -110,12 +124,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-
-Clock: TypeAlias = Callable[[], float]
-"""A clock: returns the current time in seconds (monotonic, arbitrary origin)."""
-
-Rng: TypeAlias = random.Random | np.random.Generator
-"""A caller-seeded random source (never the global one)."""
 
 _T = TypeVar("_T", bound="Transport")
 
@@ -914,134 +922,12 @@ class SerialTransport(Transport):
 
 
 # --------------------------------------------------------------------------------------
-# fault injection and the in-process loopback
+# fault injection and the in-process loopback (the fault model itself is in link.faults)
 # --------------------------------------------------------------------------------------
-def _check_probability(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
-        raise LinkError(f"FaultConfig.{name} = {value!r}: expected a probability in [0, 1]")
-
-
-@dataclass(frozen=True)
-class FaultConfig:
-    """Faults applied to every packet crossing a link in one direction.
-
-    Attributes:
-        loss: Probability in [0, 1] that a packet (one ``send``) is lost.
-        delay_s: Fixed delivery delay in seconds (>= 0), measured on the
-            injected clock. Order is preserved.
-        corrupt_per_byte: Probability in [0, 1] that each byte of a delivered
-            packet is altered (XOR with a random non-zero mask).
-
-    Raises:
-        LinkError: A value is out of range.
-    """
-
-    loss: float = 0.0
-    delay_s: float = 0.0
-    corrupt_per_byte: float = 0.0
-
-    def __post_init__(self) -> None:
-        _check_probability("loss", self.loss)
-        _check_probability("corrupt_per_byte", self.corrupt_per_byte)
-        if not (
-            isinstance(self.delay_s, (int, float))
-            and math.isfinite(self.delay_s)
-            and self.delay_s >= 0.0
-        ):
-            raise LinkError(f"FaultConfig.delay_s = {self.delay_s!r}: expected seconds >= 0")
-
-    @property
-    def needs_rng(self) -> bool:
-        """True if applying these faults draws random numbers."""
-        return self.loss > 0.0 or self.corrupt_per_byte > 0.0
-
-    @property
-    def is_clean(self) -> bool:
-        """True if these faults change nothing."""
-        return not self.needs_rng and self.delay_s == 0.0
-
-
-_NO_FAULTS = FaultConfig()
-
-
-def _draw(rng: Rng) -> float:
-    """One uniform draw in [0, 1)."""
-    return float(rng.random())
-
-
-class _FaultChannel:
-    """One direction of a faulty link: loss and corruption on entry, then a delay queue.
-
-    Not thread-safe by itself; :class:`LoopbackTransport` guards it with a lock.
-    """
-
-    def __init__(self, faults: FaultConfig, rng: Rng | None, clock: Clock) -> None:
-        if faults.needs_rng and rng is None:
-            raise LinkError(
-                "fault injection with loss or corruption needs a seeded rng "
-                "(random.Random or numpy.random.Generator)"
-            )
-        self.faults = faults
-        self._rng = rng
-        self._clock = clock
-        self._queue: deque[tuple[float, bytes]] = deque()
-
-    def push(self, data: bytes) -> tuple[bool, int]:
-        """Admit a packet; return (kept, number of bytes corrupted)."""
-        faults, rng = self.faults, self._rng
-        if faults.loss > 0.0 and rng is not None and _draw(rng) < faults.loss:
-            return False, 0
-        corrupted = 0
-        if faults.corrupt_per_byte > 0.0 and rng is not None:
-            data, corrupted = _corrupt(data, faults.corrupt_per_byte, rng)
-        self._queue.append((self._clock() + faults.delay_s, data))
-        return True, corrupted
-
-    def pop_due(self) -> bytes | None:
-        """The oldest packet whose delivery time has come, or ``None``."""
-        if self._queue and self._queue[0][0] <= self._clock():
-            return self._queue.popleft()[1]
-        return None
-
-    def next_due(self) -> float | None:
-        """Clock time (seconds) at which the oldest pending packet is due, or ``None``."""
-        return self._queue[0][0] if self._queue else None
-
-    def __len__(self) -> int:
-        return len(self._queue)
-
-
-def _corrupt(data: bytes, probability: float, rng: Rng) -> tuple[bytes, int]:
-    """Alter each byte with ``probability``; return the new bytes and how many changed."""
-    out = bytearray(data)
-    if isinstance(rng, np.random.Generator):
-        hits = np.flatnonzero(rng.random(len(out)) < probability)
-        masks = rng.integers(1, 256, size=len(hits))
-        for index, mask in zip(hits.tolist(), masks.tolist(), strict=True):
-            out[index] ^= mask
-        return bytes(out), len(hits)
-    count = 0
-    for index in range(len(out)):
-        if rng.random() < probability:
-            out[index] ^= rng.randrange(1, 256)
-            count += 1
-    return bytes(out), count
-
-
-def _wait_step(clock: Clock, channel: _FaultChannel, remaining: float) -> float:
-    """Real seconds to wait before re-checking a delay queue, at most ``remaining``."""
-    due = channel.next_due()
-    if due is None:
-        return remaining
-    if clock is time.monotonic:
-        return max(0.0, min(remaining, due - clock()))
-    return min(remaining, _POLL_STEP_S)  # simulated clock: cannot predict, poll
-
-
 class _Pipe:
     """One direction of a loopback pair."""
 
-    def __init__(self, channel: _FaultChannel) -> None:
+    def __init__(self, channel: FaultChannel) -> None:
         self.channel = channel
         self.writer_closed = False
         self.reader_closed = False
@@ -1051,9 +937,9 @@ class LoopbackTransport(Transport):
     """One end of an in-process link made by :func:`loopback_pair`.
 
     Datagram semantics: each ``send`` on one end is one ``recv`` result on the
-    other (unless lost). Closing one end makes the other end's :meth:`send`
-    raise :class:`LinkError` and its :meth:`recv` raise once the packets already
-    in flight have been delivered, like a TCP peer closing.
+    other (unless lost; twice if duplicated). Closing one end makes the other
+    end's :meth:`send` raise :class:`LinkError` and its :meth:`recv` raise once
+    the packets already in flight have been delivered, like a TCP peer closing.
 
     With a simulated clock, ``recv(timeout)`` still waits ``timeout`` *real*
     seconds at most; use ``timeout=0`` and advance the clock instead.
@@ -1073,6 +959,11 @@ class LoopbackTransport(Transport):
         self._cond = cond
         self._clock = clock
 
+    @property
+    def fault_stats(self) -> LinkFaultStats:
+        """Fault counters: ``tx`` of the packets this end sent, ``rx`` of those sent to it (live objects)."""
+        return LinkFaultStats(tx=self._tx.channel.counters, rx=self._rx.channel.counters)
+
     def fileno(self) -> int | None:
         """Always ``None``: an in-process queue cannot be ``select``-ed."""
         return None
@@ -1081,7 +972,7 @@ class LoopbackTransport(Transport):
         with self._cond:
             if self._tx.reader_closed:
                 raise self._die("loopback peer closed")
-            kept, corrupted = self._tx.channel.push(bytes(data))
+            kept, corrupted = self._tx.channel.push(bytes(data), self._clock())
             self.stats.corrupted_bytes += corrupted
             if kept:
                 self._cond.notify_all()
@@ -1091,7 +982,7 @@ class LoopbackTransport(Transport):
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                data = self._rx.channel.pop_due()
+                data = self._rx.channel.pop_due(self._clock())
                 if data is not None:
                     return data
                 if self._rx.writer_closed and not len(self._rx.channel):
@@ -1099,7 +990,7 @@ class LoopbackTransport(Transport):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0.0:
                     return b""
-                self._cond.wait(_wait_step(self._clock, self._rx.channel, remaining))
+                self._cond.wait(wait_step(self._clock, (self._rx.channel,), remaining))
 
     def _close(self) -> None:
         with self._cond:
@@ -1120,7 +1011,9 @@ def loopback_pair(
     *,
     faults_b_to_a: FaultConfig | None = None,
     rng: Rng | None = None,
+    rng_b_to_a: Rng | None = None,
     clock: Clock = time.monotonic,
+    epoch: float | None = None,
     name: str = "loopback",
 ) -> LoopbackPair:
     """Make two connected in-process transports: what ``a`` sends ``b`` receives, and back.
@@ -1130,22 +1023,27 @@ def loopback_pair(
             ``faults_b_to_a`` is given. ``None`` = a perfect link.
         faults_b_to_a: Faults on the b -> a direction (``None`` = same as ``faults``).
         rng: Seeded ``random.Random`` or ``numpy.random.Generator``; required
-            when there is loss or corruption. Never the global RNG.
-        clock: Time source in seconds for delays (``time.monotonic`` by default;
-            pass a simulated clock in tests).
+            when a fault draws random numbers (:attr:`FaultConfig.needs_rng`).
+            Never the global RNG.
+        rng_b_to_a: Generator of the b -> a direction (``None`` = share ``rng``).
+        clock: Time source in seconds for delays and cuts (``time.monotonic`` by
+            default; pass a simulated clock in tests).
+        epoch: Clock time the cut windows count from (``None`` = ``clock()`` now).
         name: Prefix of the two descriptions (``"<name>:a"``, ``"<name>:b"``).
 
     Lost packets count in the *sender's* ``stats.dropped``; corrupted bytes in
-    the sender's ``stats.corrupted_bytes``.
+    the sender's ``stats.corrupted_bytes``; every fault in
+    :attr:`LoopbackTransport.fault_stats`.
 
     Raises:
-        LinkError: Loss or corruption was requested without an ``rng``.
+        LinkError: Random faults were requested without an ``rng``.
     """
-    a_to_b = faults if faults is not None else _NO_FAULTS
+    a_to_b = faults if faults is not None else NO_FAULTS
     b_to_a = faults_b_to_a if faults_b_to_a is not None else a_to_b
+    start = clock() if epoch is None else epoch
     cond = threading.Condition()
-    pipe_ab = _Pipe(_FaultChannel(a_to_b, rng, clock))
-    pipe_ba = _Pipe(_FaultChannel(b_to_a, rng, clock))
+    pipe_ab = _Pipe(FaultChannel(a_to_b, rng, epoch=start))
+    pipe_ba = _Pipe(FaultChannel(b_to_a, rng_b_to_a if rng_b_to_a is not None else rng, epoch=start))
     a = LoopbackTransport(f"{name}:a", tx=pipe_ab, rx=pipe_ba, cond=cond, clock=clock)
     b = LoopbackTransport(f"{name}:b", tx=pipe_ba, rx=pipe_ab, cond=cond, clock=clock)
     return LoopbackPair(a, b)
@@ -1154,24 +1052,34 @@ def loopback_pair(
 class FaultyTransport(Transport):
     """Wrap any transport and inject :class:`FaultConfig` faults in both directions.
 
-    Outgoing packets are lost / corrupted before they reach ``inner``; with a
-    delay they are held and handed to ``inner`` by a later :meth:`send` or
-    :meth:`recv` once due (so keep calling :meth:`recv`). Incoming chunks from
-    ``inner`` get the receive-side faults; each inner ``recv`` result counts as
-    one packet. Counters in :attr:`stats` are this wrapper's view;
-    ``inner.stats`` keeps the real link's. Closing the wrapper closes ``inner``.
+    Outgoing packets are dropped / corrupted / duplicated before they reach
+    ``inner``; delayed ones are held and handed to ``inner`` by a later
+    :meth:`send` or :meth:`recv` once due (so keep calling :meth:`recv`).
+    Incoming chunks from ``inner`` get the receive-side faults; each inner
+    ``recv`` result counts as one packet. So one wrapper on one end (e.g. the
+    simulated vehicle's UDP socket) degrades the link both ways, between two
+    processes. Counters in :attr:`stats` are this wrapper's view;
+    ``inner.stats`` keeps the real link's; :attr:`fault_stats` says what each
+    fault did. Closing the wrapper closes ``inner``.
+
+    ``recv(timeout)`` returns as soon as a packet is due: with the default
+    ``time.monotonic`` clock it sleeps (on ``inner``) exactly until the next
+    delayed packet is due; with a simulated clock it re-reads that clock every
+    millisecond while a packet is pending (see :mod:`link.faults`).
 
     Args:
         inner: The transport to wrap (it is owned from now on).
         faults: Faults on sends, and on receives unless ``rx_faults`` is given.
         rng: Seeded ``random.Random`` or ``numpy.random.Generator``; required
-            when there is loss or corruption.
-        clock: Time source in seconds for delays.
+            when a fault draws random numbers.
+        clock: Time source in seconds for delays and cuts.
         rx_faults: Faults on receives (``None`` = same as ``faults``; pass
             ``FaultConfig()`` for a clean receive side).
+        rx_rng: Generator of the receive side (``None`` = share ``rng``).
+        epoch: Clock time the cut windows count from (``None`` = ``clock()`` now).
 
     Raises:
-        LinkError: Loss or corruption was requested without an ``rng``.
+        LinkError: Random faults were requested without an ``rng``.
     """
 
     _MAX_DRAIN = 64  # inner chunks pulled per recv call, so a flood cannot stall us
@@ -1184,31 +1092,52 @@ class FaultyTransport(Transport):
         clock: Clock = time.monotonic,
         *,
         rx_faults: FaultConfig | None = None,
+        rx_rng: Rng | None = None,
+        epoch: float | None = None,
     ) -> None:
         super().__init__(f"{inner.description} (with faults)")
         self.inner = inner
         self._clock = clock
-        self._tx = _FaultChannel(faults, rng, clock)
-        self._rx = _FaultChannel(rx_faults if rx_faults is not None else faults, rng, clock)
+        start = clock() if epoch is None else epoch
+        self._tx = FaultChannel(faults, rng, epoch=start)
+        self._rx = FaultChannel(rx_faults if rx_faults is not None else faults,
+                                rx_rng if rx_rng is not None else rng, epoch=start)
+
+    @property
+    def faults(self) -> FaultConfig:
+        """The send-side faults."""
+        return self._tx.faults
+
+    @property
+    def rx_faults(self) -> FaultConfig:
+        """The receive-side faults."""
+        return self._rx.faults
+
+    @property
+    def fault_stats(self) -> LinkFaultStats:
+        """Fault counters of the send (``tx``) and receive (``rx``) sides (live objects)."""
+        return LinkFaultStats(tx=self._tx.counters, rx=self._rx.counters)
 
     def fileno(self) -> int | None:
-        """``inner.fileno()`` unless delays are configured (then ``None``: poll instead)."""
-        if self._tx.faults.delay_s > 0.0 or self._rx.faults.delay_s > 0.0:
+        """``inner.fileno()`` unless packets can be held (delay, jitter, reordering,
+        duplication): then ``None``, poll with a timeout instead."""
+        if self._tx.faults.holds_packets or self._rx.faults.holds_packets:
             return None
         return self.inner.fileno()
 
     def _flush_tx(self) -> None:
-        while (data := self._tx.pop_due()) is not None:
+        now = self._clock()
+        while (data := self._tx.pop_due(now)) is not None:
             self.inner.send(data)
 
     def _send(self, data: bytes) -> bool:
-        kept, corrupted = self._tx.push(data)
+        kept, corrupted = self._tx.push(data, self._clock())
         self.stats.corrupted_bytes += corrupted
         self._flush_tx()
         return kept
 
     def _admit(self, chunk: bytes) -> None:
-        kept, corrupted = self._rx.push(chunk)
+        kept, corrupted = self._rx.push(chunk, self._clock())
         self.stats.corrupted_bytes += corrupted
         if not kept:
             self.stats.dropped += 1
@@ -1222,16 +1151,13 @@ class FaultyTransport(Transport):
                 if not chunk:
                     break
                 self._admit(chunk)
-            data = self._rx.pop_due()
+            data = self._rx.pop_due(self._clock())
             if data is not None:
                 return data
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return b""
-            wait = _wait_step(self._clock, self._rx, remaining)
-            if len(self._tx):
-                wait = min(wait, _wait_step(self._clock, self._tx, remaining))
-            chunk = self.inner.recv(wait)
+            chunk = self.inner.recv(wait_step(self._clock, (self._rx, self._tx), remaining))
             if chunk:
                 self._admit(chunk)
 

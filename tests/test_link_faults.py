@@ -88,7 +88,8 @@ def test_fault_config_keeps_its_positional_fields_and_defaults() -> None:
     assert FaultConfig(delay_s=0.1).holds_packets and not FaultConfig(delay_s=0.1).needs_rng
     assert FaultConfig(cut_at_s=1, cut_for_s=2).needs_rng is False
     assert not FaultConfig(cut_at_s=1, cut_for_s=2).is_clean
-    assert FaultConfig(duplicate=0.1).holds_packets and FaultConfig(duplicate=0.1).needs_rng
+    assert FaultConfig(duplicate=0.1).holds_packets and not FaultConfig(duplicate=0.1).delays_packets
+    assert FaultConfig(jitter_s=0.01).delays_packets and FaultConfig(reorder=0.1).delays_packets
     cuts = FaultConfig(cut_at_s=10, cut_for_s=2, cuts=[(30, 1), (5, 0.5)])  # type: ignore[arg-type]
     assert cuts.cuts == ((30.0, 1.0), (5.0, 0.5))  # stored as a hashable tuple
     assert cuts.cut_windows == ((5.0, 5.5), (10.0, 12.0), (30.0, 31.0))
