@@ -69,6 +69,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      help="with --sim: the simulated world (vehicle, disturbances, sensors)")
     fly.add_argument("--lockstep", action="store_true",
                      help="with --sim: lockstep simulation (as fast as the two sides exchange messages)")
+    fly.add_argument("--sim-fault", action="append", default=[], metavar="KEY=VALUE",
+                     help="with --sim: a link fault of the simulated vehicle (quadii sim --fault), e.g. "
+                          "loss=0.05, delay_s=0.02, cut_at_s=20, cut_for_s=1 (repeatable)")
     fly.add_argument("--max-time", type=float, default=600.0,
                      help="abort and land after this many wall seconds (default 600)")
     fly.set_defaults(func=run_fly)
@@ -91,13 +94,16 @@ def _free_udp_port() -> int:
 
 
 @contextlib.contextmanager
-def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None) -> Iterator[str]:
+def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None,
+                      faults: list[str] | None = None) -> Iterator[str]:
     """Start ``quadii sim`` as a child process; yields the ground's connection string."""
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
            "--scenario", scenario, "--stop-with-parent"]
     if attitude_law:
         cmd += ["--attitude-law", attitude_law]
+    for fault in faults or []:
+        cmd += ["--fault", fault]
     if lockstep:
         cmd.append("--lockstep")
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
@@ -142,8 +148,8 @@ def run_fly(args: argparse.Namespace) -> int:
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
         sim_attitude = "nominal" if args.controller == "nominal" else None
-        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep, sim_attitude)) \
-            if args.sim else args.connect
+        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep, sim_attitude,
+                                                     args.sim_fault)) if args.sim else args.connect
         if args.sim:
             controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
         transport: Transport = open_transport(conn, baud=args.baud)
