@@ -33,6 +33,7 @@ from quadii.control.base import (
     require_finite,
 )
 from quadii.control.gains import AttitudeGains
+from quadii.errors import ControlError
 from quadii.model.params import VehicleParams
 from quadii.rotation import wrap_pi
 from quadii.types import Vec3
@@ -66,6 +67,19 @@ class NominalModelTerms:
             (-k_s[2] * s[2] - Lambda[2] * T_e[2] - A1[2] * phi_1[2] - A2[2] * phi_2[2]
              - A3[2] * phi_3[2] + omega_dot_d[2]) / B[2],
         )
+
+
+def check_attitude_inputs(m: AttitudeMeasurement, ref: AttitudeReference) -> None:
+    """ControlError if any input is NaN or infinite (one isfinite on a sum: NaN and inf propagate).
+
+    Written out on scalars because it runs at the onboard rate (1 kHz).
+    """
+    e, w, re, rw, ra = m.euler, m.body_rates, ref.euler, ref.body_rates, ref.body_accel
+    total = (e[0] + e[1] + e[2] + w[0] + w[1] + w[2] + m.rotor_rate_sum + re[0] + re[1] + re[2]
+             + rw[0] + rw[1] + rw[2] + ra[0] + ra[1] + ra[2])
+    if not math.isfinite(total):
+        require_finite("attitude measurement or reference", e, w, (m.rotor_rate_sum,), re, rw, ra)
+        raise ControlError(f"non-finite attitude input {m}, {ref}: expected finite values")
 
 
 def sliding_terms(Lambda: Vec3, m: AttitudeMeasurement, ref: AttitudeReference) -> tuple[Vec3, Vec3, Vec3]:
@@ -107,9 +121,7 @@ class DOAttitudeController:
         self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference
     ) -> TorqueCommand:
         """tau_bar (rad^2/s^2) for the attitude measured at vehicle time t (s)."""
-        require_finite("attitude measurement or reference", measurement.euler,
-                       measurement.body_rates, (measurement.rotor_rate_sum,), reference.euler,
-                       reference.body_rates, reference.body_accel)
+        check_attitude_inputs(measurement, reference)
         dt = self._clock.advance(t)
         g = self.gains
         e_omega, T_e, s = sliding_terms(g.Lambda, measurement, reference)

@@ -12,9 +12,8 @@ from quadii.control.base import (
     Clock,
     Signal,
     TorqueCommand,
-    require_finite,
 )
-from quadii.control.do_attitude import NominalModelTerms, sliding_terms
+from quadii.control.do_attitude import NominalModelTerms, check_attitude_inputs, sliding_terms
 from quadii.control.gains import AttitudeGains
 from quadii.model.params import VehicleParams
 from quadii.types import Vec3
@@ -41,9 +40,7 @@ class NominalAttitudeController:
         self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference
     ) -> TorqueCommand:
         """tau_bar (rad^2/s^2) for the attitude measured at vehicle time t (s)."""
-        require_finite("attitude measurement or reference", measurement.euler,
-                       measurement.body_rates, (measurement.rotor_rate_sum,), reference.euler,
-                       reference.body_rates, reference.body_accel)
+        check_attitude_inputs(measurement, reference)
         self._clock.advance(t)
         g = self.gains
         e_omega, T_e, s = sliding_terms(g.Lambda, measurement, reference)
