@@ -103,8 +103,7 @@ class OnboardAttitudeLoop:
             return self.last_command
         s1, s2, s3, s4 = ROTOR_SPIN
         omega_r = s1 * rotor_speeds[0] + s2 * rotor_speeds[1] + s3 * rotor_speeds[2] + s4 * rotor_speeds[3]
-        meas = AttitudeMeasurement(euler=euler_from_quat(attitude), body_rates=body_rates,
-                                   rotor_rate_sum=omega_r)
+        meas = AttitudeMeasurement(euler_from_quat(attitude), body_rates, omega_r)
         tau = self.controller.update(t, meas, ref).tau_bar
         collective = self.setpoint.thrust * self._f_full
         result = mix_with_limits(collective, tau, self._w_min, self._w_max)

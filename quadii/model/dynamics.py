@@ -84,6 +84,7 @@ class QuadrotorDynamics:
         self._jr = params.rotor_inertia_kgm2
         self._s1, self._s2, self._s3, self._s4 = ROTOR_SPIN
         self._deriv = self._make_deriv()
+        self._decay_dt, self._e_half = 0.0, 1.0       # cached exp(-dt / 2 T_m) for the last dt
 
     def clamp_command(self, omega_cmd: Rotor4) -> Rotor4:
         """Rotor-speed commands within [omega_min, omega_max], rad/s."""
@@ -112,7 +113,9 @@ class QuadrotorDynamics:
         forces = self._rotor_forces
         if self._tm > 0.0:
             # exact first-order response to a held command, at the RK4 stage times
-            e_half = math.exp(-0.5 * dt / self._tm)
+            if dt != self._decay_dt:
+                self._decay_dt, self._e_half = dt, math.exp(-0.5 * dt / self._tm)
+            e_half = self._e_half
             e_full = e_half * e_half
             f_start = forces(r1, r2, r3, r4)
             f_half = forces(c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,

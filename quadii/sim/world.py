@@ -51,6 +51,7 @@ class SimulatedWorld:
         self.sensor = TelemetrySensor(scenario.sensing, np.random.default_rng(scenario.seed + 1))
         self._att_noise = GaussianNoise(scenario.sensing.onboard_attitude_noise_rad, self._rng)
         self._rate_noise = GaussianNoise(scenario.sensing.onboard_rate_noise_radps, self._rng)
+        self._noisy_onboard = self._att_noise.sigma > 0.0 or self._rate_noise.sigma > 0.0
         self.dt = 1.0 / scenario.rates.physics_hz
         self.attitude_every = scenario.rates.attitude_every
         self.state = initial_world_state(scenario)
@@ -74,23 +75,24 @@ class SimulatedWorld:
     def step(self) -> None:
         """Advance one physics step."""
         k = self.steps
-        t = k * self.dt
         state = self.state
         if k % self.attitude_every == 0:
             if self.motors_enabled:
                 att, rates = state.attitude, state.body_rates
-                if self._att_noise.sigma > 0.0:
-                    att = noisy_attitude(att, self._att_noise)
-                if self._rate_noise.sigma > 0.0:
-                    n = self._rate_noise.draw()
-                    rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
-                self.omega_cmd = self.onboard.step(t, att, rates, self.omega_cmd)
+                if self._noisy_onboard:
+                    if self._att_noise.sigma > 0.0:
+                        att = noisy_attitude(att, self._att_noise)
+                    if self._rate_noise.sigma > 0.0:
+                        n = self._rate_noise.draw()
+                        rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
+                self.omega_cmd = self.onboard.step(k * self.dt, att, rates, self.omega_cmd)
             else:
                 self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
         if self._disturbed:
-            torque, force = self.scenario.disturbance.evaluate(t)
-            self.state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
+            torque, force = self.scenario.disturbance.evaluate(k * self.dt)
+            state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
         else:
-            self.state = self.dynamics.step(state, self.omega_cmd, self.dt)
+            state = self.dynamics.step(state, self.omega_cmd, self.dt)
+        self.state = state
         self.steps = k + 1
-        self.sensor.record(self.steps * self.dt, self.state)
+        self.sensor.record((k + 1) * self.dt, state)
