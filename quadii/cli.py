@@ -10,11 +10,13 @@ Every error a user can cause ends in one line on stderr and an exit code from
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import logging
 import math
 import os
 import sys
+import time
 from collections.abc import Sequence
 
 from quadii import __version__, exitcodes
@@ -71,7 +73,7 @@ def _sim(args: argparse.Namespace) -> int:
     # -- end link faults --
     world = SimulatedWorld(scenario, attitude_law=args.attitude_law)
     config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
-    autopilot = SimAutopilot(world, config)
+    autopilot = SimAutopilot(world, config, wall_clock=time.monotonic)
     transport: Transport = open_transport(args.connect)
     if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
         tx_rng, rx_rng = fault_rngs(scenario.seed)
@@ -82,6 +84,8 @@ def _sim(args: argparse.Namespace) -> int:
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}; "
           "Ctrl-C to stop", flush=True)
     stop = threading.Event()
+    gc.collect()
+    gc.freeze()      # long-lived objects out of the collector's way (shorter pauses in the loop)
     if args.stop_with_parent:
         parent = os.getppid()
 

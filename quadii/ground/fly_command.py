@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import math
 import signal
@@ -178,6 +179,10 @@ def run_fly(args: argparse.Namespace) -> int:
         def on_signal(signum: int, frame: FrameType | None) -> None:
             runner.interrupt()
 
+        # everything imported and built so far lives for the whole flight: keep it out of the
+        # collector's reach, so a full collection mid-flight costs ~1 ms instead of ~10-80 ms
+        gc.collect()
+        gc.freeze()
         old_int = signal.signal(signal.SIGINT, on_signal)
         old_term = signal.signal(signal.SIGTERM, on_signal)
         try:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from link.heartbeat import HeartbeatSupervisor, is_gcs_heartbeat
@@ -163,8 +164,12 @@ class SimCounters:
 class SimAutopilot:
     """A PX4-like autopilot around a simulated world (see the module docstring)."""
 
-    def __init__(self, world: SimulatedWorld, config: SimVehicleConfig | None = None) -> None:
+    def __init__(self, world: SimulatedWorld, config: SimVehicleConfig | None = None,
+                 wall_clock: Callable[[], float] | None = None) -> None:
+        """``wall_clock`` (s) times the supervision of the ground's heartbeat, which the ground sends
+        by its wall clock; without it (tests, pure use) simulated time is used for everything."""
         self.world = world
+        self._wall = wall_clock
         self.config = config or SimVehicleConfig()
         self.counters = SimCounters()
         self.armed = world.motors_enabled
@@ -246,7 +251,7 @@ class SimAutopilot:
     def handle(self, rx: Received) -> list[Message]:
         """React to one frame from the ground; returns the replies to send now."""
         now = self.t
-        self._hb.on_message(rx, now)
+        self._hb.on_message(rx, self._wall() if self._wall else now)
         out: list[Message] = list(self._timesync.on_message(rx, now))
         m = rx.message
         if isinstance(m, SetAttitudeTarget):
@@ -532,16 +537,20 @@ class SimAutopilot:
         out: list[Message] = []
         now = self.t
         if self._hb_due is None or now >= self._hb_due:
-            self._hb.own = self._heartbeat()       # fresh arm state / mode for the one that goes out
-            sent = self._hb.poll(now)
-            if sent:
-                self._hb_due = now + self._hb.period - 1e-9
-            out += sent
+            # our HEARTBEAT at 1 Hz of vehicle time, with the current arm state and mode
+            self._hb_due = now + self._hb.period - 1e-9
+            out.append(self._heartbeat())
+            # the ground's heartbeat is supervised on the clock it is sent by (the wall clock in
+            # lockstep, where vehicle time runs faster); what poll would send is ours, sent above
+            self._hb.poll(self._wall() if self._wall else now)
         every = self._every
         due = [msg_id for msg_id, n in every.items()
                if k % n == 0 and msg_id not in self.config.disabled_streams]
         if not due:
             return out
+        # LOCAL_POSITION_NED last: the ground answers it, and the attitude of the same sample
+        # must already be there when it does
+        due.sort(key=lambda msg_id: msg_id == MSG_LOCAL_POSITION_NED)
         meas = None
         if MSG_LOCAL_POSITION_NED in due or MSG_ATTITUDE_QUATERNION in due or MSG_ATTITUDE in due:
             meas = self.world.telemetry()
