@@ -42,6 +42,8 @@ the derivatives use the current errors and the previous estimates.
 
 from __future__ import annotations
 
+from typing import Any
+
 from quadii.control.base import Clock, PositionCommand, Signal, require_finite
 from quadii.control.gains import PositionGains
 from quadii.model.params import VehicleParams
@@ -80,7 +82,7 @@ class IIAdaptivePositionController:
         self.e_I = [0.0, 0.0, 0.0]
         self.theta_hat_1 = list(self.gains.theta_hat_1_initial)
         self.theta_hat_2 = [self.gains.theta_hat_2_initial] * 3
-        self._last: dict[str, Signal] = {}
+        self._last_step: tuple[Any, ...] | None = None
         #: non-empty when the last update had to project the m/b estimate into its bounds
         self.projection_active = ""
 
@@ -172,15 +174,18 @@ class IIAdaptivePositionController:
         if self._single:
             mb[0] = mb[1] = mb[2]
         u: Vec3 = (mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2])   # eq. (17)
-        self._last = {
-            "e_I": tuple(self.e_I), "e_P": tuple(e_P), "e_D": tuple(e_D),
-            "theta_hat_1": tuple(self.theta_hat_1),
-            "theta_hat_2": tuple(self.theta_hat_2[i] if i in self._mb_axes else 0.0 for i in range(3)),
-            "beta_1": tuple(beta_1), "beta_2": tuple(beta_2), "r": tuple(r_out),
-            "mb_estimate": mb[2], "u": u,
-        }
+        # kept as they are; internals() builds the named view only when someone asks (the log)
+        self._last_step = (tuple(self.e_I), e_P, e_D, tuple(self.theta_hat_1), tuple(self.theta_hat_2),
+                           beta_1, beta_2, r_out, mb[2], u)
         return PositionCommand(u=u, mb_estimate=mb[2])
 
     def internals(self) -> dict[str, Signal]:
         """e_I, e_P, e_D, theta_hat_1, theta_hat_2, beta_1, beta_2, r, mb_estimate, u (last update)."""
-        return dict(self._last)
+        if self._last_step is None:
+            return {}
+        e_I, e_P, e_D, th1, th2, beta_1, beta_2, r, mb, u = self._last_step
+        return {
+            "e_I": e_I, "e_P": tuple(e_P), "e_D": tuple(e_D), "theta_hat_1": th1,
+            "theta_hat_2": tuple(th2[i] if i in self._mb_axes else 0.0 for i in range(3)),
+            "beta_1": tuple(beta_1), "beta_2": tuple(beta_2), "r": tuple(r), "mb_estimate": mb, "u": u,
+        }

@@ -98,11 +98,13 @@ class ClosedLoopSim:
         self.position_controller: PositionController = make_position_controller(
             c.position_law, scenario.nominal, c.position)
         self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
+        self._last_mb = math.nan
 
     def ground_step(self, meas: VehicleState) -> ReferenceSample:
         """The ground's position loop on one telemetry sample; hands the setpoint onboard."""
         ref = self.scenario.trajectory.sample(meas.t)
         cmd = self.position_controller.update(meas.t, meas, ref)
+        self._last_mb = cmd.mb_estimate
         sp = self.mapper.update(meas.t, cmd.u, ref.yaw, ref.yaw_rate)
         self.onboard.set_setpoint(sp)
         return ref
@@ -134,18 +136,16 @@ class ClosedLoopSim:
     def _record(self, trace: Trace, state: RigidBodyState, ref_now: ReferenceSample) -> None:
         """Store the TRUE state at time t against the reference at t (scores are honest about delay)."""
         t = ref_now.t
-        internals = self.position_controller.internals()
         sp = self.onboard.setpoint
         trace.t.append(t)
         trace.position.append(state.position)
         trace.reference.append(ref_now.position)
         trace.euler.append(euler_from_quat(state.attitude))
         trace.euler_d.append(euler_from_quat(sp.attitude) if sp else (0.0, 0.0, 0.0))
-        mb = internals.get("mb_estimate", math.nan)
-        trace.mb_estimate.append(float(mb) if isinstance(mb, float) else math.nan)
+        trace.mb_estimate.append(self._last_mb)
         trace.thrust.append(sp.thrust if sp else 0.0)
-        d_hat = self.onboard.controller.internals().get("D_hat", (0.0, 0.0, 0.0))
-        trace.D_hat.append(d_hat if isinstance(d_hat, tuple) else (0.0, 0.0, 0.0))
+        d_hat = getattr(self.onboard.controller, "D_hat", None)      # the DO law's; none for eq. (32)
+        trace.D_hat.append((d_hat[0], d_hat[1], d_hat[2]) if d_hat is not None else (0.0, 0.0, 0.0))
 
     def _divergence(self, state: RigidBodyState, ref_now: ReferenceSample) -> str:
         t = ref_now.t
