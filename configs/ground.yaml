@@ -26,3 +26,6 @@ geofence_max_m: [3.0, 3.0, 3.0]
 on_estimator_fault: nominal    # nominal: switch to eq. (47); land: land with it
 link_budget_margin: 0.8        # the configured rates may use at most 80 % of a serial link
 check_plan_in_fence: true      # preflight refuses a trajectory that leaves the geofence
+geofence_samples: 3            # consecutive samples outside the box before the geofence fires
+max_position_jump_m: 0.5       # a sample this far from the prediction is rejected as a glitch ...
+glitch_accept_after: 5         # ... unless it stays: accepted after 5 rejections in a row

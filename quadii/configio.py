@@ -83,8 +83,8 @@ class ConfigNode:
             text = p.read_text(encoding="utf-8")
         except FileNotFoundError as err:
             raise ConfigError(f"{p}: file not found") from err
-        except (OSError, UnicodeDecodeError) as err:
-            raise ConfigError(f"{p}: cannot read: {err}") from err
+        except (OSError, UnicodeDecodeError, ValueError) as err:   # ValueError: a NUL in the path
+            raise ConfigError(f"{p!r}: cannot read: {err}") from err
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as err:

@@ -43,6 +43,9 @@ class GroundConfig:
             its bounds or a non-finite value appears.
         link_budget_margin: the configured rates must use at most this fraction of the link.
         check_plan_in_fence: preflight refuses a trajectory that leaves the geofence.
+        geofence_samples: consecutive position samples outside the box before the geofence fires.
+        max_position_jump_m: a sample this far from where the previous one predicts is a glitch
+            (rejected); after glitch_accept_after glitches in a row the new position is accepted.
     """
 
     system_id: int = 255
@@ -71,6 +74,9 @@ class GroundConfig:
     geofence_max_m: tuple[float, float, float] = (3.0, 3.0, 3.0)
     on_estimator_fault: str = "nominal"
     check_plan_in_fence: bool = True
+    geofence_samples: int = 3
+    max_position_jump_m: float = 0.5
+    glitch_accept_after: int = 5
     link_budget_margin: float = 0.8
 
 
@@ -111,6 +117,9 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         geofence_max_m=(fence_max[0], fence_max[1], fence_max[2]),
         on_estimator_fault=node.string("on_estimator_fault", d.on_estimator_fault, choices=("nominal", "land")),
         check_plan_in_fence=node.boolean("check_plan_in_fence", d.check_plan_in_fence),
+        geofence_samples=node.integer("geofence_samples", d.geofence_samples, minimum=1, maximum=100),
+        max_position_jump_m=node.number("max_position_jump_m", d.max_position_jump_m, minimum=0.01, unit="m"),
+        glitch_accept_after=node.integer("glitch_accept_after", d.glitch_accept_after, minimum=0, maximum=1000),
         link_budget_margin=node.number("link_budget_margin", d.link_budget_margin, minimum=0.1, maximum=1.0),
     )
     node.finish()

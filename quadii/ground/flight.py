@@ -64,6 +64,8 @@ from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, Vec3, Ve
 
 log = logging.getLogger(__name__)
 
+#: time_boot_ms is a uint32 of ms: a setpoint cannot be stamped later than this, s
+MAX_TIME_BOOT_S = (2**32 - 1) / 1000.0
 MSG_LOCAL_POSITION_NED = 32
 MSG_ATTITUDE_QUATERNION = 31
 MSG_SET_ATTITUDE_TARGET = 82
@@ -125,6 +127,7 @@ class FlightStats:
     telemetry_rejected: int = 0
     setpoints_sent: int = 0
     stale_descent_setpoints: int = 0
+    telemetry_glitches: int = 0
     foreign_frames: int = 0
 
 
@@ -205,6 +208,8 @@ class FlightDirector:
         self._out: list[Message] = []
         self._streamed_since: float | None = None
         self._started = False
+        self._glitches_in_a_row = 0
+        self._outside_count = 0
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
@@ -307,6 +312,10 @@ class FlightDirector:
         if self.last_state is not None and m.t <= self.last_state.t:
             self.stats.telemetry_rejected += 1      # old or duplicated sample: time must advance
             return
+        if self._glitch(m, now):
+            if self.last_setpoint is not None and self.phase in FLYING:
+                self._send_setpoint(self.last_setpoint)     # keep the stream going, trust nothing new
+            return
         att = self.last_attitude or (1.0, 0.0, 0.0, 0.0)
         state = VehicleState(t=m.t, position=m.position, velocity=m.velocity, attitude=att)
         self.last_state = state
@@ -322,6 +331,33 @@ class FlightDirector:
             self._send_idle(state)
         elif self.phase in FLYING:
             self._control(state, now)
+
+    def _glitch(self, m: LocalPosition, now: float) -> bool:
+        """A position sample far from where the last one predicts (an estimator glitch): reject it.
+
+        After ``glitch_accept_after`` rejections in a row the vehicle really is there (an estimator
+        reset): accept it and say so.
+        """
+        last = self.last_state
+        if last is None or m.t - last.t > 0.5:
+            self._glitches_in_a_row = 0
+            return False
+        dt = m.t - last.t
+        jump = math.dist(m.position, tuple(last.position[i] + last.velocity[i] * dt for i in range(3)))
+        if jump <= self.config.max_position_jump_m:
+            self._glitches_in_a_row = 0
+            return False
+        self._glitches_in_a_row += 1
+        if self._glitches_in_a_row > self.config.glitch_accept_after:
+            self._event(now, "warning", f"position jumped {jump:.2f} m and stayed: accepted after "
+                        f"{self.config.glitch_accept_after} rejected samples")
+            self._glitches_in_a_row = 0
+            return False
+        self.stats.telemetry_glitches += 1
+        if self._glitches_in_a_row == 1:
+            self._event(now, "warning", f"position sample {_fmt(m.position)} m is {jump:.2f} m from the "
+                        "prediction: rejected as a glitch")
+        return True
 
     def _send_idle(self, state: VehicleState) -> None:
         yaw = euler_from_quat(state.attitude)[2]
@@ -349,7 +385,8 @@ class FlightDirector:
         ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
                               ref.yaw_rate, ref.yaw_accel)
         self.last_reference = ref
-        if self._outside_fence(state.position) and not self._failsafe_landing:
+        self._outside_count = self._outside_count + 1 if self._outside_fence(state.position) else 0
+        if self._outside_count >= self.config.geofence_samples and not self._failsafe_landing:
             self._failsafe(now, "geofence", f"position {_fmt(state.position)} m outside the box", "land")
             self._failsafe_landing = True
             self._begin_land(now, from_state=True, why="geofence")
@@ -669,11 +706,12 @@ class FlightDirector:
     def _send_stale_descent(self, s: VehicleState, silence: float) -> None:
         mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
         hover = mb * self.nominal.gravity_mps2 / self.nominal.max_collective
-        thrust = min(max(self.config.stale_descent_thrust_ratio * hover, 0.0), 1.0)
+        lim = self.controller_config.setpoint
+        thrust = min(max(self.config.stale_descent_thrust_ratio * hover, lim.thrust_min), lim.thrust_max)
         self.stats.stale_descent_setpoints += 1
         yaw = euler_from_quat(s.attitude)[2]
         self._send_setpoint(AttitudeThrustSetpoint(
-            t=s.t + silence, attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),
+            t=min(s.t + silence, MAX_TIME_BOOT_S), attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),
             thrust=thrust, collective=self.nominal.normalized_to_collective(thrust)))
 
     # ================================================================== the operator

@@ -10,8 +10,10 @@ The format is documented in the README ("Scenario files").
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -29,6 +31,8 @@ from quadii.model.params import (
 from quadii.model.sensing import SensingParams, sensing_from_config
 from quadii.trajectory import StartFromState, Trajectory, trajectory_from_config
 from quadii.types import Vec3
+
+T = TypeVar("T")
 
 #: Where the shipped configs live (used when a scenario names a bare file).
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
@@ -105,6 +109,17 @@ def _resolve(base: Path, ref: str, kind: str) -> Path:
     return p
 
 
+def _referenced(node: ConfigNode, key: str, ref: str, load: Callable[[], T]) -> T:
+    """Load a file the scenario names; a missing one is an error naming the scenario and the key."""
+    try:
+        return load()
+    except ConfigError as err:
+        if "file not found" in str(err) or "cannot read" in str(err):
+            raise node.error(key, ref, f"a readable file (relative to the scenario, or a name in configs/): "
+                                       f"{err}") from err
+        raise
+
+
 def load_scenario(path: str | Path, *, seed: int | None = None,
                   duration_s: float | None = None) -> Scenario:
     """Load and validate a scenario file; ``seed``/``duration_s`` override the file's values."""
@@ -114,14 +129,15 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
 
     vehicle_ref = node.string("vehicle", "paper-table1.yaml")
     vehicle_path = _resolve(base, vehicle_ref, "vehicles")
-    nominal_raw = load_vehicle_mapping(vehicle_path)
+    nominal_raw = _referenced(node, "vehicle", vehicle_ref, lambda: load_vehicle_mapping(vehicle_path))
     nominal = vehicle_from_config(ConfigNode(nominal_raw, str(vehicle_path)))
     overrides = node.child("true_vehicle", default_empty=True)
     true_raw = apply_overrides(nominal_raw, overrides)
     true = vehicle_from_config(ConfigNode(true_raw, f"{node.source} (true_vehicle over {vehicle_path})"))
 
     controller_ref = node.string("controller", "paper-section5.yaml")
-    controller = load_controller_config(_resolve(base, controller_ref, "controllers"))
+    controller_path = _resolve(base, controller_ref, "controllers")
+    controller = _referenced(node, "controller", controller_ref, lambda: load_controller_config(controller_path))
 
     init_node = node.child("initial_state", default_empty=True)
     pos = init_node.vector("position_m", 3, (0.0, 0.0, 0.0), unit="m")

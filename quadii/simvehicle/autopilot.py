@@ -345,6 +345,8 @@ class SimAutopilot:
             if msg_id not in (*DEFAULT_RATES_HZ, MSG_HEARTBEAT):
                 return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
             interval_us = cmd.param2
+            if not math.isfinite(interval_us):
+                return [self._ack(cmd, rx, MavResult.DENIED)]     # MAVSDK-style NaN: not an interval
             if interval_us == 0:
                 hz = DEFAULT_RATES_HZ.get(msg_id, 1.0)
             elif interval_us < 0:

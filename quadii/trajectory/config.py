@@ -154,7 +154,12 @@ def trajectory_from_config(node: ConfigNode, base_dir: Path) -> Trajectory:
             or a bad waypoint file.
     """
     kind = node.string("kind", choices=KINDS)
-    trajectory = _BUILDERS[kind](node, Path(base_dir))
+    try:
+        trajectory = _BUILDERS[kind](node, Path(base_dir))
+    except (OverflowError, ZeroDivisionError) as err:
+        # finite values the key checks let through can still overflow the polynomials (1e155 m)
+        raise ConfigError(f"{node.source}: {node.prefix or 'trajectory'} (kind {kind}): a value is too large "
+                          f"to build the trajectory ({err}): expected physically sensible sizes") from err
     node.finish()
     return trajectory
 
