@@ -210,6 +210,7 @@ class FlightDirector:
         self._started = False
         self._glitches_in_a_row = 0
         self._outside_count = 0
+        self._land_in_place = False
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
@@ -339,7 +340,8 @@ class FlightDirector:
         reset): accept it and say so.
         """
         last = self.last_state
-        if last is None or m.t - last.t > 0.5:
+        if last is None or m.t - last.t > 0.5 or self.last_setpoint is None:
+            # nothing to predict from (or nothing to keep sending meanwhile): take the sample
             self._glitches_in_a_row = 0
             return False
         dt = m.t - last.t
@@ -382,8 +384,15 @@ class FlightDirector:
         assert self._plan is not None
         t = state.t
         ref = self._plan.sample(t - self._plan_t0)
-        ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
-                              ref.yaw_rate, ref.yaw_accel)
+        if self._land_in_place:
+            # after a fault, do not steer toward any horizontal target (the position that tripped
+            # the fault may be a bogus one): hold still where the vehicle is and descend
+            p, v, a, j = ref.position, ref.velocity, ref.acceleration, ref.jerk
+            ref = ReferenceSample(t, (state.position[0], state.position[1], p[2]), (0.0, 0.0, v[2]),
+                                  (0.0, 0.0, a[2]), (0.0, 0.0, j[2]), ref.yaw, 0.0, 0.0)
+        else:
+            ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
+                                  ref.yaw_rate, ref.yaw_accel)
         self.last_reference = ref
         self._outside_count = self._outside_count + 1 if self._outside_fence(state.position) else 0
         if self._outside_count >= self.config.geofence_samples and not self._failsafe_landing:
@@ -499,6 +508,7 @@ class FlightDirector:
         # braking gentle (a 1 s blend from 0.35 m/s asked for ~2 m/s^2, 16 deg of tilt)
         self._plan = StartFromState(descent, p0, v0, yaw, blend_s=3.0)
         self._plan_t0 = s.t
+        self._land_in_place = from_state
         self._land_started_t = s.t
         self._touchdown_since = None
         self._enter(Phase.LAND, now, why)
