@@ -109,10 +109,12 @@ class TelemetrySensor:
 
     def record(self, t: float, state: RigidBodyState) -> None:
         """Store the true state at time t (s); call every physics step."""
-        self._history.append((t, state))
-        horizon = t - self.params.delay_s - 0.05
-        while len(self._history) > 2 and self._history[1][0] <= horizon:
-            self._history.popleft()
+        history = self._history
+        history.append((t, state))
+        if len(history) & 63 == 0:           # prune now and then: the window only has to cover the delay
+            horizon = t - self.params.delay_s - 0.05
+            while len(history) > 2 and history[1][0] <= horizon:
+                history.popleft()
 
     def sample(self, t: float) -> VehicleState | None:
         """The measurement available at time t: the newest state at or before t - delay_s."""
