@@ -34,6 +34,8 @@ _OP_FOOTER = 0x02
 _U64 = struct.Struct("<Q").unpack_from
 _U32 = struct.Struct("<I").unpack_from
 _U16 = struct.Struct("<H").unpack_from
+#: str -> object without json.loads' per-call type checks and encoding detection (messages are UTF-8)
+_DECODE = json.JSONDecoder().decode
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -95,7 +97,7 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
         elif op == _OP_MESSAGE:
             topic = channel_topic.get(_U16(data, body)[0])
             if topic in wanted:
-                yield topic, _U64(data, body + 6)[0], json.loads(data[body + 22:nxt])
+                yield topic, _U64(data, body + 6)[0], _DECODE(data[body + 22:nxt].decode())
         elif op == _OP_METADATA and metadata is not None:
             name, p = _string(data, body)
             (map_len,) = _U32(data, p)
@@ -116,7 +118,7 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
     end = len(data)
     o = 0
     u64, u16 = _U64, _U16
-    loads = json.loads
+    decode = _DECODE
     while o + 9 <= end:
         op = data[o]
         (length,) = u64(data, o + 1)
@@ -125,7 +127,7 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
         if op == _OP_MESSAGE:
             topic = channel_topic.get(u16(data, body)[0])
             if topic in wanted:
-                yield topic, u64(data, body + 6)[0], loads(data[body + 22:o])
+                yield topic, u64(data, body + 6)[0], decode(data[body + 22:o].decode())
         elif op == _OP_CHANNEL:
             channel_topic[u16(data, body)[0]] = _string(data, body + 4)[0]
 
