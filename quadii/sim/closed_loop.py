@@ -33,6 +33,7 @@ from quadii.types import ReferenceSample, VehicleState
 #: A flight counts as diverged past these (position error m, tilt rad).
 DIVERGED_POSITION_ERROR_M = 5.0
 DIVERGED_TILT_RAD = math.radians(80.0)
+_COS_DIVERGED_TILT = math.cos(DIVERGED_TILT_RAD)
 
 
 @dataclass
@@ -155,9 +156,10 @@ class ClosedLoopSim:
         if err > DIVERGED_POSITION_ERROR_M:
             return f"position error {err:.2f} m > {DIVERGED_POSITION_ERROR_M} m at t = {t:.3f} s"
         _, x, y, _ = state.attitude
-        tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
-        if tilt > DIVERGED_TILT_RAD:
-            return f"tilt {math.degrees(tilt):.0f} deg > 80 deg at t = {t:.3f} s"
+        cos_tilt = 1.0 - 2.0 * (x * x + y * y)          # R33: the body z axis against vertical
+        if cos_tilt < _COS_DIVERGED_TILT:
+            tilt = math.degrees(math.acos(max(-1.0, cos_tilt)))
+            return f"tilt {tilt:.0f} deg > 80 deg at t = {t:.3f} s"
         return ""
 
     def _score(self, trace: Trace, sim_seconds: float, wall: float, diverged: bool,
