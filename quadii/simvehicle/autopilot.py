@@ -183,6 +183,7 @@ class SimAutopilot:
         self._timesync = TimeSync(own_sysid=self.config.system_id, send_requests=False)
         self._hb_due: float | None = None
         self._every: dict[int, int] = {}
+        self._every_gcd = 1
         for msg_id, hz in self.config.rates_hz.items():
             self._set_rate(msg_id, hz)
         self._pending: deque[Message] = deque()
@@ -242,6 +243,8 @@ class SimAutopilot:
             self._every.pop(msg_id, None)
         else:
             self._every[msg_id] = max(1, round(physics_hz / min(hz, physics_hz)))
+        # no stream is due between multiples of the periods' gcd: skip those steps cheaply
+        self._every_gcd = math.gcd(*self._every.values()) if self._every else 1
 
     def _status(self, severity: MavSeverity, text: str) -> None:
         log.info("sim vehicle: %s", text)
@@ -545,6 +548,8 @@ class SimAutopilot:
             # the ground's heartbeat is supervised on the clock it is sent by (the wall clock in
             # lockstep, where vehicle time runs faster); what poll would send is ours, sent above
             self._hb.poll(self._wall() if self._wall else now)
+        if k % self._every_gcd:
+            return out
         every = self._every
         due = [msg_id for msg_id, n in every.items()
                if k % n == 0 and msg_id not in self.config.disabled_streams]
