@@ -1,10 +1,13 @@
 """Fuzzing the MAVLink receiver (:class:`link.codec.MavlinkCodec`) with hypothesis.
 
-Random bytes, valid frames of every message of the pinned dialect with random field
-values (NaN, inf, float32 extremes, negative and out-of-enum integers) packed by
-pymavlink's generated code, typed messages through the codec's own encoder, and
-streams of valid frames with truncated, bit-flipped and garbage frames mixed in, all
-fed in random chunks. The properties:
+Random bytes; valid frames of every message of the pinned dialect with random field values
+(random payload bytes: any value of every field, out-of-enum integers, NaNs with any bit
+pattern, plus NaN / inf / float32 and float64 extremes / denormals written into float
+fields), built by hand as MAVLink 2 frames (CRC with the dialect's CRC_EXTRA) or packed by
+pymavlink's generated code as MAVLink 1 frames; typed messages (NaN, inf, huge, negative,
+out-of-range ids and enums) through the codec's own encoder; and streams of valid frames with
+truncated, bit-flipped and garbage frames mixed in. Everything is fed in random chunks
+(one byte to all at once). The properties:
 
 * nothing raises (``receive_data``/``feed``/``events``), and ``encode`` raises only
   :class:`link.codec.EncodeError`;
@@ -17,11 +20,15 @@ fed in random chunks. The properties:
 * decoded float fields are Python floats; NaN/inf are kept and flagged by
   ``Received.nonfinite`` exactly when the frame carries one (checked against
   pymavlink's own decoder) and counted in ``nonfinite_frames``.
+
+Known bug (strict xfail at the end): noise right after a good frame that looks like a header
+with an id the dialect does not know can swallow the next intact frame.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import struct
 from collections.abc import Iterable
@@ -69,8 +76,6 @@ INT_RANGES: dict[str, tuple[int, int]] = {
 }
 
 MESSAGE_CLASSES = sorted(dialect.mavlink_map.values(), key=lambda c: c.id)
-#: ids MAVLink 1 can carry (one id byte)
-V1_CAPABLE = {c.id for c in MESSAGE_CLASSES if c.id < 256}
 
 
 def _int_value(ftype: str) -> st.SearchStrategy[int]:
@@ -91,40 +96,100 @@ def _field(ftype: str, length: int) -> st.SearchStrategy[Any]:
     return one
 
 
+#: a few messages also sent as MAVLink 1 frames (built by pymavlink, fields drawn one by one)
+V1_CLASSES = [dialect.mavlink_map[i] for i in (0, 1, 22, 23, 30, 31, 32, 76, 77, 82, 83, 253)]
+
+
 @st.composite
-def pymavlink_message(draw: st.DrawFn) -> Any:
-    """Any message of the dialect, every field random within its C type's range."""
-    cls = draw(st.sampled_from(MESSAGE_CLASSES))
+def pymavlink_message(draw: st.DrawFn, classes: list[Any] = V1_CLASSES) -> Any:
+    """A message object, every field random within its C type's range (wrong enums included)."""
+    cls = draw(st.sampled_from(classes))
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
     args = [draw(_field(ftype, lengths[name])) for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True)]
     return cls(*args)
 
 
+def _float_offsets(fmt: str) -> list[tuple[int, str]]:
+    """(offset, 'f' or 'd') of every float in a little-endian struct format such as ``<I4fffBB``."""
+    out, offset, count = [], 0, ""
+    for ch in fmt.lstrip("<"):
+        if ch.isdigit():
+            count += ch
+            continue
+        n = int(count or 1)
+        count = ""
+        size = struct.calcsize("<" + ch)
+        for _ in range(1 if ch == "s" else n):
+            if ch in "fd":
+                out.append((offset, ch))
+            offset += n * size if ch == "s" else size
+    return out
+
+
+FLOAT_OFFSETS = {c.id: _float_offsets(c.unpacker.format) for c in MESSAGE_CLASSES}
+
+
+@st.composite
+def random_payload(draw: st.DrawFn) -> tuple[Any, bytes]:
+    """(message class, payload): random bytes of the full payload size (every value of every
+    field, wrong enums, NaNs with any payload bits), with special floats written into some
+    float fields (NaN, inf, float32/64 extremes, denormals, -0)."""
+    cls = draw(st.sampled_from(MESSAGE_CLASSES))
+    payload = bytearray(draw(st.binary(min_size=cls.unpacker.size, max_size=cls.unpacker.size)))
+    offsets = FLOAT_OFFSETS[cls.id]
+    if offsets:
+        for i in draw(st.lists(st.integers(0, len(offsets) - 1), max_size=4)):
+            offset, code = offsets[i]
+            struct.pack_into("<" + code, payload, offset, draw(st.sampled_from(SPECIAL_FLOATS)))
+    return cls, bytes(payload)
+
+
 @dataclasses.dataclass
 class Sender:
-    """One (sysid, compid) packing frames with its own sequence numbers."""
+    """One (sysid, compid) sending frames with its own sequence numbers."""
 
-    mav: Any
+    sysid: int
+    compid: int
+    seq: int
 
-    def pack(self, msg: Any, v1: bool) -> bytes:
-        frame = bytes(msg.pack(self.mav, force_mavlink1=v1 and type(msg).id in V1_CAPABLE))
-        self.mav.seq = (self.mav.seq + 1) % 256
-        return frame
+    def _next_seq(self) -> int:
+        seq = self.seq
+        self.seq = (seq + 1) % 256
+        return seq
+
+    def v2(self, cls: Any, payload: bytes) -> bytes:
+        """A MAVLink 2 frame built by hand (trailing zeros stripped, CRC with CRC_EXTRA)."""
+        plen = len(payload)
+        while plen > 1 and payload[plen - 1] == 0:
+            plen -= 1
+        body = struct.pack("<BBBBBBHB", plen, 0, 0, self._next_seq(), self.sysid, self.compid,
+                           cls.id & 0xFFFF, cls.id >> 16) + payload[:plen]
+        crc = dialect.x25crc(body)
+        crc.accumulate(bytes([cls.crc_extra]))
+        return b"\xfd" + body + struct.pack("<H", crc.crc)
+
+    def v1(self, msg: Any) -> bytes:
+        """A MAVLink 1 frame packed by pymavlink."""
+        mav = dialect.MAVLink(None, self.sysid, self.compid)
+        mav.seq = self._next_seq()
+        return bytes(msg.pack(mav, force_mavlink1=True))
 
 
 @st.composite
 def valid_frames(draw: st.DrawFn, min_size: int = 1, max_size: int = 20) -> list[bytes]:
-    """Frames from 1-3 senders (random ids, each with continuous sequence numbers)."""
+    """Frames of any message of the dialect from 1-3 senders (random ids, each with continuous
+    sequence numbers); one in six is a MAVLink 1 frame."""
     addresses = draw(st.lists(st.tuples(st.integers(1, 255), st.integers(0, 255)), min_size=1, max_size=3,
                               unique=True))
-    senders = []
-    for sysid, compid in addresses:
-        mav = dialect.MAVLink(None, sysid, compid)
-        mav.seq = draw(st.integers(0, 255))
-        senders.append(Sender(mav))
-    n = draw(st.integers(min_size, max_size))
-    return [draw(st.sampled_from(senders)).pack(draw(pymavlink_message()), draw(st.booleans()))
-            for _ in range(n)]
+    senders = [Sender(sysid, compid, draw(st.integers(0, 255))) for sysid, compid in addresses]
+    frames = []
+    for _ in range(draw(st.integers(min_size, max_size))):
+        sender = draw(st.sampled_from(senders))
+        if draw(st.integers(0, 5)) == 0:
+            frames.append(sender.v1(draw(pymavlink_message())))
+        else:
+            frames.append(sender.v2(*draw(random_payload())))
+    return frames
 
 
 @st.composite
@@ -134,7 +199,7 @@ def chunked(draw: st.DrawFn, data: bytes) -> list[bytes]:
         return []
     cuts = sorted(set(draw(st.lists(st.integers(1, max(1, len(data) - 1)), max_size=12))))
     bounds = [0, *cuts, len(data)]
-    return [data[a:b] for a, b in zip(bounds, bounds[1:], strict=False) if b > a]
+    return [data[a:b] for a, b in itertools.pairwise(bounds) if b > a]
 
 
 def feed_all(codec: MavlinkCodec, chunks: Iterable[bytes]) -> list[Received]:
@@ -339,7 +404,7 @@ def test_corrupted_frames_are_counted_and_never_hide_intact_ones(case: tuple[lis
 @given(st.binary(min_size=1, max_size=400), valid_frames(max_size=6), st.data())
 def test_parser_resyncs_after_random_garbage(junk: bytes, frames: list[bytes], draw: st.DataObject) -> None:
     # A codec that already verified one frame (as on a running link), then noise, then frames.
-    lead = Sender(dialect.MAVLink(None, 42, 42)).pack(dialect.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3), False)
+    lead = Sender(42, 42, 0).v1(dialect.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
     codec = MavlinkCodec(255, 190)
     # the noise is not followed by a frame start right away: a 0xFD at its start would be an
     # acceptable (if unlikely) unknown-id frame when in sync; the 300 zeros refute everything
@@ -353,13 +418,36 @@ def test_parser_resyncs_after_random_garbage(junk: bytes, frames: list[bytes], d
 @pytest.mark.parametrize("chunk", [1, 7, 64, 100_000])
 def test_truncated_frame_at_every_length_then_intact_frames(chunk: int) -> None:
     """Deterministic companion of the fuzz above: each prefix of a frame, then good frames."""
-    mav = Sender(dialect.MAVLink(None, 1, 1))
-    victim = mav.pack(dialect.MAVLink_set_attitude_target_message(
-        1, 1, 1, 0, [math.nan, 1.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5), False)
-    tail = [mav.pack(dialect.MAVLink_local_position_ned_message(i, *[float(i)] * 6), False) for i in range(25)]
+    mav = dialect.MAVLink(None, 1, 1)
+    victim = bytes(dialect.MAVLink_set_attitude_target_message(
+        1, 1, 1, 0, [math.nan, 1.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5).pack(mav))
+    tail = []
+    for i in range(25):
+        mav.seq = i + 1
+        tail.append(bytes(dialect.MAVLink_local_position_ned_message(i, *[float(i)] * 6).pack(mav)))
     for k in range(len(victim)):
         stream = victim[:k] + b"".join(tail) + bytes(300)
         codec = MavlinkCodec(255, 190)
         delivered = feed_all(codec, [stream[i:i + chunk] for i in range(0, len(stream), chunk)])
         assert [rx.raw for rx in delivered if rx.msg_id in dialect.mavlink_map] == tail, k
         assert_accounted(codec, delivered)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG (link/codec.py, unknown-id path of MavlinkCodec._parse): line noise right after a verified "
+    "frame that looks like a header with an id not in the dialect, whose claimed length ends on a "
+    "frame start, is accepted as an Unknown frame and swallows the intact frame(s) it covers"))
+@pytest.mark.parametrize("version", [1, 2])
+def test_noise_after_a_good_frame_does_not_swallow_the_next_intact_frame(version: int) -> None:
+    """Found by test_corrupted_frames_are_counted_and_never_hide_intact_ones (random mode)."""
+    vehicle = MavlinkCodec(1, 1)
+    frames = [vehicle.encode(Heartbeat(2, 12, 0, i, 3)) for i in range(3)]
+    # 6 / 10 bytes of noise: a v1 / v2 header from sender 0/0 with unknown id 255 / 0x332211
+    # and a payload length that makes the fake frame end exactly where frames[2] starts
+    if version == 1:
+        noise = bytes([0xFE, len(frames[1]) - 2, 0, 0, 0, 255])
+    else:
+        noise = bytes([0xFD, len(frames[1]) - 2, 0, 0, 0, 0, 0, 0x11, 0x22, 0x33])
+    ground = MavlinkCodec(255, 190)
+    delivered = ground.feed(frames[0] + noise + frames[1] + frames[2])
+    assert [rx.raw for rx in delivered if not isinstance(rx.message, Unknown)] == frames

@@ -1,0 +1,422 @@
+"""Fuzzing the config loaders with hypothesis: random mutations of the shipped YAML files.
+
+Files: ``configs/vehicles/paper-table1.yaml`` (:func:`load_vehicle`),
+``configs/controllers/paper-section5.yaml`` (:func:`load_controller_config`),
+``configs/ground.yaml`` (:func:`load_ground_config`) and the scenarios
+``paper-case1.yaml`` (also with its trajectory replaced by each file of
+``configs/trajectories``) and ``paper-case2-realistic.yaml`` (:func:`load_scenario`; copied
+into a temporary directory with its file references made absolute, the waypoint files
+copied next to it).
+
+Mutations: drop a key, set a key (or a list item) to another type or value (string, list,
+mapping, null, bool, NaN, inf, negative, huge, numeric string...), add an unknown key,
+insert a YAML syntax error, truncate the text, insert random bytes (broken UTF-8 too). The
+properties:
+
+* loading raises :class:`quadii.errors.ConfigError` or succeeds, never any other exception;
+* a ConfigError names the mutated file and, when a key was mutated, that key (every name on
+  its path, e.g. ``true_vehicle`` and ``mass_kg``);
+* an unknown key and broken YAML are always errors;
+* values that are still valid load fine: a float nudged by 0.1 %, a number written as a
+  string, an integral float written as an int, the file re-serialised as is.
+
+Known bugs (strict xfails at the end; the general properties step around them, see the
+``*_BUG`` flags): extreme trajectory numbers (huge, or tiny but positive) crash the trajectory
+builders or give an error that does not name the key; a waypoint ``file:`` with a NUL raises
+ValueError and a missing one is not traced to the scenario and key; a bare-list waypoint takes
+no numeric strings. Regression tests for what 56d76d6 fixed: the scenario's ``vehicle:`` /
+``controller:`` references (missing file, NUL).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import math
+import shutil
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from quadii.control.gains import load_controller_config
+from quadii.errors import ConfigError
+from quadii.ground.config import load_ground_config
+from quadii.model.params import load_vehicle
+from quadii.sim.scenario import load_scenario
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+TRAJECTORIES = sorted((CONFIGS / "trajectories").glob("*.yaml"))
+
+Path_ = tuple[str | int, ...]
+
+
+def _scenario(name: str, trajectory: Path | None = None) -> dict[str, Any]:
+    data = yaml.safe_load((CONFIGS / "scenarios" / name).read_text())
+    for key in ("vehicle", "controller"):
+        data[key] = str((CONFIGS / "scenarios" / data[key]).resolve())
+    if trajectory is not None:
+        data["trajectory"] = yaml.safe_load(trajectory.read_text())
+    return data
+
+
+#: name -> (loader, the parsed shipped file with absolute references)
+BASES: dict[str, tuple[Callable[[Path], object], dict[str, Any]]] = {
+    "vehicle": (load_vehicle, yaml.safe_load((CONFIGS / "vehicles" / "paper-table1.yaml").read_text())),
+    "controller": (load_controller_config,
+                   yaml.safe_load((CONFIGS / "controllers" / "paper-section5.yaml").read_text())),
+    "ground": (load_ground_config, yaml.safe_load((CONFIGS / "ground.yaml").read_text())),
+    "case1": (load_scenario, _scenario("paper-case1.yaml")),
+    "case2-realistic": (load_scenario, _scenario("paper-case2-realistic.yaml")),
+    **{f"case1-{t.stem}": (load_scenario, _scenario("paper-case1.yaml", t)) for t in TRAJECTORIES},
+}
+
+#: known bug (xfail test at the end): the error for a missing or unreadable waypoint ``file:``
+#: names only that file, neither the scenario nor the key; set to False once fixed
+FILE_REFERENCE_MESSAGE_BUG = True
+#: the keys that name another file
+FILE_KEYS = {"vehicle", "controller", "file"}
+#: known bug (xfail tests at the end): extreme trajectory numbers (magnitude >= 1e15, or tiny
+#: but nonzero, <= 1e-15) crash the trajectory builders (OverflowError / ZeroDivisionError /
+#: ValueError) or give a ConfigError that does not name the key; inputs with one are left to
+#: those tests; set to False once fixed
+TRAJECTORY_EXTREME_BUG = True
+#: known bug (xfail test at the end): a waypoint ``file:`` with a NUL character raises
+#: ValueError ("embedded null byte"); such inputs are left to that test; set to False once fixed
+NUL_IN_WAYPOINT_FILE_BUG = True
+#: known bug (xfail test at the end): a bare-list inline waypoint [x, y, z] takes no numeric
+#: strings (YAML 1.1's 1e-3), unlike every other vector; set to False once fixed
+WAYPOINT_NUMERIC_STRING_BUG = True
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("fuzz_config")
+    shutil.copytree(CONFIGS / "trajectories" / "paths", d / "paths")   # waypoint files, relative refs
+    return d
+
+
+# -------------------------------------------------------------------------- helpers
+
+def all_paths(node: object, prefix: Path_ = ()) -> Iterator[Path_]:
+    """Every key and list item below ``node``."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield (*prefix, k)
+            yield from all_paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield (*prefix, i)
+            yield from all_paths(v, (*prefix, i))
+
+
+def _get(node: Any, path: Path_) -> Any:
+    for p in path:
+        node = node[p]
+    return node
+
+
+PATHS = {name: list(all_paths(data)) for name, (_, data) in BASES.items()}
+MAPPINGS = {name: [(), *[p for p in PATHS[name] if isinstance(_get(data, p), dict)]]
+            for name, (_, data) in BASES.items()}
+FLOAT_PATHS = {name: [p for p in PATHS[name] if type(_get(data, p)) is float] for name, (_, data) in BASES.items()}
+
+
+def key_names(path: Path_) -> list[str]:
+    return [str(p) for p in path if not isinstance(p, int)]
+
+
+def _numbers(node: object) -> Iterator[float]:
+    if isinstance(node, dict):
+        for v in node.values():
+            yield from _numbers(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _numbers(v)
+    elif isinstance(node, (int, float)) and not isinstance(node, bool):
+        yield float(node)
+    elif isinstance(node, str):
+        with contextlib.suppress(ValueError):
+            yield float(node)
+
+
+def _file_references(node: object) -> Iterator[object]:
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k in FILE_KEYS:
+                yield v
+            yield from _file_references(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from _file_references(v)
+
+
+def hits_known_bug(data: object) -> bool:
+    """Inputs of the bugs recorded by the xfail tests at the end (kept out of the general properties)."""
+    if not isinstance(data, dict):
+        return False
+    extreme = (v for v in _numbers(data.get("trajectory")) if math.isfinite(v) and v != 0.0)
+    if TRAJECTORY_EXTREME_BUG and any(abs(v) >= 1e15 or abs(v) <= 1e-15 for v in extreme):
+        return True
+    return NUL_IN_WAYPOINT_FILE_BUG and any(isinstance(v, str) and "\0" in v
+                                            for v in _file_references(data.get("trajectory")))
+
+
+def write(workdir: Path, name: str, text: str | bytes) -> Path:
+    path = workdir / f"{name}.yaml"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text, encoding="utf-8")
+    return path
+
+
+def load(name: str, path: Path) -> ConfigError | None:
+    """None if it loads; the ConfigError if not. Any other exception fails the test."""
+    try:
+        BASES[name][0](path)
+    except ConfigError as err:
+        return err
+    return None
+
+
+def is_file_reference_error(err: ConfigError) -> bool:
+    msg = str(err)
+    return msg.endswith("file not found") or ": cannot read: " in msg or "unknown waypoint file type" in msg
+
+
+def assert_names(err: ConfigError, path: Path, name: str, key: Path_ | None) -> None:
+    """The message names the file, and every key on the mutated path (but ``scale``, the
+    override operator of ``true_vehicle``: the error names the key it scales)."""
+    msg = str(err)
+    waypoint_file = key is None or (key[0] == "trajectory" and key[-1] == "file")
+    if FILE_REFERENCE_MESSAGE_BUG and waypoint_file and is_file_reference_error(err) and str(path) not in msg:
+        return
+    assert str(path) in msg, msg
+    if key is not None:
+        missing = [k for k in key_names(key) if k not in msg and k != "scale"]
+        assert not missing, (name, key, msg)
+
+
+# -------------------------------------------------------------------------- values
+
+SPECIAL_VALUES = ["abc", "", [1, 2], [], {"a": 1}, {}, None, True, False, math.nan, math.inf, -math.inf,
+                  -1, -1.5, 0, 0.0, 1, 1e308, -1e308, 10**30, -(10**30), 5e-324, "1e-7", "nan", "-inf",
+                  "1e999", "0x10", [math.nan, 1, 2], [1, 2, 3], [[1]], {"scale": 2.0}, {"scale": -1}, "yes"]
+SCALARS = st.one_of(st.none(), st.booleans(), st.integers(-(10**20), 10**20), st.floats(), st.text(max_size=12))
+VALUE = st.one_of(
+    st.sampled_from(SPECIAL_VALUES),
+    SCALARS,
+    st.lists(SCALARS, max_size=4),
+    st.dictionaries(st.text(max_size=6), SCALARS, max_size=3),
+)
+NEW_KEY = st.one_of(st.text("abcdefghijklmnopqrstuvwxyz_0123456789", min_size=1, max_size=12).map("x_".__add__),
+                    st.integers(-5, 5))
+
+
+@st.composite
+def key_mutation(draw: st.DrawFn) -> tuple[str, dict[str, Any], Path_, str]:
+    """(base name, mutated mapping, the mutated key path, kind)."""
+    name = draw(st.sampled_from(sorted(BASES)))
+    data = copy.deepcopy(BASES[name][1])
+    kind = draw(st.sampled_from(["drop", "set", "set", "add"]))
+    if kind == "add":
+        where = draw(st.sampled_from(MAPPINGS[name]))
+        target = _get(data, where)
+        key = draw(NEW_KEY.filter(lambda k: k not in target))
+        target[key] = draw(VALUE)
+        return name, data, (*where, key), kind
+    path = draw(st.sampled_from(PATHS[name]))
+    parent = _get(data, path[:-1])
+    if kind == "drop":
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = draw(VALUE)
+    return name, data, path, kind
+
+
+def dump(data: object) -> str:
+    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+
+
+# ---------------------------------------------------------------------- properties
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(key_mutation())
+def test_a_mutated_key_is_loaded_or_named_in_a_config_error(workdir: Path,
+                                                             case: tuple[str, dict[str, Any], Path_, str]) -> None:
+    name, data, key, kind = case
+    assume(not hits_known_bug(data))
+    path = write(workdir, name, dump(data))
+    err = load(name, path)
+    if kind == "add":
+        assert err is not None, f"unknown key {key} accepted in {name}"
+    if err is not None:
+        assert_names(err, path, name, key)
+
+
+BREAKERS = ["x_key: [1, 2\n", "x_key: {a: 1\n", "\tx_key: 1\n", "{{{\n"]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(sorted(BASES)), st.sampled_from(BREAKERS), st.integers(0, 10_000))
+def test_broken_yaml_is_a_config_error_naming_the_file(workdir: Path, name: str, breaker: str, line: int) -> None:
+    lines = dump(BASES[name][1]).splitlines(keepends=True)
+    lines.insert(line % (len(lines) + 1), breaker)
+    path = write(workdir, name, "".join(lines))
+    err = load(name, path)
+    assert err is not None and "not valid YAML" in str(err) and str(path) in str(err), err
+
+
+#: bytes that mean something to YAML (or to UTF-8)
+YAML_BITS = [b":", b"- ", b"\n", b"[", b"}", b"&a", b"*a", b"!!", b"'", b'"', b"#", b"\xff", b"\xc3", b"\t"]
+
+
+@st.composite
+def text_mutation(draw: st.DrawFn) -> tuple[str, bytes]:
+    name = draw(st.sampled_from(sorted(BASES)))
+    raw = dump(BASES[name][1]).encode()
+    for _ in range(draw(st.integers(1, 3))):
+        pos = draw(st.integers(0, len(raw)))
+        op = draw(st.sampled_from(["truncate", "insert", "delete", "replace"]))
+        if op == "truncate":
+            raw = raw[:pos]
+        elif op == "insert":
+            raw = raw[:pos] + draw(st.binary(min_size=1, max_size=8) | st.sampled_from(YAML_BITS)) + raw[pos:]
+        elif op == "delete":
+            raw = raw[:pos] + raw[pos + draw(st.integers(1, 20)):]
+        else:
+            raw = raw[:pos] + draw(st.binary(min_size=1, max_size=4)) + raw[pos + 4:]
+    return name, raw
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(text_mutation())
+def test_any_damaged_text_loads_or_raises_config_error(workdir: Path, case: tuple[str, bytes]) -> None:
+    name, raw = case
+    try:
+        parsed = yaml.safe_load(raw.decode("utf-8"))
+    except (UnicodeDecodeError, yaml.YAMLError):
+        parsed = None
+    assume(not hits_known_bug(parsed))
+    path = write(workdir, name, raw)
+    err = load(name, path)
+    if err is not None:
+        assert_names(err, path, name, None)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(sorted(BASES)), st.data())
+def test_values_that_are_still_valid_load_fine(workdir: Path, name: str, draw: st.DataObject) -> None:
+    data = copy.deepcopy(BASES[name][1])
+    for p in draw.draw(st.lists(st.sampled_from(FLOAT_PATHS[name]), max_size=4, unique=True)):
+        parent, value = _get(data, p[:-1]), _get(data, p)
+        how = draw.draw(st.sampled_from(["nudge", "string", "int"]))
+        if how == "nudge":
+            parent[p[-1]] = value * draw.draw(st.floats(0.999, 1.001))
+        elif how == "string":       # YAML 1.1 reads 1e-7 as a string: numbers as strings are numbers
+            if WAYPOINT_NUMERIC_STRING_BUG and len(p) >= 3 and p[-3] == "points":
+                continue
+            parent[p[-1]] = repr(value)
+        elif value.is_integer():
+            parent[p[-1]] = int(value)
+    err = load(name, write(workdir, name, dump(data)))
+    assert err is None, err
+
+
+@pytest.mark.parametrize("name,shipped", [("vehicle", CONFIGS / "vehicles" / "paper-table1.yaml"),
+                                          ("controller", CONFIGS / "controllers" / "paper-section5.yaml"),
+                                          ("ground", CONFIGS / "ground.yaml")])
+def test_reserialised_file_loads_to_the_same_values(workdir: Path, name: str, shipped: Path) -> None:
+    loader = BASES[name][0]
+    assert loader(write(workdir, name, dump(BASES[name][1]))) == loader(shipped)
+
+
+# -------------------------------------- regressions of the bugs found (fixed in 56d76d6)
+
+@pytest.mark.parametrize("key", ["vehicle", "controller"])
+@pytest.mark.parametrize("ref", ["no-such-file.yaml", "", "paper\0.yaml"])
+def test_a_bad_file_reference_is_a_config_error_naming_the_scenario_and_the_key(workdir: Path, key: str,
+                                                                               ref: str) -> None:
+    """Was: '<dir>/no-such-file.yaml: file not found' (neither the scenario nor the key), and a NUL
+    in the name raised ValueError('embedded null byte')."""
+    data = copy.deepcopy(BASES["case1"][1])
+    data[key] = ref
+    path = write(workdir, "case1", dump(data))
+    err = load("case1", path)
+    assert err is not None
+    assert str(path) in str(err) and key in str(err), str(err)
+
+
+# ------------------------------------------------------------- bugs found (xfail)
+
+def _set_trajectory(workdir: Path, name: str, key: Path_, value: object) -> tuple[Path, ConfigError | None]:
+    data = copy.deepcopy(BASES[name][1])
+    _get(data, ("trajectory", *key[:-1]))[key[-1]] = value
+    path = write(workdir, name, dump(data))
+    return path, load(name, path)
+
+
+@pytest.mark.xfail(strict=True, raises=(ValueError, ZeroDivisionError), reason=(
+    "BUG (quadii/trajectory/*, partly fixed by 56d76d6 which turns OverflowError / ZeroDivisionError "
+    "inside the builders into a ConfigError): a waypoint coordinate 1e308 or max_speed_mps 5e-324 -> "
+    "ValueError 'duration = nan'; waypoints max_speed_mps 1e50 -> numpy LinAlgError (a ValueError); "
+    "goto ramp_s 1e-200 -> ZeroDivisionError in GoTo._evaluate (T * T underflows), raised by "
+    "load_scenario's StartFromState outside the builders"))
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("name,key,value", [
+    ("case1-box_spline", ("points", 1, "position_m", 0), 1e308),
+    ("case1-box_spline", ("max_speed_mps",), 5e-324),
+    ("case1-takeoff_zigzag_land", ("pieces", 1, "max_speed_mps"), 1e50),
+    ("case1-paper_case2", ("ramp_s",), 1e-200),
+])
+def test_extreme_trajectory_values_are_config_errors(workdir: Path, name: str, key: Path_, value: float) -> None:
+    """Found by test_a_mutated_key_is_loaded_or_named_in_a_config_error."""
+    path, err = _set_trajectory(workdir, name, key, value)
+    assert err is not None
+    assert_names(err, path, name, ("trajectory", *key))
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "BUG (quadii/trajectory/config.py, trajectory_from_config, as fixed by 56d76d6): the ConfigError "
+    "for a value too large to build the trajectory names the mapping ('trajectory (kind two_sine): a "
+    "value is too large ...'), not the key (omega_x_radps, points[1].position_m, max_speed_mps)"))
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("name,key,value", [
+    ("case1-paper_case1", ("omega_x_radps",), 1e103),
+    ("case1-box_spline", ("points", 1, "position_m", 0), 1e155),
+    ("case1-takeoff_zigzag_land", ("pieces", 1, "max_speed_mps"), 1e100),
+])
+def test_huge_trajectory_value_errors_name_the_key(workdir: Path, name: str, key: Path_, value: float) -> None:
+    """Found by test_a_mutated_key_is_loaded_or_named_in_a_config_error (1e308 into every key)."""
+    path, err = _set_trajectory(workdir, name, key, value)
+    assert err is not None
+    assert_names(err, path, name, ("trajectory", *key))
+
+
+@pytest.mark.xfail(strict=True, raises=(AssertionError, ValueError), reason=(
+    "BUG (quadii/trajectory/waypoints.py, waypoint files): a missing or unreadable waypoint file: gives "
+    "'<dir>/x.csv: file not found' / \"unknown waypoint file type ''\", naming neither the scenario "
+    "nor trajectory.file; a NUL in the name raises ValueError('embedded null byte')"))
+@pytest.mark.parametrize("ref", ["no-such-file.csv", "paths", "paths/sq\0uare.csv"])
+def test_a_bad_waypoint_file_reference_is_a_config_error_naming_the_scenario_and_the_key(workdir: Path,
+                                                                                        ref: str) -> None:
+    path, err = _set_trajectory(workdir, "case1-square_waypoints", ("file",), ref)
+    assert err is not None
+    assert str(path) in str(err) and "trajectory.file" in str(err), str(err)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "BUG (quadii/trajectory/waypoints.py, _points_from_node): an inline waypoint written as a bare "
+    "list takes only int/float items, so [1e-3, 0, 1] (YAML 1.1 reads 1e-3 as the string '1e-3') is "
+    "rejected, while {position_m: [1e-3, 0, 1]} and every other vector (ConfigNode.vector) accept it"))
+def test_numbers_written_as_strings_in_inline_waypoints_load(workdir: Path) -> None:
+    """Found by test_values_that_are_still_valid_load_fine."""
+    text = dump(BASES["case1-box_spline"][1]).replace("- - 0.0\n    - 1.0\n    - 0.8", "- - 1e-3\n    - 1.0\n    - 0.8")
+    assert "1e-3" in text
+    err = load("case1-box_spline", write(workdir, "case1-box_spline", text))
+    assert err is None, str(err)
