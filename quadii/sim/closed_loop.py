@@ -25,7 +25,6 @@ import numpy as np
 from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.model.dynamics import RigidBodyState
-from quadii.rotation import euler_from_quat
 from quadii.sim.scenario import Scenario
 from quadii.sim.world import SimulatedWorld
 from quadii.types import ReferenceSample, VehicleState
@@ -38,19 +37,36 @@ _COS_DIVERGED_TILT = math.cos(DIVERGED_TILT_RAD)
 
 @dataclass
 class Trace:
-    """Time series at the ground-loop rate (arrays after :meth:`finish`)."""
+    """Time series at the ground-loop rate (arrays from :meth:`arrays`).
+
+    Attitudes are kept as quaternions and turned into Euler angles (Z-Y-X, rad) once, vectorized,
+    in :meth:`arrays`: ``euler`` (true) and ``euler_d`` (the setpoint's).
+    """
 
     t: list[float] = field(default_factory=list)
     position: list[tuple[float, float, float]] = field(default_factory=list)
     reference: list[tuple[float, float, float]] = field(default_factory=list)
-    euler: list[tuple[float, float, float]] = field(default_factory=list)
-    euler_d: list[tuple[float, float, float]] = field(default_factory=list)
+    attitude: list[tuple[float, float, float, float]] = field(default_factory=list)
+    attitude_d: list[tuple[float, float, float, float]] = field(default_factory=list)
     mb_estimate: list[float] = field(default_factory=list)
     thrust: list[float] = field(default_factory=list)
     D_hat: list[tuple[float, ...]] = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+        out = {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
+        out["euler"] = _euler(out.pop("attitude"))
+        out["euler_d"] = _euler(out.pop("attitude_d"))
+        return out
+
+
+def _euler(q: np.ndarray) -> np.ndarray:
+    """Z-Y-X Euler angles (phi, theta, psi), rad, of an (N, 4) array of (w, x, y, z) quaternions."""
+    if q.size == 0:
+        return np.zeros((0, 3))
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.column_stack((np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                            np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0)),
+                            np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))))
 
 
 @dataclass(frozen=True)
@@ -141,8 +157,8 @@ class ClosedLoopSim:
         trace.t.append(t)
         trace.position.append(state.position)
         trace.reference.append(ref_now.position)
-        trace.euler.append(euler_from_quat(state.attitude))
-        trace.euler_d.append(euler_from_quat(sp.attitude) if sp else (0.0, 0.0, 0.0))
+        trace.attitude.append(state.attitude)
+        trace.attitude_d.append(sp.attitude if sp else (1.0, 0.0, 0.0, 0.0))
         trace.mb_estimate.append(self._last_mb)
         trace.thrust.append(sp.thrust if sp else 0.0)
         d_hat = getattr(self.onboard.controller, "D_hat", None)      # the DO law's; none for eq. (32)
