@@ -211,6 +211,7 @@ class FlightDirector:
         self._glitches_in_a_row = 0
         self._outside_count = 0
         self._land_in_place = False
+        self._disarm_retry_at: float | None = None
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
@@ -563,6 +564,9 @@ class FlightDirector:
                 self._fail(Outcome.FAILED, now, "no position telemetry to answer with setpoints")
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
             self._change_results(now)
+            if self._disarm_retry_at is not None and now >= self._disarm_retry_at and self._modes is not None:
+                self._disarm_retry_at = None
+                self._modes.request_arm(now, arm=False)
         if self.phase in FLYING:
             self._flight_checks(now)
 
@@ -669,8 +673,10 @@ class FlightDirector:
                 elif self._killed:
                     self._modes.request_arm(now, arm=False, force=True)
                 else:
-                    self._event(now, "warning", f"disarm not confirmed ({r.detail}); retrying")
-                    self._modes.request_arm(now, arm=False)
+                    # the vehicle does not think it has landed yet: ask again in a second, not at
+                    # once (a refusal comes back within one round trip)
+                    self._event(now, "warning", f"disarm not confirmed ({r.detail}); retrying in 1 s")
+                    self._disarm_retry_at = now + 1.0
 
     def _landed_outcome(self) -> Outcome:
         if self._killed:
