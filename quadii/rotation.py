@@ -85,13 +85,6 @@ def body_z_axis(q: Quat) -> Vec3:
     return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
-def euler_rates_matrix(phi: float, theta: float) -> tuple[Vec3, Vec3, Vec3]:
-    """T(Theta) of eq. (2): Theta_dot = T Omega (rows), singular at |theta| = pi/2."""
-    sp, cp = math.sin(phi), math.cos(phi)
-    tt, sec = math.tan(theta), 1.0 / math.cos(theta)
-    return ((1.0, sp * tt, cp * tt), (0.0, cp, -sp), (0.0, sp * sec, cp * sec))
-
-
 def euler_rates(phi: float, theta: float, body_rates: Vec3) -> Vec3:
     """Theta_dot = T(Theta) Omega (eq. 2), rad/s."""
     ox, oy, oz = body_rates

@@ -253,14 +253,6 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
     return result
 
 
-def read_metadata(path: Path) -> dict[str, dict[str, str]]:
-    """The metadata records of a log (cheap: chunks are skipped, not decompressed)."""
-    meta: dict[str, dict[str, str]] = {}
-    for _ in iter_topic_messages(path, (), metadata=meta):
-        pass
-    return meta
-
-
 def _compare_u(result: ReplayResult, logged: Mapping[float, Any]) -> None:
     """u of every step against the logged internals (the law's own output, before the mapper)."""
     for t, _law, internals, _sp in result.outputs:
