@@ -28,6 +28,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,6 +104,7 @@ class FlightResult:
     log_dropped: int = 0
     #: the ground's phases from the log: (phase, vehicle t when entered)
     phases: list[tuple[str, float | None]] = field(default_factory=list)
+    log_path: Path | None = None
     #: flown a second time because the first one's clean-link preflight failed (machine load)
     retried: bool = False
 
@@ -147,7 +149,8 @@ def _stop(proc: subprocess.Popen[str], grace_s: float = 5.0) -> None:
 
 def fly(case: FaultCase, workdir: Path, *, duration_s: float = 8.0, score_after_s: float = 3.0,
         trajectory: str | None = None, scenario: Path = DEFAULT_SCENARIO, max_wall_s: float = 120.0,
-        extra_ground_args: tuple[str, ...] = ()) -> FlightResult:
+        extra_ground_args: tuple[str, ...] = (), monitor: Callable[[int, int], None] | None = None,
+        monitor_every_s: float = 5.0) -> FlightResult:
     """Fly ``case`` (see the module docstring); files go to ``workdir``.
 
     Args:
@@ -159,6 +162,9 @@ def fly(case: FaultCase, workdir: Path, *, duration_s: float = 8.0, score_after_
         scenario: the simulated world.
         max_wall_s: the ground's ``--max-time``; the flight counts as stalled when the ground
             has not exited 60 s after it.
+        extra_ground_args: more ``quadii fly`` arguments.
+        monitor: called as ``monitor(vehicle_pid, ground_pid)`` every ``monitor_every_s`` wall s
+            while the ground runs (the soak benchmark samples memory with it).
     """
     workdir.mkdir(parents=True, exist_ok=True)
     if trajectory is None:
@@ -190,8 +196,12 @@ def fly(case: FaultCase, workdir: Path, *, duration_s: float = 8.0, score_after_
         if ready.strip() == "READY":
             ground = subprocess.Popen(ground_cmd, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=gnd_err,
                                       text=True)
+            deadline = time.monotonic() + max_wall_s + 60.0
+            while monitor is not None and ground.poll() is None and time.monotonic() < deadline:
+                monitor(vehicle.pid, ground.pid)     # the ground prints only at its end: no pipe to drain
+                time.sleep(monitor_every_s)
             try:
-                ground_out, _ = ground.communicate(timeout=max_wall_s + 60.0)
+                ground_out, _ = ground.communicate(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 stalled = True
                 ground.kill()
@@ -219,6 +229,7 @@ def fly(case: FaultCase, workdir: Path, *, duration_s: float = 8.0, score_after_
     result.vehicle_failsafes = [(float(t), str(text)) for t, text in result.vehicle.get("events", [])
                                 if "Failsafe" in text]
     if log.exists():
+        result.log_path = log
         _score_log(result, log, score_after_s)
     return result
 
