@@ -188,7 +188,7 @@ def analyse(r: FlightResult, sampler: Sampler, window_s: float) -> dict[str, Any
     print(f"  lockstep waits {runner.get('lockstep_waits')}, timeouts {runner.get('lockstep_timeouts')}; "
           f"faults {r.vehicle.get('fault_stats')}")
     # -- memory
-    samples = [x for x in sampler.samples if x[1] is not None and x[2] is not None]
+    samples = [(t, g, v) for t, g, v in sampler.samples if g is not None and v is not None]
     phases = s.get("phases", [])
     traj_wall = next((p["t_wall_s"] for p in phases if p["phase"] == "trajectory"), 0.0)
     print("\nmemory (RSS, MB)\n| wall s | ground | vehicle |\n|---|---|---|")
