@@ -33,6 +33,14 @@ Printed:
   ``quadii log info`` on the file (its exit code and output);
 * the flight: outcome, exit codes, tracebacks, RMS, failsafes, lockstep timeouts, the faults' counters.
 
+Ground settings: ``configs/ground.yaml`` with ``check_plan_in_fence: false`` (``--fence-check`` keeps it
+on). Reason, a bug found by this benchmark: the preflight samples the whole 30-minute plan (18,000
+points) in one call, the ground loop stops answering meanwhile, the lockstep vehicle falls back to
+real time and queues telemetry, the ground then answers the backlog, and since the lockstep vehicle
+takes any setpoint as the answer to its latest frame it stays that many 10 ms steps behind for the
+rest of the flight: the I&I estimate hits its bound 0.6 s into the trajectory (controller, then
+geofence failsafe). ``quadii fly --sim --lockstep --duration 1800`` shows it without any fault.
+
 Nothing is asserted. A 30-minute run takes about 4-6 min wall on the shared 2-core machine.
 """
 
@@ -157,6 +165,8 @@ def main() -> int:
                    help="link faults (default loss=0.002, corrupt_per_byte=1e-5)")
     p.add_argument("--window", type=float, default=5.0, help="latency window, simulated minutes (default 5)")
     p.add_argument("--sample-every", type=float, default=5.0, help="memory sample period, wall s (default 5)")
+    p.add_argument("--fence-check", action="store_true",
+                   help="keep the preflight plan-in-fence check (see the docstring: it desynchronizes lockstep)")
     p.add_argument("--keep", help="keep the log and stderr in this directory")
     p.add_argument("--json", help="write the figures here")
     args = p.parse_args()
@@ -167,8 +177,15 @@ def main() -> int:
     sampler = Sampler()
     with tempfile.TemporaryDirectory(prefix="bench_soak_") as tmp:
         workdir = Path(args.keep) if args.keep else Path(tmp)
+        workdir.mkdir(parents=True, exist_ok=True)
+        ground_cfg = workdir / "ground.yaml"
+        text = (ROOT / "configs" / "ground.yaml").read_text()
+        if not args.fence_check:
+            text = text.replace("check_plan_in_fence: true", "check_plan_in_fence: false")
+        ground_cfg.write_text(text)
         r = fly(case, workdir, duration_s=60.0 * args.minutes, score_after_s=10.0, trajectory="paper-case1",
-                max_wall_s=3600.0 + 60.0 * args.minutes, monitor=sampler, monitor_every_s=args.sample_every)
+                max_wall_s=3600.0 + 60.0 * args.minutes, monitor=sampler, monitor_every_s=args.sample_every,
+                extra_ground_args=("--config", str(ground_cfg)))
         report = analyse(r, sampler, args.window * 60.0)
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1, default=str))
