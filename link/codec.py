@@ -24,8 +24,11 @@ Design decisions, and the pymavlink traps they avoid:
   corrupted one is recovered. A frame whose id is not in the dialect cannot be CRC
   checked; it is accepted (as :class:`link.messages.Unknown`) only when it starts right
   where a verified frame ended *and* the byte after it starts another frame (it is held
-  until that byte arrives); otherwise it is treated as noise: a random ``0xFD`` almost
-  always claims an unknown 24-bit id and would eat the real frames behind it.
+  until that byte arrives) *and* no CRC-verified frame starts inside it (it is held until
+  any candidate inside can be checked); otherwise it is treated as noise: a random ``0xFD``
+  almost always claims an unknown 24-bit id and would eat the real frames behind it, and
+  noise right after a good frame can claim exactly the frames that follow. (A real
+  unknown-id frame whose payload happens to hold a valid frame is given up for it.)
   The price of restarting inside a corrupted frame: a false start whose claimed length
   runs past the end of the buffered data holds the frames behind it until enough bytes
   arrive to refute it (at most 279 bytes, i.e. one telemetry burst later).
@@ -866,6 +869,39 @@ _mcrf4xx: Any = getattr(_dialect, "mcrf4xx", None)
 _frame_crc: Callable[[bytes, bytes], int] = _frame_crc_x25 if _mcrf4xx is None else _frame_crc_fast
 
 
+def _verified_frame_inside(buf: bytes, start: int, stop: int, n: int) -> int:
+    """Does a CRC-verified frame of the dialect start at an offset in ``[start, stop)``?
+
+    1 yes, 0 no, -1 cannot tell yet: a candidate there claims more bytes than the ``n``
+    buffered. Used only to vet a frame with an id the dialect does not know (which has
+    no CRC to check), so its cost stays off the hot path.
+    """
+    pending = False
+    search = _STX_RE.search
+    p = start
+    while (match := search(buf, p, stop)) is not None:
+        p = match.start()
+        v2 = buf[p] == _STX_V2
+        hlen = _HEADER_V2 if v2 else _HEADER_V1
+        if p + hlen > n:
+            pending = True
+            p += 1
+            continue
+        iflags = buf[p + 2] if v2 else 0
+        signed = bool(iflags & _IFLAG_SIGNED)
+        msg_id = (buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16)) if v2 else buf[p + 5]
+        spec = _RX_SPECS.get(msg_id)
+        if spec is not None and not iflags & ~_IFLAG_SIGNED:
+            plen = buf[p + 1]
+            end = p + hlen + plen
+            if end + _CRC_LEN + (_SIGNATURE_LEN if signed else 0) > n:
+                pending = True
+            elif _frame_crc(buf[p + 1 : end], spec.crc_extra) == buf[end] | (buf[end + 1] << 8):
+                return 1
+        p += 1
+    return -1 if pending else 0
+
+
 # ------------------------------------------------------------------------ codec
 
 
@@ -1098,6 +1134,16 @@ class MavlinkCodec:
                         continue
                     if n - pos == total:
                         break
+                    # Noise right after a good frame can look like such a header and claim
+                    # exactly the frames behind it: an intact frame inside it refutes it.
+                    hidden = _verified_frame_inside(buf, pos + 1, pos + total, n)
+                    if hidden < 0:
+                        break       # a candidate inside runs past the data: wait for it
+                    if hidden:
+                        c.garbage_bytes += 1
+                        pos += 1
+                        in_sync = False
+                        continue
                 elif _frame_crc(buf[pos + 1 : end], spec.crc_extra) != buf[end] | (buf[end + 1] << 8):
                     c.crc_errors += 1
                     c.garbage_bytes += 1

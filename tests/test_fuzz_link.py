@@ -21,8 +21,8 @@ truncated, bit-flipped and garbage frames mixed in. Everything is fed in random 
   ``Received.nonfinite`` exactly when the frame carries one (checked against
   pymavlink's own decoder) and counted in ``nonfinite_frames``.
 
-Known bug (strict xfail at the end): noise right after a good frame that looks like a header
-with an id the dialect does not know can swallow the next intact frame.
+Noise right after a good frame that looks like a header with an id the dialect does not
+know must not swallow the intact frames it claims (last test; was a known bug).
 """
 
 from __future__ import annotations
@@ -433,10 +433,6 @@ def test_truncated_frame_at_every_length_then_intact_frames(chunk: int) -> None:
         assert_accounted(codec, delivered)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (link/codec.py, unknown-id path of MavlinkCodec._parse): line noise right after a verified "
-    "frame that looks like a header with an id not in the dialect, whose claimed length ends on a "
-    "frame start, is accepted as an Unknown frame and swallows the intact frame(s) it covers"))
 @pytest.mark.parametrize("version", [1, 2])
 def test_noise_after_a_good_frame_does_not_swallow_the_next_intact_frame(version: int) -> None:
     """Found by test_corrupted_frames_are_counted_and_never_hide_intact_ones (random mode)."""

@@ -156,6 +156,12 @@ class ReferenceCodec(MavlinkCodec):
                 if buf[pos + total] not in (0xFD, 0xFE):
                     self._ref_skip(1)
                     continue
+                inside = self._ref_verified_inside(pos + 1, pos + total)
+                if inside is None:
+                    break
+                if inside:
+                    self._ref_skip(1)
+                    continue
             else:
                 end = hlen + plen
                 crc = frame[end] | (frame[end + 1] << 8)
@@ -169,6 +175,30 @@ class ReferenceCodec(MavlinkCodec):
         if self._ref_pos:
             del buf[: self._ref_pos]
             self._ref_pos = 0
+
+    def _ref_verified_inside(self, start: int, stop: int) -> bool | None:
+        """A CRC-valid dialect frame starts in [start, stop): True, False, None = not enough data."""
+        buf = self._ref_buf
+        pending = False
+        for p in range(start, stop):
+            if buf[p] not in (0xFD, 0xFE):
+                continue
+            hlen = 10 if buf[p] == 0xFD else 6
+            if p + hlen > len(buf):
+                pending = True
+                continue
+            iflags = buf[p + 2] if hlen == 10 else 0
+            msg_id = buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16) if hlen == 10 else buf[p + 5]
+            cls = codec_mod._MAP.get(msg_id)
+            if cls is None or iflags & ~0x01:
+                continue
+            end = p + hlen + buf[p + 1]
+            if end + 2 + (13 if iflags & 0x01 else 0) > len(buf):
+                pending = True
+                continue
+            if _ref_crc16(bytes(buf[p + 1 : end]) + bytes((int(cls.crc_extra),))) == buf[end] | (buf[end + 1] << 8):
+                return True
+        return None if pending else False
 
     def _ref_check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
         assert self._key is not None
