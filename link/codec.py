@@ -192,8 +192,12 @@ class CodecCounters:
         decode_errors: frames with a valid CRC that pymavlink or the typed conversion
             could not decode.
         nonfinite_frames: delivered frames with a NaN or infinite float field.
-        signature_errors: signed frames rejected (bad signature or replayed timestamp).
-        unsigned_rejected: unsigned frames rejected because signing is required.
+        signature_errors: signed frames rejected for a bad signature (wrong key, forged).
+        replayed: signed frames with a good signature rejected for their timestamp: not
+            newer than the last one accepted from that (link id, sysid, compid) stream, or,
+            for a stream not seen yet, more than a minute behind our own timestamp.
+        unsigned_rejected: unsigned frames (MAVLink 1 included) rejected because signing
+            is required for their message id.
         frames_sent, bytes_sent: frames produced by :meth:`MavlinkCodec.encode`.
     """
 
@@ -208,6 +212,7 @@ class CodecCounters:
     decode_errors: int = 0
     nonfinite_frames: int = 0
     signature_errors: int = 0
+    replayed: int = 0
     unsigned_rejected: int = 0
     frames_sent: int = 0
     bytes_sent: int = 0
@@ -943,6 +948,7 @@ class MavlinkCodec:
         self._key: bytes | None = None
         self._allow_unsigned: Callable[[int], bool] | None = None
         self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self._clock: Callable[[], float] | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -980,6 +986,7 @@ class MavlinkCodec:
         allow_unsigned: Callable[[int], bool] | None = None,
         *,
         sign_outgoing: bool = True,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         """Enable MAVLink 2 message signing.
 
@@ -992,6 +999,12 @@ class MavlinkCodec:
                 (including all MAVLink 1 frames); return True to accept it. None rejects
                 every unsigned frame. Badly signed frames are always rejected.
             sign_outgoing: sign the frames :meth:`encode` produces.
+            clock: Unix wall clock, s (``time.time``), or None. When given, the timestamp
+                of each signed frame is at least the clock's (it still never goes
+                backwards), as the signing spec asks of systems with a clock: a peer that
+                restarts from its clock then still accepts our frames as a new stream.
+                Without it the timestamp only counts frames up from
+                ``initial_timestamp`` (and follows the newest timestamp received).
         """
         if len(key) != 32:
             raise CodecError(f"signing key is {len(key)} bytes: expected 32")
@@ -1001,16 +1014,25 @@ class MavlinkCodec:
             raise CodecError(f"initial_timestamp={initial_timestamp}: expected 0..2^48-1")
         self._key = bytes(key)
         self._allow_unsigned = allow_unsigned
+        self._clock = clock
         sig = self._tx.signing
         sig.secret_key = self._key
         sig.link_id = link_id
         sig.timestamp = initial_timestamp
         sig.sign_outgoing = sign_outgoing
 
+    def _follow_clock(self) -> None:
+        assert self._clock is not None
+        now = signing_timestamp(self._clock())
+        sig = self._tx.signing
+        if now > sig.timestamp:
+            sig.timestamp = now
+
     def disable_signing(self) -> None:
         """Stop signing and stop checking signatures."""
         self._key = None
         self._allow_unsigned = None
+        self._clock = None
         sig = self._tx.signing
         sig.secret_key = None
         sig.sign_outgoing = False
@@ -1023,6 +1045,8 @@ class MavlinkCodec:
         encoder = _ENCODERS.get(type(message))
         if encoder is None:
             raise EncodeError(f"cannot encode {type(message).__name__}: no MAVLink encoder")
+        if self._clock is not None:
+            self._follow_clock()
         try:
             pm = encoder(message)
             frame = bytes(pm.pack(self._tx))
@@ -1160,25 +1184,31 @@ class MavlinkCodec:
             self._in_sync = in_sync
             self._buf = buf[pos:] if pos else buf
 
-    def _check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
+    def _check_signature(self, frame: bytes, sysid: int, compid: int) -> str:
+        """'' if the signature and timestamp are good, else the rejection reason
+        ("bad_signature" or "replayed")."""
         assert self._key is not None
         link_id = frame[-13]
         ts = int.from_bytes(frame[-12:-6], "little")
         digest = hashlib.sha256(self._key + frame[:-6]).digest()[:6]
         if digest != frame[-6:]:
-            return False
+            return "bad_signature"
         key = (link_id, sysid, compid)
         last = self._stream_ts.get(key)
         if last is not None:
             if ts <= last:
-                return False
-        elif ts + _NEW_STREAM_WINDOW < int(self._tx.signing.timestamp):
-            return False
+                return "replayed"
+        else:
+            # A new stream: at most a minute behind our own (clock-based) timestamp.
+            if self._clock is not None:
+                self._follow_clock()
+            if ts + _NEW_STREAM_WINDOW < int(self._tx.signing.timestamp):
+                return "replayed"
         self._stream_ts[key] = ts
         # Our next outgoing timestamp must not be behind what the peer has seen.
         if ts > int(self._tx.signing.timestamp):
             self._tx.signing.timestamp = ts
-        return True
+        return ""
 
     def _deliver(
         self,
@@ -1199,9 +1229,13 @@ class MavlinkCodec:
         link_id: int | None = None
         if self._key is not None:
             if signed:
-                if not self._check_signature(frame, sysid, compid):
-                    c.signature_errors += 1
-                    logger.debug("rejected badly signed %s from %d/%d", msg_id, sysid, compid)
+                why = self._check_signature(frame, sysid, compid)
+                if why:
+                    if why == "replayed":
+                        c.replayed += 1
+                    else:
+                        c.signature_errors += 1
+                    logger.debug("rejected signed message %d from %d/%d: %s", msg_id, sysid, compid, why)
                     return
                 verified = True
                 link_id = frame[-13]

@@ -200,23 +200,23 @@ class ReferenceCodec(MavlinkCodec):
                 return True
         return None if pending else False
 
-    def _ref_check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
+    def _ref_check_signature(self, frame: bytes, sysid: int, compid: int) -> str:
         assert self._key is not None
         link_id = frame[-13]
         ts = int.from_bytes(frame[-12:-6], "little")
         if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:
-            return False
+            return "bad_signature"
         key = (link_id, sysid, compid)
         last = self._stream_ts.get(key)
         if last is not None:
             if ts <= last:
-                return False
+                return "replayed"
         elif ts + 60 * 100_000 < int(self._tx.signing.timestamp):
-            return False
+            return "replayed"
         self._stream_ts[key] = ts
         if ts > int(self._tx.signing.timestamp):
             self._tx.signing.timestamp = ts
-        return True
+        return ""
 
     def _ref_track(self, sysid: int, compid: int, seq: int) -> None:
         s = self._senders.get((sysid, compid))
@@ -242,7 +242,11 @@ class ReferenceCodec(MavlinkCodec):
         link_id: int | None = None
         if self._key is not None:
             if signed:
-                if not self._ref_check_signature(frame, sysid, compid):
+                why = self._ref_check_signature(frame, sysid, compid)
+                if why == "replayed":
+                    c.replayed += 1
+                    return
+                if why:
                     c.signature_errors += 1
                     return
                 verified = True
