@@ -77,6 +77,7 @@ import socket
 import threading
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from types import TracebackType
 from typing import NamedTuple, TypeVar
@@ -497,6 +498,10 @@ class UdpIn(_UdpBase):
         super().__init__(f"udpin:{host}:{bound_port}", sock)
         self._peer: tuple[str, int] | None = None
         self._warned_no_peer = False
+        #: None: every datagram makes its sender the peer. Else only a datagram this accepts
+        #: does (with MAVLink signing: one signed with the key, see link.signing); the others
+        #: are still returned, for the codec to reject and count.
+        self.accept_peer: Callable[[bytes], bool] | None = None
         _log.info("%s: listening", self.description)
 
     @property
@@ -517,6 +522,8 @@ class UdpIn(_UdpBase):
         if got is None:
             return b""
         data, address = got
+        if self.accept_peer is not None and not self.accept_peer(data):
+            return data
         if address != self._peer:
             _log.info("%s: now answering %s", self.description, _format_address(address))
             self._peer = address

@@ -1,0 +1,200 @@
+"""MAVLink 2 message signing: the secret key, who may send unsigned, and the counters.
+
+The key is 32 bytes shared by the ground and the vehicle. It comes from a file that
+holds it raw (exactly 32 bytes) or as 64 hexadecimal characters (surrounding
+whitespace allowed), or from a passphrase turned into the key by SHA-256 of its UTF-8
+bytes, as MAVProxy's ``signing setup PASSPHRASE`` does (MAVProxy encodes as ASCII; the
+same key for every ASCII passphrase).
+
+Policy (decided here, applied by :class:`link.codec.MavlinkCodec`):
+
+* both sides sign everything they send;
+* the **vehicle** accepts unsigned HEARTBEAT and RADIO_STATUS only, as PX4 does with
+  signing on (a ground station without the key stays visible, a SiK radio's own
+  RADIO_STATUS is never signed), and rejects every other unsigned frame, every badly
+  signed frame and every replayed one (timestamp not newer than the last accepted from
+  the same (link id, system id, component id) stream; a new stream at most a minute
+  behind our own timestamp);
+* the **ground** accepts unsigned RADIO_STATUS only: an unsigned HEARTBEAT could fake the
+  vehicle's arm state and mode, which the ground confirms its commands from;
+* timestamps start from the wall clock when signing is set up and follow it (never going
+  backwards), so a restart of either side does not make its frames look replayed. No
+  timestamp file is kept: the clock is the persistence.
+
+:class:`SignedPeerCheck` guards a ``udpin`` transport: only a datagram carrying a frame
+signed with the key (and newer than any seen) may make its sender the peer that the
+transport answers, so an unsigned or wrongly keyed sender cannot redirect telemetry
+(or setpoints) to itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import logging
+import stat
+import string
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from link.codec import CodecCounters, MavlinkCodec, signing_timestamp
+from quadii.errors import ConfigError
+
+__all__ = [
+    "GROUND_UNSIGNED_OK",
+    "KEY_BYTES",
+    "VEHICLE_UNSIGNED_OK",
+    "SignedPeerCheck",
+    "SigningConfig",
+    "add_signing_args",
+    "describe_rejections",
+    "enable_signing",
+    "key_from_passphrase",
+    "load_key_file",
+    "rejection_counts",
+    "signing_config_from_args",
+]
+
+log = logging.getLogger(__name__)
+
+#: Length of a MAVLink 2 signing key, bytes.
+KEY_BYTES = 32
+MSG_HEARTBEAT = 0
+MSG_RADIO_STATUS = 109
+#: Message ids the vehicle accepts unsigned when signing is on (PX4's list).
+VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset({MSG_HEARTBEAT, MSG_RADIO_STATUS})
+#: Message ids the ground accepts unsigned when signing is on.
+GROUND_UNSIGNED_OK: frozenset[int] = frozenset({MSG_RADIO_STATUS})
+_HEX = frozenset(string.hexdigits)
+
+
+@dataclass(frozen=True, slots=True)
+class SigningConfig:
+    """A signing setup: the 32-byte key (never printed) and our link id (0..255)."""
+
+    key: bytes = field(repr=False)
+    link_id: int = 0
+    source: str = "key"
+
+    def __post_init__(self) -> None:
+        if len(self.key) != KEY_BYTES:
+            raise ConfigError(f"signing key ({self.source}) is {len(self.key)} bytes: expected {KEY_BYTES}")
+        if not 0 <= self.link_id <= 255:
+            raise ConfigError(f"signing link id {self.link_id}: expected 0..255")
+
+
+def key_from_passphrase(passphrase: str) -> bytes:
+    """The 32-byte key of a passphrase: SHA-256 of its UTF-8 bytes (MAVProxy's rule)."""
+    if not passphrase:
+        raise ConfigError("signing passphrase is empty: expected at least one character")
+    return hashlib.sha256(passphrase.encode("utf-8")).digest()
+
+
+def load_key_file(path: str | Path) -> bytes:
+    """Read a signing key file: exactly 32 raw bytes, or 64 hex characters (whitespace around
+    them allowed). Raises :class:`ConfigError` naming the file and what was wrong."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+        mode = p.stat().st_mode
+    except OSError as err:
+        raise ConfigError(f"signing key file {p}: cannot read it: {err.strerror or err}") from err
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        log.warning("signing key file %s can be read by other users (mode %o): chmod 600 it", p, mode & 0o777)
+    if len(data) == KEY_BYTES:
+        return data
+    text = data.strip()
+    if text and all(chr(b) in _HEX for b in text):
+        if len(text) != 2 * KEY_BYTES:
+            raise ConfigError(f"signing key file {p}: {len(text)} hex characters: expected {2 * KEY_BYTES} "
+                              f"(a {KEY_BYTES}-byte key)")
+        return bytes.fromhex(text.decode("ascii"))
+    if not data:
+        raise ConfigError(f"signing key file {p} is empty: expected {KEY_BYTES} raw bytes or "
+                          f"{2 * KEY_BYTES} hex characters")
+    raise ConfigError(f"signing key file {p}: {len(data)} bytes that are not hex: expected exactly "
+                      f"{KEY_BYTES} raw bytes or {2 * KEY_BYTES} hex characters")
+
+
+def signing_config_from_args(key_file: str | None, passphrase: str | None,
+                             link_id: int = 0) -> SigningConfig | None:
+    """The signing setup of ``--signing-key FILE`` / ``--signing-passphrase TEXT`` (None: off)."""
+    if key_file is not None and passphrase is not None:
+        raise ConfigError("--signing-key and --signing-passphrase: give one of them, not both")
+    if key_file is not None:
+        return SigningConfig(load_key_file(key_file), link_id, source=f"file {key_file}")
+    if passphrase is not None:
+        return SigningConfig(key_from_passphrase(passphrase), link_id, source="passphrase")
+    return None
+
+
+def add_signing_args(parser: argparse.ArgumentParser) -> None:
+    """``--signing-key FILE`` / ``--signing-passphrase TEXT`` of ``quadii sim`` and ``quadii fly``."""
+    key = parser.add_mutually_exclusive_group()
+    key.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing: the 32-byte secret key, raw or as 64 hex characters; sign every "
+                          "frame sent, reject unsigned (but HEARTBEAT/RADIO_STATUS on the vehicle, RADIO_STATUS "
+                          "on the ground), wrongly signed and replayed frames")
+    key.add_argument("--signing-passphrase", metavar="TEXT",
+                     help="as --signing-key, with the key SHA-256(TEXT) as MAVProxy's 'signing setup' makes it "
+                          "(visible to other users in the process list: prefer a key file)")
+
+
+def enable_signing(codec: MavlinkCodec, config: SigningConfig, unsigned_ok: frozenset[int],
+                   clock: Callable[[], float] = time.time) -> None:
+    """Sign everything ``codec`` sends and require signatures on what it receives, except the
+    unsigned message ids in ``unsigned_ok``. Timestamps start from and follow ``clock``
+    (Unix s)."""
+    codec.setup_signing(config.key, link_id=config.link_id, initial_timestamp=signing_timestamp(clock()),
+                        allow_unsigned=unsigned_ok.__contains__, clock=clock)
+
+
+def rejection_counts(counters: CodecCounters) -> dict[str, int]:
+    """A codec's signing rejections by reason: unsigned, bad_signature, replayed."""
+    return {"unsigned": counters.unsigned_rejected, "bad_signature": counters.signature_errors,
+            "replayed": counters.replayed}
+
+
+def describe_rejections(counts: Mapping[str, int]) -> str:
+    """One line, e.g. ``"12 (unsigned 5, bad_signature 4, replayed 3)"``."""
+    total = sum(counts.values())
+    return f"{total} (" + ", ".join(f"{k} {v}" for k, v in counts.items()) + ")"
+
+
+class SignedPeerCheck:
+    """Does a datagram prove its sender holds the key? (for ``UdpIn.accept_peer``)
+
+    True when the datagram holds at least one MAVLink 2 frame, from its first byte on,
+    whose signature is good and whose timestamp is newer than any this check has accepted
+    from the same (link id, sysid, compid) stream. Only whole frames back to back are
+    looked at (a sender that signs writes whole frames per datagram). Sees every
+    datagram, so a replayed one can never win the peer.
+    """
+
+    def __init__(self, key: bytes) -> None:
+        if len(key) != KEY_BYTES:
+            raise ConfigError(f"signing key is {len(key)} bytes: expected {KEY_BYTES}")
+        self._key = bytes(key)
+        self._last: dict[tuple[int, int, int], int] = {}
+
+    def __call__(self, data: bytes) -> bool:
+        ok = False
+        pos, n = 0, len(data)
+        while pos + 12 <= n and data[pos] == 0xFD:
+            total = 12 + data[pos + 1] + (13 if data[pos + 2] & 0x01 else 0)
+            if pos + total > n:
+                break
+            frame = data[pos:pos + total]
+            pos += total
+            if not frame[2] & 0x01:
+                continue
+            if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:
+                continue
+            stream = (frame[-13], frame[5], frame[6])
+            ts = int.from_bytes(frame[-12:-6], "little")
+            if ts > self._last.get(stream, -1):
+                self._last[stream] = ts
+                ok = True
+        return ok
