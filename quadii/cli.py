@@ -56,12 +56,21 @@ def _simulate(args: argparse.Namespace) -> int:
 def _sim(args: argparse.Namespace) -> int:
     import threading
 
-    from link.transport import open_transport
+    from link.signing import (
+        VEHICLE_UNSIGNED_OK,
+        SignedPeerCheck,
+        describe_rejections,
+        enable_signing,
+        rejection_counts,
+        signing_config_from_args,
+    )
+    from link.transport import UdpIn, open_transport
     from quadii.sim.scenario import load_scenario
     from quadii.sim.world import SimulatedWorld
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
 
+    signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     scenario = load_scenario(args.scenario, seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
     from link.faults import fault_rngs, parse_fault_overrides
@@ -75,13 +84,20 @@ def _sim(args: argparse.Namespace) -> int:
     config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
     autopilot = SimAutopilot(world, config, wall_clock=time.monotonic)
     transport: Transport = open_transport(args.connect)
+    if signing is not None and isinstance(transport, UdpIn):
+        transport.accept_peer = SignedPeerCheck(signing.key)   # only a sender with the key is answered
     if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)
     runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed)
+    if signing is not None:
+        enable_signing(runner.codec, signing, VEHICLE_UNSIGNED_OK)
+        autopilot.require_signed = True
+        autopilot.link_rejections = lambda: rejection_counts(runner.codec.counters)
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
     print(f"quadii sim: vehicle {config.system_id} ({scenario.name}, attitude law "
-          f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}; "
+          f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
+          f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
           "Ctrl-C to stop", flush=True)
     stop = threading.Event()
     gc.collect()
@@ -106,6 +122,9 @@ def _sim(args: argparse.Namespace) -> int:
     c = autopilot.counters
     print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
+    if signing is not None:
+        print(f"quadii sim: signing: frames rejected {describe_rejections(rejection_counts(runner.codec.counters))}, "
+              f"commands ignored {c.frames_ignored}")
     if isinstance(transport, FaultyTransport):  # link faults: what each fault did
         fs = transport.fault_stats
         print(f"quadii sim: link faults: to the ground {fs.tx.describe()}; from the ground {fs.rx.describe()}")
@@ -178,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "keys: loss, burst_loss_enter/exit/bad, delay_s, jitter_s, jitter_distribution, reorder, "
                           "reorder_delay_s, duplicate, corrupt_per_byte, cut_at_s, cut_for_s, cuts=AT:FOR,...; "
                           "times in simulated s (see link/faults.py)")
+    from link.signing import add_signing_args
+    add_signing_args(veh)
     veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 

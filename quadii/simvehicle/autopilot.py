@@ -27,6 +27,12 @@ Behaviour, as PX4 does it unless said otherwise:
   ATTITUDE_TARGET 50 Hz, DEBUG_VECT "DOBS"/"ETA" (D_hat, eta_hat) 50 Hz,
   SYS_STATUS 2 Hz, EXTENDED_SYS_STATE 5 Hz, HOME_POSITION 0.5 Hz, HEARTBEAT 1 Hz.
 * Parameter protocol over :mod:`quadii.simvehicle.params`; TIMESYNC answered.
+* MAVLink signing (:mod:`link.signing`): the runner's codec rejects unsigned, badly signed
+  and replayed frames before they get here; with ``require_signed`` set the autopilot
+  also drops any unsigned frame but HEARTBEAT and RADIO_STATUS itself (counted in
+  ``frames_ignored``), so a codec set up wrongly cannot let one through. The codec's
+  rejection counts (``link_rejections``) are reported once a second of vehicle time
+  while they grow: a STATUSTEXT warning to the ground and the log.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from __future__ import annotations
 import logging
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 from link.heartbeat import HeartbeatSupervisor, is_gcs_heartbeat
@@ -114,6 +120,9 @@ SENSOR_BITS = 1 | 2 | 4 | 8 | 64 | 0x10000000
 #: The home of PX4 SITL (Zurich), for tools that want a global position.
 HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
 
+#: Message ids accepted unsigned with signing on (HEARTBEAT, RADIO_STATUS; link.signing).
+UNSIGNED_OK = frozenset({MSG_HEARTBEAT, 109})
+
 OFFBOARD = PX4_MODES["OFFBOARD"]
 LAND = PX4_MODES["AUTO.LAND"]
 POSCTL = PX4_MODES["POSCTL"]
@@ -152,6 +161,8 @@ class SimCounters:
     commands_unsupported: int = 0
     frames_ignored: int = 0
     failsafes: int = 0
+    #: frames the link rejected by reason (unsigned, bad_signature, replayed), as last reported
+    link_rejected: dict[str, int] = field(default_factory=dict)
 
     def reject(self, reason: str) -> None:
         self.setpoints_rejected[reason] = self.setpoints_rejected.get(reason, 0) + 1
@@ -199,6 +210,11 @@ class SimAutopilot:
         self._descent_yaw = 0.0
         self._descending = False      # the descent loop has been seeded (see _start_descent)
         self._used_mah = 0.0
+        #: with signing: drop unsigned frames other than HEARTBEAT / RADIO_STATUS here too
+        self.require_signed = False
+        #: the link's rejection counts by reason (set by the runner's owner), or None
+        self.link_rejections: Callable[[], Mapping[str, int]] | None = None
+        self._rejections_due = 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -254,6 +270,9 @@ class SimAutopilot:
     def handle(self, rx: Received) -> list[Message]:
         """React to one frame from the ground; returns the replies to send now."""
         now = self.t
+        if self.require_signed and not rx.signed and rx.msg_id not in UNSIGNED_OK:
+            self.counters.frames_ignored += 1
+            return []
         self._hb.on_message(rx, self._wall() if self._wall else now)
         out: list[Message] = list(self._timesync.on_message(rx, now))
         m = rx.message
@@ -473,6 +492,9 @@ class SimAutopilot:
     def _supervise(self) -> None:
         """Offboard-loss failsafe, descent, touchdown and auto-disarm (at the telemetry rate)."""
         now, state = self.t, self.world.state
+        if self.link_rejections is not None and now >= self._rejections_due:
+            self._rejections_due = now + 1.0
+            self._report_link_rejections()
         on_ground = state.on_ground or (state.position[2] < 0.01 and abs(state.velocity[2]) < 0.05)
         if on_ground and self._ground_since is None:
             self._ground_since = now
@@ -504,6 +526,16 @@ class SimAutopilot:
                     # e.g. MAVSDK's offboard.stop() switches to HOLD (AUTO.LOITER) in the air
                     self._start_descent(f"{self.mode_name()} in the air")
                 self._descend()
+
+    def _report_link_rejections(self) -> None:
+        """Tell the ground (STATUSTEXT) and the log when the link has rejected more frames."""
+        assert self.link_rejections is not None
+        counts = dict(self.link_rejections())
+        if sum(counts.values()) > sum(self.counters.link_rejected.values()):
+            self.counters.link_rejected = counts
+            log.warning("sim vehicle: frames rejected by signing: %s", counts)
+            self._status(MavSeverity.WARNING, "Sign rej: unsigned {} bad {} replay {}".format(
+                counts.get("unsigned", 0), counts.get("bad_signature", 0), counts.get("replayed", 0)))
 
     def _enter_descent(self, why: str) -> None:
         if self.mode != LAND:
