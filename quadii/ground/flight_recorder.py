@@ -10,6 +10,7 @@ with its Unix receive/send time. Nothing here blocks: the writer queues and drop
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import yaml
@@ -54,6 +55,8 @@ class FlightRecorder:
         self._eta_hat: tuple[float, float, float] | None = None
         self._next_link_ns = 0
         self._last_phase = ""
+        #: extra numeric counters for /ground/link (signing rejections, foreign frames), or None
+        self.link_counters: Callable[[], Mapping[str, int]] | None = None
 
     @property
     def path(self) -> str:
@@ -152,7 +155,8 @@ class FlightRecorder:
         rtt = d.rtt_s
         self.writer.write("/ground/link", {
             "t_s": d.vehicle_time, "rtt_s": rtt, "rx_frames": d.stats.telemetry_samples,
-            "tx_frames": d.stats.setpoints_sent})
+            "tx_frames": d.stats.setpoints_sent,
+            **(self.link_counters() if self.link_counters is not None else {})})
 
     def close(self) -> None:
         self.writer.close()

@@ -12,6 +12,7 @@ import contextlib
 import gc
 import json
 import math
+import os
 import signal
 import socket
 import subprocess
@@ -23,7 +24,17 @@ from dataclasses import replace
 from pathlib import Path
 from types import FrameType
 
-from link.transport import Transport, open_transport
+from link.signing import (
+    GROUND_UNSIGNED_OK,
+    SignedPeerCheck,
+    SigningConfig,
+    add_signing_args,
+    describe_rejections,
+    enable_signing,
+    rejection_counts,
+    signing_config_from_args,
+)
+from link.transport import Transport, UdpIn, open_transport
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.ground.config import GroundConfig, load_ground_config
@@ -75,6 +86,7 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                           "loss=0.05, delay_s=0.02, cut_at_s=20, cut_for_s=1 (repeatable)")
     fly.add_argument("--max-time", type=float, default=600.0,
                      help="abort and land after this many wall seconds (default 600)")
+    add_signing_args(fly)   # with --sim the simulated vehicle gets the same key
     fly.set_defaults(func=run_fly)
 
 
@@ -96,11 +108,22 @@ def _free_udp_port() -> int:
 
 @contextlib.contextmanager
 def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None,
-                      faults: list[str] | None = None) -> Iterator[str]:
-    """Start ``quadii sim`` as a child process; yields the ground's connection string."""
+                      faults: list[str] | None = None, signing_key: bytes | None = None) -> Iterator[str]:
+    """Start ``quadii sim`` as a child process; yields the ground's connection string.
+
+    ``signing_key``: the child signs with it too; it gets it in a temporary file (mode 0600,
+    as hex, deleted when the child is gone), never on its command line.
+    """
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
            "--scenario", scenario, "--stop-with-parent"]
+    key_dir = tempfile.TemporaryDirectory(prefix="quadii-key-") if signing_key is not None else None
+    if key_dir is not None and signing_key is not None:
+        key_path = Path(key_dir.name) / "signing.key"
+        fd = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(signing_key.hex() + "\n")
+        cmd += ["--signing-key", str(key_path)]
     if attitude_law:
         cmd += ["--attitude-law", attitude_law]
     for fault in faults or []:
@@ -125,6 +148,8 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
                 child.kill()
                 child.wait()
         err.close()
+        if key_dir is not None:
+            key_dir.cleanup()
 
 
 def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
@@ -142,6 +167,7 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
 
 
 def run_fly(args: argparse.Namespace) -> int:
+    signing = signing_config_from_args(args.signing_key, args.signing_passphrase)
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
@@ -149,15 +175,16 @@ def run_fly(args: argparse.Namespace) -> int:
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
         sim_attitude = "nominal" if args.controller == "nominal" else None
-        conn = stack.enter_context(simulated_vehicle(args.sim_scenario, args.lockstep, sim_attitude,
-                                                     args.sim_fault)) if args.sim else args.connect
+        conn = stack.enter_context(simulated_vehicle(
+            args.sim_scenario, args.lockstep, sim_attitude, args.sim_fault,
+            signing.key if signing is not None else None)) if args.sim else args.connect
         if args.sim:
             controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
-        transport: Transport = open_transport(conn, baud=args.baud)
+        transport: Transport = _signed_transport(open_transport(conn, baud=args.baud), signing)
         stack.callback(transport.close)
         baud = getattr(transport, "baudrate", None)
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
-                                  baud=baud if isinstance(baud, int) else None)
+                                  baud=baud if isinstance(baud, int) else None, signed=signing is not None)
         director.flight_duration_s = args.duration
         if args.sim:
             from quadii.sim.scenario import load_scenario
@@ -173,8 +200,13 @@ def run_fly(args: argparse.Namespace) -> int:
         view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
                           log_size=recorder.size_bytes if recorder is not None else None)
         runner = GroundRunner(transport, director, recorder=recorder, on_event=view.event, on_tick=view.tick,
-                              reopen=(lambda: open_transport(conn, baud=args.baud)) if not args.sim else None)
+                              reopen=(lambda: _signed_transport(open_transport(conn, baud=args.baud), signing))
+                              if not args.sim else None)
         runner_box.append(runner)
+        if signing is not None:
+            enable_signing(runner.codec, signing, GROUND_UNSIGNED_OK)
+        if recorder is not None:
+            recorder.link_counters = lambda: _link_rejections(runner)
 
         def on_signal(signum: int, frame: FrameType | None) -> None:
             runner.interrupt()
@@ -194,13 +226,32 @@ def run_fly(args: argparse.Namespace) -> int:
         summary = director.summary()
         summary["log_path"] = recorder.path if recorder is not None else None
         summary["link_error"] = runner.link_error
+        summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
+        summary["foreign_frames"] = director.stats.foreign_frames
         if args.json:
             print(json.dumps(summary, default=str))
         else:
             _print_summary(summary)
+        if outcome is Outcome.NO_VEHICLE and signing is not None and runner.codec.counters.unsigned_rejected:
+            print(f"quadii fly: {runner.codec.counters.unsigned_rejected} unsigned frames were rejected: "
+                  "does the vehicle sign with the same key?", file=sys.stderr)
         if runner.link_error and outcome is Outcome.FAILED:
             return 3
         return int(outcome)
+
+
+def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
+    """With signing, a ``udpin`` link answers only a sender that proves the key."""
+    if signing is not None and isinstance(transport, UdpIn):
+        transport.accept_peer = SignedPeerCheck(signing.key)
+    return transport
+
+
+def _link_rejections(runner: GroundRunner) -> dict[str, int]:
+    """For the log's /ground/link: signing rejections by reason, and frames of other systems."""
+    counts = {f"signing_{k}": v for k, v in rejection_counts(runner.codec.counters).items()}
+    counts["foreign_frames"] = runner.director.stats.foreign_frames
+    return counts
 
 
 def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: FlightDirector,
@@ -221,6 +272,13 @@ def _failsafe_kinds(failsafes: object) -> str:
     return ", ".join(str(f.get("kind")) for f in failsafes if isinstance(f, dict))
 
 
+def _signing_line(signing: object) -> str:
+    if not isinstance(signing, dict) or not signing.get("enabled"):
+        return "signing: off"
+    rejected = signing.get("rejected")
+    return f"signing: on, frames rejected {describe_rejections(rejected) if isinstance(rejected, dict) else '-'}"
+
+
 def _print_summary(s: dict[str, object]) -> None:
     def cm(v: object) -> str:
         if not isinstance(v, list):
@@ -232,5 +290,6 @@ def _print_summary(s: dict[str, object]) -> None:
              f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}",
              f"m/b estimate {float(s['mb_estimate']):.4g}, position law {s['position_law']}",  # type: ignore[arg-type]
              f"failsafes: {_failsafe_kinds(s['failsafes'])}",
+             _signing_line(s.get("signing")),
              f"log: {s.get('log_path') or 'none'}"]
     print("\n".join(lines))
