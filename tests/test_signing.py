@@ -347,7 +347,7 @@ def test_autopilot_drops_unsigned_commands_when_signing_is_required() -> None:
     assert ap.armed and ap.counters.commands == 1 and replies
 
 
-def test_autopilot_reports_link_rejections_once_a_second_while_they_grow() -> None:
+def test_autopilot_reports_link_rejections_every_2_s_while_they_grow() -> None:
     ap = SimAutopilot(SimulatedWorld(scenario("paper-case1")))
     counts = {"unsigned": 0, "bad_signature": 0, "replayed": 0}
     ap.link_rejections = lambda: counts
@@ -360,9 +360,10 @@ def test_autopilot_reports_link_rejections_once_a_second_while_they_grow() -> No
     run(1.5)
     assert texts == []                                              # nothing rejected: nothing said
     counts.update(unsigned=5, bad_signature=3, replayed=1)
-    run(2.5)
+    run(4.5)
     assert [txt for _, txt in texts] == ["Sign rej: unsigned 5 bad 3 replay 1"]   # no repeat while flat
     counts["unsigned"] = 9
-    run(1.0)
+    run(2.0)
     assert texts[-1][1] == "Sign rej: unsigned 9 bad 3 replay 1" and len(texts) == 2
+    assert texts[1][0] - texts[0][0] >= 2.0
     assert ap.counters.link_rejected == counts

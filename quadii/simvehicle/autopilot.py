@@ -31,8 +31,8 @@ Behaviour, as PX4 does it unless said otherwise:
   and replayed frames before they get here; with ``require_signed`` set the autopilot
   also drops any unsigned frame but HEARTBEAT and RADIO_STATUS itself (counted in
   ``frames_ignored``), so a codec set up wrongly cannot let one through. The codec's
-  rejection counts (``link_rejections``) are reported once a second of vehicle time
-  while they grow: a STATUSTEXT warning to the ground and the log.
+  rejection counts (``link_rejections``) are reported every 2 s of vehicle time while
+  they grow: a STATUSTEXT warning to the ground and the log.
 """
 
 from __future__ import annotations
@@ -120,6 +120,8 @@ SENSOR_BITS = 1 | 2 | 4 | 8 | 64 | 0x10000000
 #: The home of PX4 SITL (Zurich), for tools that want a global position.
 HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
 
+#: Rejected frames are reported at most this often, vehicle s.
+REJECTIONS_REPORT_S = 2.0
 #: Message ids accepted unsigned with signing on (HEARTBEAT, RADIO_STATUS; link.signing).
 UNSIGNED_OK = frozenset({MSG_HEARTBEAT, 109})
 
@@ -493,7 +495,7 @@ class SimAutopilot:
         """Offboard-loss failsafe, descent, touchdown and auto-disarm (at the telemetry rate)."""
         now, state = self.t, self.world.state
         if self.link_rejections is not None and now >= self._rejections_due:
-            self._rejections_due = now + 1.0
+            self._rejections_due = now + REJECTIONS_REPORT_S
             self._report_link_rejections()
         on_ground = state.on_ground or (state.position[2] < 0.01 and abs(state.velocity[2]) < 0.05)
         if on_ground and self._ground_since is None:
@@ -532,8 +534,9 @@ class SimAutopilot:
         assert self.link_rejections is not None
         counts = dict(self.link_rejections())
         if sum(counts.values()) > sum(self.counters.link_rejected.values()):
+            first = not self.counters.link_rejected
             self.counters.link_rejected = counts
-            log.warning("sim vehicle: frames rejected by signing: %s", counts)
+            log.log(logging.WARNING if first else logging.INFO, "sim vehicle: frames rejected by signing: %s", counts)
             self._status(MavSeverity.WARNING, "Sign rej: unsigned {} bad {} replay {}".format(
                 counts.get("unsigned", 0), counts.get("bad_signature", 0), counts.get("replayed", 0)))
 
