@@ -101,8 +101,13 @@ def load_key_file(path: str | Path) -> bytes:
         mode = p.stat().st_mode
     except OSError as err:
         raise ConfigError(f"signing key file {p}: cannot read it: {err.strerror or err}") from err
+    key = _parse_key(p, data)
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         log.warning("signing key file %s can be read by other users (mode %o): chmod 600 it", p, mode & 0o777)
+    return key
+
+
+def _parse_key(p: Path, data: bytes) -> bytes:
     if len(data) == KEY_BYTES:
         return data
     text = data.strip()
