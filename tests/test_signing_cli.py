@@ -19,6 +19,7 @@ from link.codec import MavlinkCodec
 from link.messages import CommandLong
 from link.signing import SigningConfig, enable_signing
 from quadii.cli import main
+from quadii.ground.fly_command import redacted_argv
 
 KEY = bytes(range(100, 132))
 
@@ -103,3 +104,10 @@ def test_bad_key_arguments_are_one_line_errors(tmp_path: Path, capsys: pytest.Ca
     with pytest.raises(SystemExit) as exit_:
         main(["sim", "--signing-key", str(short), "--signing-passphrase", "x"])
     assert exit_.value.code == 2 and "not allowed with" in capsys.readouterr().err
+
+
+def test_the_log_never_keeps_a_passphrase() -> None:
+    argv = ["quadii", "fly", "--sim", "--signing-passphrase", "s3cret", "--log", "x.mcap",
+            "--signing-passphrase=other", "--signing-pass", "abbrev", "--signing-key", "k.key"]
+    assert redacted_argv(argv) == ["quadii", "fly", "--sim", "--signing-passphrase", "***", "--log", "x.mcap",
+                                   "--signing-passphrase=***", "--signing-pass", "***", "--signing-key", "k.key"]

@@ -254,13 +254,31 @@ def _link_rejections(runner: GroundRunner) -> dict[str, int]:
     return counts
 
 
+def redacted_argv(argv: list[str]) -> list[str]:
+    """The command line as the log may keep it: a signing passphrase replaced by ``***``
+    (also after an abbreviation argparse accepts, e.g. ``--signing-pass``)."""
+    out, hide = [], False
+    for arg in argv:
+        name, eq, _ = arg.partition("=")
+        is_option = name.startswith("--signing-p") and "--signing-passphrase".startswith(name)
+        if hide:
+            out.append("***")
+            hide = False
+        elif is_option and eq:
+            out.append(f"{name}=***")
+        else:
+            out.append(arg)
+            hide = is_option
+    return out
+
+
 def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: FlightDirector,
               nominal: VehicleParams, controller: ControllerConfig, conn: str) -> FlightRecorder | None:
     if args.no_log:
         return None
     from quadii.ground.flight_recorder import open_flight_recorder
 
-    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv,
+    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=redacted_argv(sys.argv),
                                     sim_scenario=args.sim_scenario if args.sim else None)
     stack.callback(recorder.close)
     return recorder
