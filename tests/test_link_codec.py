@@ -617,7 +617,7 @@ def test_wrong_key_and_replay_are_rejected() -> None:
     wire = vehicle.encode(hb(1))
     assert len(ground.feed(wire)) == 1
     assert ground.feed(wire) == []  # replayed: same timestamp
-    assert ground.counters.signature_errors == 2
+    assert ground.counters.signature_errors == 1 and ground.counters.replayed == 1
     # The forged far-future frame did not poison the genuine stream.
     assert len(ground.feed(vehicle.encode(hb(2)))) == 1
 
