@@ -24,8 +24,11 @@ Design decisions, and the pymavlink traps they avoid:
   corrupted one is recovered. A frame whose id is not in the dialect cannot be CRC
   checked; it is accepted (as :class:`link.messages.Unknown`) only when it starts right
   where a verified frame ended *and* the byte after it starts another frame (it is held
-  until that byte arrives); otherwise it is treated as noise: a random ``0xFD`` almost
-  always claims an unknown 24-bit id and would eat the real frames behind it.
+  until that byte arrives) *and* no CRC-verified frame starts inside it (it is held until
+  any candidate inside can be checked); otherwise it is treated as noise: a random ``0xFD``
+  almost always claims an unknown 24-bit id and would eat the real frames behind it, and
+  noise right after a good frame can claim exactly the frames that follow. (A real
+  unknown-id frame whose payload happens to hold a valid frame is given up for it.)
   The price of restarting inside a corrupted frame: a false start whose claimed length
   runs past the end of the buffered data holds the frames behind it until enough bytes
   arrive to refute it (at most 279 bytes, i.e. one telemetry burst later).
@@ -189,8 +192,12 @@ class CodecCounters:
         decode_errors: frames with a valid CRC that pymavlink or the typed conversion
             could not decode.
         nonfinite_frames: delivered frames with a NaN or infinite float field.
-        signature_errors: signed frames rejected (bad signature or replayed timestamp).
-        unsigned_rejected: unsigned frames rejected because signing is required.
+        signature_errors: signed frames rejected for a bad signature (wrong key, forged).
+        replayed: signed frames with a good signature rejected for their timestamp: not
+            newer than the last one accepted from that (link id, sysid, compid) stream, or,
+            for a stream not seen yet, more than a minute behind our own timestamp.
+        unsigned_rejected: unsigned frames (MAVLink 1 included) rejected because signing
+            is required for their message id.
         frames_sent, bytes_sent: frames produced by :meth:`MavlinkCodec.encode`.
     """
 
@@ -205,6 +212,7 @@ class CodecCounters:
     decode_errors: int = 0
     nonfinite_frames: int = 0
     signature_errors: int = 0
+    replayed: int = 0
     unsigned_rejected: int = 0
     frames_sent: int = 0
     bytes_sent: int = 0
@@ -866,6 +874,39 @@ _mcrf4xx: Any = getattr(_dialect, "mcrf4xx", None)
 _frame_crc: Callable[[bytes, bytes], int] = _frame_crc_x25 if _mcrf4xx is None else _frame_crc_fast
 
 
+def _verified_frame_inside(buf: bytes, start: int, stop: int, n: int) -> int:
+    """Does a CRC-verified frame of the dialect start at an offset in ``[start, stop)``?
+
+    1 yes, 0 no, -1 cannot tell yet: a candidate there claims more bytes than the ``n``
+    buffered. Used only to vet a frame with an id the dialect does not know (which has
+    no CRC to check), so its cost stays off the hot path.
+    """
+    pending = False
+    search = _STX_RE.search
+    p = start
+    while (match := search(buf, p, stop)) is not None:
+        p = match.start()
+        v2 = buf[p] == _STX_V2
+        hlen = _HEADER_V2 if v2 else _HEADER_V1
+        if p + hlen > n:
+            pending = True
+            p += 1
+            continue
+        iflags = buf[p + 2] if v2 else 0
+        signed = bool(iflags & _IFLAG_SIGNED)
+        msg_id = (buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16)) if v2 else buf[p + 5]
+        spec = _RX_SPECS.get(msg_id)
+        if spec is not None and not iflags & ~_IFLAG_SIGNED:
+            plen = buf[p + 1]
+            end = p + hlen + plen
+            if end + _CRC_LEN + (_SIGNATURE_LEN if signed else 0) > n:
+                pending = True
+            elif _frame_crc(buf[p + 1 : end], spec.crc_extra) == buf[end] | (buf[end + 1] << 8):
+                return 1
+        p += 1
+    return -1 if pending else 0
+
+
 # ------------------------------------------------------------------------ codec
 
 
@@ -907,6 +948,7 @@ class MavlinkCodec:
         self._key: bytes | None = None
         self._allow_unsigned: Callable[[int], bool] | None = None
         self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self._clock: Callable[[], float] | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -944,6 +986,7 @@ class MavlinkCodec:
         allow_unsigned: Callable[[int], bool] | None = None,
         *,
         sign_outgoing: bool = True,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         """Enable MAVLink 2 message signing.
 
@@ -956,6 +999,12 @@ class MavlinkCodec:
                 (including all MAVLink 1 frames); return True to accept it. None rejects
                 every unsigned frame. Badly signed frames are always rejected.
             sign_outgoing: sign the frames :meth:`encode` produces.
+            clock: Unix wall clock, s (``time.time``), or None. When given, the timestamp
+                of each signed frame is at least the clock's (it still never goes
+                backwards), as the signing spec asks of systems with a clock: a peer that
+                restarts from its clock then still accepts our frames as a new stream.
+                Without it the timestamp only counts frames up from
+                ``initial_timestamp`` (and follows the newest timestamp received).
         """
         if len(key) != 32:
             raise CodecError(f"signing key is {len(key)} bytes: expected 32")
@@ -965,16 +1014,25 @@ class MavlinkCodec:
             raise CodecError(f"initial_timestamp={initial_timestamp}: expected 0..2^48-1")
         self._key = bytes(key)
         self._allow_unsigned = allow_unsigned
+        self._clock = clock
         sig = self._tx.signing
         sig.secret_key = self._key
         sig.link_id = link_id
         sig.timestamp = initial_timestamp
         sig.sign_outgoing = sign_outgoing
 
+    def _follow_clock(self) -> None:
+        assert self._clock is not None
+        now = signing_timestamp(self._clock())
+        sig = self._tx.signing
+        if now > sig.timestamp:
+            sig.timestamp = now
+
     def disable_signing(self) -> None:
         """Stop signing and stop checking signatures."""
         self._key = None
         self._allow_unsigned = None
+        self._clock = None
         sig = self._tx.signing
         sig.secret_key = None
         sig.sign_outgoing = False
@@ -987,6 +1045,8 @@ class MavlinkCodec:
         encoder = _ENCODERS.get(type(message))
         if encoder is None:
             raise EncodeError(f"cannot encode {type(message).__name__}: no MAVLink encoder")
+        if self._clock is not None:
+            self._follow_clock()
         try:
             pm = encoder(message)
             frame = bytes(pm.pack(self._tx))
@@ -1098,6 +1158,16 @@ class MavlinkCodec:
                         continue
                     if n - pos == total:
                         break
+                    # Noise right after a good frame can look like such a header and claim
+                    # exactly the frames behind it: an intact frame inside it refutes it.
+                    hidden = _verified_frame_inside(buf, pos + 1, pos + total, n)
+                    if hidden < 0:
+                        break       # a candidate inside runs past the data: wait for it
+                    if hidden:
+                        c.garbage_bytes += 1
+                        pos += 1
+                        in_sync = False
+                        continue
                 elif _frame_crc(buf[pos + 1 : end], spec.crc_extra) != buf[end] | (buf[end + 1] << 8):
                     c.crc_errors += 1
                     c.garbage_bytes += 1
@@ -1114,25 +1184,31 @@ class MavlinkCodec:
             self._in_sync = in_sync
             self._buf = buf[pos:] if pos else buf
 
-    def _check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
+    def _check_signature(self, frame: bytes, sysid: int, compid: int) -> str:
+        """'' if the signature and timestamp are good, else the rejection reason
+        ("bad_signature" or "replayed")."""
         assert self._key is not None
         link_id = frame[-13]
         ts = int.from_bytes(frame[-12:-6], "little")
         digest = hashlib.sha256(self._key + frame[:-6]).digest()[:6]
         if digest != frame[-6:]:
-            return False
+            return "bad_signature"
         key = (link_id, sysid, compid)
         last = self._stream_ts.get(key)
         if last is not None:
             if ts <= last:
-                return False
-        elif ts + _NEW_STREAM_WINDOW < int(self._tx.signing.timestamp):
-            return False
+                return "replayed"
+        else:
+            # A new stream: at most a minute behind our own (clock-based) timestamp.
+            if self._clock is not None:
+                self._follow_clock()
+            if ts + _NEW_STREAM_WINDOW < int(self._tx.signing.timestamp):
+                return "replayed"
         self._stream_ts[key] = ts
         # Our next outgoing timestamp must not be behind what the peer has seen.
         if ts > int(self._tx.signing.timestamp):
             self._tx.signing.timestamp = ts
-        return True
+        return ""
 
     def _deliver(
         self,
@@ -1153,9 +1229,13 @@ class MavlinkCodec:
         link_id: int | None = None
         if self._key is not None:
             if signed:
-                if not self._check_signature(frame, sysid, compid):
-                    c.signature_errors += 1
-                    logger.debug("rejected badly signed %s from %d/%d", msg_id, sysid, compid)
+                why = self._check_signature(frame, sysid, compid)
+                if why:
+                    if why == "replayed":
+                        c.replayed += 1
+                    else:
+                        c.signature_errors += 1
+                    logger.debug("rejected signed message %d from %d/%d: %s", msg_id, sysid, compid, why)
                     return
                 verified = True
                 link_id = frame[-13]

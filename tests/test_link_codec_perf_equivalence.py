@@ -156,6 +156,12 @@ class ReferenceCodec(MavlinkCodec):
                 if buf[pos + total] not in (0xFD, 0xFE):
                     self._ref_skip(1)
                     continue
+                inside = self._ref_verified_inside(pos + 1, pos + total)
+                if inside is None:
+                    break
+                if inside:
+                    self._ref_skip(1)
+                    continue
             else:
                 end = hlen + plen
                 crc = frame[end] | (frame[end + 1] << 8)
@@ -170,23 +176,47 @@ class ReferenceCodec(MavlinkCodec):
             del buf[: self._ref_pos]
             self._ref_pos = 0
 
-    def _ref_check_signature(self, frame: bytes, sysid: int, compid: int) -> bool:
+    def _ref_verified_inside(self, start: int, stop: int) -> bool | None:
+        """A CRC-valid dialect frame starts in [start, stop): True, False, None = not enough data."""
+        buf = self._ref_buf
+        pending = False
+        for p in range(start, stop):
+            if buf[p] not in (0xFD, 0xFE):
+                continue
+            hlen = 10 if buf[p] == 0xFD else 6
+            if p + hlen > len(buf):
+                pending = True
+                continue
+            iflags = buf[p + 2] if hlen == 10 else 0
+            msg_id = buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16) if hlen == 10 else buf[p + 5]
+            cls = codec_mod._MAP.get(msg_id)
+            if cls is None or iflags & ~0x01:
+                continue
+            end = p + hlen + buf[p + 1]
+            if end + 2 + (13 if iflags & 0x01 else 0) > len(buf):
+                pending = True
+                continue
+            if _ref_crc16(bytes(buf[p + 1 : end]) + bytes((int(cls.crc_extra),))) == buf[end] | (buf[end + 1] << 8):
+                return True
+        return None if pending else False
+
+    def _ref_check_signature(self, frame: bytes, sysid: int, compid: int) -> str:
         assert self._key is not None
         link_id = frame[-13]
         ts = int.from_bytes(frame[-12:-6], "little")
         if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:
-            return False
+            return "bad_signature"
         key = (link_id, sysid, compid)
         last = self._stream_ts.get(key)
         if last is not None:
             if ts <= last:
-                return False
+                return "replayed"
         elif ts + 60 * 100_000 < int(self._tx.signing.timestamp):
-            return False
+            return "replayed"
         self._stream_ts[key] = ts
         if ts > int(self._tx.signing.timestamp):
             self._tx.signing.timestamp = ts
-        return True
+        return ""
 
     def _ref_track(self, sysid: int, compid: int, seq: int) -> None:
         s = self._senders.get((sysid, compid))
@@ -212,7 +242,11 @@ class ReferenceCodec(MavlinkCodec):
         link_id: int | None = None
         if self._key is not None:
             if signed:
-                if not self._ref_check_signature(frame, sysid, compid):
+                why = self._ref_check_signature(frame, sysid, compid)
+                if why == "replayed":
+                    c.replayed += 1
+                    return
+                if why:
                     c.signature_errors += 1
                     return
                 verified = True
