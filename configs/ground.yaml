@@ -29,3 +29,8 @@ check_plan_in_fence: true      # preflight refuses a trajectory that leaves the 
 geofence_samples: 3            # consecutive samples outside the box before the geofence fires
 max_position_jump_m: 0.5       # a sample this far from the prediction is rejected as a glitch ...
 glitch_accept_after: 5         # ... unless it stays: accepted after 5 rejections in a row
+reopen_for_s: 5.0              # the link device failed (serial unplugged): try to reopen it this long (wall
+                               # clock; 0 = never); back within it -> the flight lands, else exit 3
+disarm_warn_after: 3           # disarm refused this many times after touchdown -> tell the operator (RC / kill switch)
+disarm_timeout_s: 60.0         # still armed this long after the first disarm request -> stop asking (exit 6)
+log_min_free_mb: 100.0         # refuse to start with less free space than this where the log goes (0 = no check)

@@ -46,6 +46,16 @@ class GroundConfig:
         geofence_samples: consecutive position samples outside the box before the geofence fires.
         max_position_jump_m: a sample this far from where the previous one predicts is a glitch
             (rejected); after glitch_accept_after glitches in a row the new position is accepted.
+        reopen_for_s: after the link device fails (serial adapter unplugged, pty closed), try to
+            reopen it for this long, wall s (0: do not try; the flight ends with exit code 3).
+            Meanwhile level, slowly descending setpoints are prepared; if the link comes back the
+            flight lands (it never resumes the trajectory).
+        disarm_warn_after: refused disarm requests after touchdown before the operator is told to
+            disarm by RC or the kill switch (requests are repeated after 1, 2, 4, 8, 8, ... s).
+        disarm_timeout_s: still armed this long after the first disarm request, wall s -> stop
+            asking and end (exit code 6); zero thrust is streamed until then.
+        log_min_free_mb: refuse to start when the flight log's file system has less free space
+            than this, MB (10^6 bytes; 0: no check).
     """
 
     system_id: int = 255
@@ -78,6 +88,10 @@ class GroundConfig:
     max_position_jump_m: float = 0.5
     glitch_accept_after: int = 5
     link_budget_margin: float = 0.8
+    reopen_for_s: float = 5.0
+    disarm_warn_after: int = 3
+    disarm_timeout_s: float = 60.0
+    log_min_free_mb: float = 100.0
 
 
 def ground_config_from_node(node: ConfigNode) -> GroundConfig:
@@ -121,6 +135,11 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         max_position_jump_m=node.number("max_position_jump_m", d.max_position_jump_m, minimum=0.01, unit="m"),
         glitch_accept_after=node.integer("glitch_accept_after", d.glitch_accept_after, minimum=0, maximum=1000),
         link_budget_margin=node.number("link_budget_margin", d.link_budget_margin, minimum=0.1, maximum=1.0),
+        reopen_for_s=node.number("reopen_for_s", d.reopen_for_s, minimum=0.0, maximum=600.0, unit="s"),
+        disarm_warn_after=node.integer("disarm_warn_after", d.disarm_warn_after, minimum=1, maximum=100),
+        disarm_timeout_s=node.number("disarm_timeout_s", d.disarm_timeout_s, minimum=1.0, maximum=3600.0,
+                                     unit="s"),
+        log_min_free_mb=node.number("log_min_free_mb", d.log_min_free_mb, minimum=0.0, unit="MB"),
     )
     node.finish()
     return cfg
