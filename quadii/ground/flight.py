@@ -20,9 +20,14 @@ Phases (each step has a timeout and a message when it fails)::
     DONE / FAILED
 
 Ground-side failsafes (each one an event): stale telemetry -> level, slowly
-descending attitude until telemetry returns, then land; geofence -> land; a
-non-finite value or the adaptive estimate leaving its bounds -> the nominal law
-(eq. 47) or land; the user's abort -> land and disarm; a second abort -> disarm now.
+descending attitude until telemetry returns, then land; the link device failing
+(:meth:`FlightDirector.link_lost`, from the runner) -> the same, and land once it is
+reopened (the trajectory is never resumed); geofence -> land; a non-finite value or
+the adaptive estimate leaving its bounds -> the nominal law (eq. 47) or land; the
+user's abort -> land and disarm; a second abort -> disarm now. A refused disarm
+after touchdown is asked again after 1, 2, 4, 8, 8, ... s while zero thrust is
+streamed; after ``disarm_warn_after`` refusals the operator is told to disarm by RC
+or the kill switch, and after ``disarm_timeout_s`` the director stops (REFUSED).
 """
 
 from __future__ import annotations
@@ -72,6 +77,9 @@ MSG_SET_ATTITUDE_TARGET = 82
 MSG_HEARTBEAT = 0
 MSG_SYS_STATUS = 1
 MSG_EXTENDED_SYS_STATE = 245
+#: a refused disarm is asked again after 1 s, doubling up to this, s (a refusal comes back
+#: within one round trip: asking at once would flood the vehicle with commands it refuses)
+DISARM_RETRY_MAX_S = 8.0
 
 
 class Phase(str, enum.Enum):
@@ -129,6 +137,8 @@ class FlightStats:
     stale_descent_setpoints: int = 0
     telemetry_glitches: int = 0
     foreign_frames: int = 0
+    disarm_refusals: int = 0
+    link_losses: int = 0
 
 
 @dataclass
@@ -197,9 +207,11 @@ class FlightDirector:
         self._plan_t0 = 0.0
         self._land_started_t: float | None = None
         self._touchdown_since: float | None = None
-        self._aborting = False
+        self._aborting = False          # stop at the next opportunity (operator or link loss)
+        self._operator_abort = False    # ... and it was the operator's (exit code 8)
         self._failsafe_landing = False
         self._stale = False
+        self._stale_why = "after stale telemetry"
         self._stale_next_send = 0.0
         self._killed = False
         self.last_setpoint: AttitudeThrustSetpoint | None = None
@@ -212,6 +224,7 @@ class FlightDirector:
         self._outside_count = 0
         self._land_in_place = False
         self._disarm_retry_at: float | None = None
+        self._disarm_first_at: float | None = None
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
@@ -328,7 +341,7 @@ class FlightDirector:
             self._stale = False
             self._event(now, "info", "telemetry back")
             if self.phase in FLYING:
-                self._begin_land(now, from_state=True, why="after stale telemetry")
+                self._begin_land(now, from_state=True, why=self._stale_why)
         if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM, Phase.DONE):
             self._send_idle(state)
         elif self.phase in FLYING:
@@ -420,8 +433,7 @@ class FlightDirector:
         if self.phase is Phase.LAND and self._touchdown(state, now):
             self._event(now, "info", f"touchdown at {_fmt(state.position)} m")
             self._enter(Phase.DISARM, now, "touchdown")
-            assert self._modes is not None
-            self._modes.request_arm(now, arm=False)
+            self._request_disarm(now)
             self._send_idle(state)
             return
         self._send_setpoint(sp)
@@ -564,9 +576,8 @@ class FlightDirector:
                 self._fail(Outcome.FAILED, now, "no position telemetry to answer with setpoints")
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
             self._change_results(now)
-            if self._disarm_retry_at is not None and now >= self._disarm_retry_at and self._modes is not None:
-                self._disarm_retry_at = None
-                self._modes.request_arm(now, arm=False)
+            if self.phase is Phase.DISARM:
+                self._disarm_wait(now)
         if self.phase in FLYING:
             self._flight_checks(now)
 
@@ -666,22 +677,66 @@ class FlightDirector:
                     self._fail(Outcome.REFUSED, now, f"offboard mode failed: {r.detail}")
                     self._modes.request_arm(now, arm=False)
             elif self.phase is Phase.DISARM:
-                if r.confirmed:
+                if r.confirmed and r.what == "disarm":
                     self._event(now, "info", "disarmed (confirmed by HEARTBEAT)")
                     self.outcome = self._landed_outcome()
                     self._enter(Phase.DONE, now, "landed and disarmed")
                 elif self._killed:
                     self._modes.request_arm(now, arm=False, force=True)
+                elif r.what != "disarm":
+                    # an arm or mode change that was still running when the disarm was decided
+                    self._request_disarm(now)
                 else:
-                    # the vehicle does not think it has landed yet: ask again in a second, not at
-                    # once (a refusal comes back within one round trip)
-                    self._event(now, "warning", f"disarm not confirmed ({r.detail}); retrying in 1 s")
-                    self._disarm_retry_at = now + 1.0
+                    self._disarm_refused(now, r.detail)
+
+    # ================================================================== disarm
+    def _request_disarm(self, now: float) -> None:
+        """Ask for a disarm (the first request starts the ``disarm_timeout_s`` clock)."""
+        assert self._modes is not None
+        if self._disarm_first_at is None:
+            self._disarm_first_at = now
+        self._disarm_retry_at = None
+        if self._modes.busy:
+            return      # the running change's result asks again (see _change_results)
+        self._modes.request_arm(now, arm=False)
+
+    def _disarm_refused(self, now: float, detail: str) -> None:
+        """The vehicle does not think it has landed: ask again later, with back-off, and say so."""
+        self.stats.disarm_refusals += 1
+        n = self.stats.disarm_refusals
+        delay = min(2.0 ** (n - 1), DISARM_RETRY_MAX_S)
+        self._disarm_retry_at = now + delay
+        if n == self.config.disarm_warn_after:
+            # the operator has to act: an error, so that --quiet shows it too
+            self._event(now, "error", f"the vehicle refused to disarm {n} times ({detail}); it is landed at zero "
+                        "thrust: disarm it by RC or its kill switch, or press Ctrl-C twice to force a disarm. "
+                        f"quadii keeps asking every {DISARM_RETRY_MAX_S:g} s for up to "
+                        f"{self.config.disarm_timeout_s:g} s")
+        elif n < self.config.disarm_warn_after:
+            self._event(now, "warning", f"disarm not confirmed ({detail}); asking again in {delay:g} s")
+
+    def _disarm_wait(self, now: float) -> None:
+        """Between refused disarm requests: notice a disarm by RC, retry when due, give up in the end."""
+        if self._disarm_retry_at is None or self._modes is None or self._killed:
+            return      # a request is running (its result decides)
+        if self.armed is False:
+            self._event(now, "info", "disarmed (HEARTBEAT shows it: by RC, or by the vehicle itself)")
+            self.outcome = self._landed_outcome()
+            self._enter(Phase.DONE, now, "landed and disarmed")
+            return
+        first = self._disarm_first_at if self._disarm_first_at is not None else now
+        if now - first >= self.config.disarm_timeout_s:
+            self._fail(Outcome.REFUSED, now, f"the vehicle is still armed {now - first:.0f} s after the first disarm "
+                       f"request ({self.stats.disarm_refusals} refusals); quadii stops streaming: disarm it by RC "
+                       "or its kill switch")
+            return
+        if now >= self._disarm_retry_at:
+            self._request_disarm(now)
 
     def _landed_outcome(self) -> Outcome:
         if self._killed:
             return Outcome.KILLED
-        if self._aborting:
+        if self._operator_abort:
             return Outcome.ABORTED_LANDED
         if self.record.failsafes:
             return Outcome.FAILSAFE_LANDED
@@ -716,8 +771,7 @@ class FlightDirector:
                 s.t - self._land_started_t > cfg.land_timeout_s:
             self._event(now, "warning", f"no touchdown within {cfg.land_timeout_s:g} s; disarming")
             self._enter(Phase.DISARM, now, "land timeout")
-            assert self._modes is not None
-            self._modes.request_arm(now, arm=False)
+            self._request_disarm(now)
 
     def _send_stale_descent(self, s: VehicleState, silence: float) -> None:
         mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
@@ -733,9 +787,10 @@ class FlightDirector:
     # ================================================================== the operator
     def abort(self, now: float, why: str = "operator abort") -> None:
         """Abort the flight: land if flying, disarm if armed on the ground, else stop."""
-        if self.finished or self._aborting:
+        if self.finished or self._operator_abort:
             return
         self._aborting = True
+        self._operator_abort = True
         self._failsafe(now, "abort", why, "land and disarm")
         if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
             self._begin_land(now, from_state=False, why=why)
@@ -745,10 +800,10 @@ class FlightDirector:
 
     def _finish_abort(self, now: float) -> None:
         if self._modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
-            self._modes.request_arm(now, arm=False)
             self._enter(Phase.DISARM, now, "aborted on the ground")
+            self._request_disarm(now)
         else:
-            self.outcome = Outcome.ABORTED_LANDED
+            self.outcome = self._landed_outcome()
             self._enter(Phase.DONE, now, "aborted before arming")
 
     def kill(self, now: float) -> None:
@@ -757,8 +812,69 @@ class FlightDirector:
             return
         self._killed = True
         self._failsafe(now, "kill", "second abort", "disarm now (force)")
-        self._modes.request_arm(now, arm=False, force=True)
+        self._disarm_retry_at = None
+        if not self._modes.busy:
+            self._modes.request_arm(now, arm=False, force=True)
+        # else: the running change's result sends the forced disarm (see _change_results)
         self._enter(Phase.DISARM, now, "kill switch")
+
+    # ================================================================== the link (from the runner)
+    def link_lost(self, now: float, reason: str, reopen_for_s: float) -> None:
+        """The transport died (device gone): the fail-safe rule is "level the vehicle and land".
+
+        In flight: a ``link`` failsafe; level, slowly descending setpoints are prepared (they go
+        out as soon as a link exists again) and the first position sample after the link is back
+        starts a landing from where the vehicle is: the trajectory is never resumed. Before
+        arming: the flight ends (LINK_LOST, nothing was armed). Armed on the ground: the flight
+        is aborted (disarm when the link is back).
+
+        Args:
+            now: ground monotonic time, s.
+            reason: what the transport said (names the device).
+            reopen_for_s: how long the runner will try to reopen it, wall s (0: it will not).
+        """
+        if self.finished:
+            return
+        self.stats.link_losses += 1
+        trying = f"reopening it for {reopen_for_s:g} s" if reopen_for_s > 0 else "not reopening it"
+        if self.phase in (Phase.CONNECT, Phase.PREFLIGHT, Phase.STREAM):
+            self._fail(Outcome.LINK_LOST, now, f"link lost before arming: {reason}; nothing was armed")
+        elif self.phase in FLYING:
+            self._failsafe(now, "link", reason, f"{trying}; level slow descent, land when the link is back")
+            self._stale = True          # no telemetry can arrive: treat it as stale from now on
+            self._stale_next_send = now
+            self._stale_why = "after the link was lost"
+        else:
+            self._failsafe(now, "link", reason, f"{trying}; disarm when the link is back")
+            if self.phase is not Phase.DISARM:
+                self._aborting = True   # ARM / OFFBOARD: their results end the flight on the ground
+
+    def link_restored(self, now: float, after_s: float, description: str) -> None:
+        """The runner reopened the link after ``after_s`` wall seconds (``description`` names it)."""
+        if self.finished:
+            return
+        action = "landing" if self.phase in FLYING else "continuing"
+        self._event(now, "warning", f"link reopened after {after_s:.1f} s ({description}); {action}")
+
+    def link_gone(self, now: float, reason: str) -> None:
+        """The runner gave up reopening the link: the flight ends (LINK_LOST, exit code 3)."""
+        if self.finished:
+            return
+        if self.phase in FLYING:
+            fate = "the vehicle's own offboard-loss failsafe must land it"
+        else:
+            fate = "the vehicle may still be armed on the ground: disarm it by RC or its kill switch"
+        self._fail(Outcome.LINK_LOST, now, f"link lost: {reason}; {fate}")
+
+    def report(self, now: float, kind: str, text: str) -> None:
+        """An event from outside the flight (e.g. the flight log failing): shown and logged.
+
+        ``kind`` is one of FlightEvent's kinds except "phase" and "failsafe" (those change the
+        flight and only the director makes them).
+        """
+        if kind not in ("info", "warning", "error"):
+            raise ValueError(f"report kind {kind!r}: expected 'info', 'warning' or 'error'")
+        self._event(now, kind, text)
 
     # ================================================================== summary
     def summary(self, score_after_s: float = 10.0) -> dict[str, object]:
@@ -796,6 +912,8 @@ class FlightDirector:
             "position_law": self.law,
             "setpoints_sent": self.stats.setpoints_sent,
             "telemetry_samples": self.stats.telemetry_samples,
+            "disarm_refusals": self.stats.disarm_refusals,
+            "link_losses": self.stats.link_losses,
         }
 
 
