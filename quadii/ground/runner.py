@@ -5,11 +5,19 @@ leaves in the same iteration), polls the director for timeouts and periodic
 messages every few milliseconds, hands every raw frame and every event to the
 recorder (the flight log) and the status display, and turns the operator's
 interrupts into an abort (first) or the kill switch (second).
+
+A transport that dies (a serial adapter unplugged, a pty closed: the transport raises
+:class:`~quadii.errors.LinkError`) is reported to the director at once
+(:meth:`FlightDirector.link_lost`: level, slow descent, then land), reopened for up to
+``reopen_for_s`` wall seconds while the director's timers keep running, and either
+handed back (:meth:`FlightDirector.link_restored`; the flight lands) or given up
+(:meth:`FlightDirector.link_gone`: the flight ends with LINK_LOST, exit code 3).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from typing import Protocol
@@ -24,6 +32,8 @@ log = logging.getLogger(__name__)
 
 #: Longest wait for incoming bytes per iteration, s (the director is polled at least this often).
 POLL_S = 0.005
+#: Pause between two attempts to reopen a dead link, wall s.
+REOPEN_RETRY_S = 0.2
 
 
 class Recorder(Protocol):
@@ -48,15 +58,19 @@ class GroundRunner:
         on_event: called with every event (the console).
         on_tick: called every iteration with the director (the live status display).
         clock: monotonic wall clock, s.
-        reopen: called to reopen the transport after it died; None: a dead link ends the run.
-        reopen_for_s: how long to keep trying to reopen, wall s.
+        reopen: called to reopen the transport after it died (raises LinkError while it cannot);
+            None: a dead link ends the run.
+        reopen_for_s: how long to keep trying to reopen, wall s (default: the director's
+            ``config.reopen_for_s``; 0: do not try).
+        sleep: how the reopen loop waits between attempts, s (injectable for tests).
     """
 
     def __init__(self, transport: Transport, director: FlightDirector, *, recorder: Recorder | None = None,
                  on_event: Callable[[FlightEvent], None] | None = None,
                  on_tick: Callable[[FlightDirector], None] | None = None,
                  clock: Callable[[], float] = time.monotonic,
-                 reopen: Callable[[], Transport] | None = None, reopen_for_s: float = 5.0) -> None:
+                 reopen: Callable[[], Transport] | None = None, reopen_for_s: float | None = None,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         self.transport = transport
         self.director = director
         cfg = director.config
@@ -66,10 +80,17 @@ class GroundRunner:
         self.on_tick = on_tick
         self.clock = clock
         self.reopen = reopen
-        self.reopen_for_s = reopen_for_s
+        self.reopen_for_s = cfg.reopen_for_s if reopen_for_s is None else reopen_for_s
+        if not (self.reopen_for_s >= 0.0 and math.isfinite(self.reopen_for_s)):
+            raise ValueError(f"reopen_for_s = {self.reopen_for_s!r}: expected a finite number >= 0 (s)")
+        self.sleep = sleep
         self.interrupts = 0
         self._handled_interrupts = 0
+        #: why the link died (the last time), for the summary; None if it never did
         self.link_error: str | None = None
+        #: reopen attempts made, and how many succeeded
+        self.reopen_attempts = 0
+        self.reopens = 0
 
     def interrupt(self) -> None:
         """The operator pressed Ctrl-C (or SIGTERM came): abort first, kill on the second."""
@@ -137,21 +158,51 @@ class GroundRunner:
         return d.outcome
 
     def _recover(self, err: LinkError) -> bool:
-        """The link died: say so, try to reopen it for a while. False if it stays dead."""
+        """The link died: tell the director, try to reopen it for a while. False if it stays dead."""
         self.link_error = str(err)
         log.error("link error: %s", err)
-        if self.reopen is None:
-            return False
+        d = self.director
         t0 = self.clock()
-        while self.clock() - t0 < self.reopen_for_s:
-            self._operator(self.clock())
+        trying = self.reopen is not None and self.reopen_for_s > 0.0
+        d.link_lost(t0, str(err), self.reopen_for_s if trying else 0.0)
+        self._events()
+        # release the dead transport now (a reopened device must not find it still open)
+        try:
+            self.transport.close()
+        except Exception:  # closing a dead link must not hide why it died
+            log.debug("closing the dead transport failed", exc_info=True)
+        if d.finished or not trying or self.reopen is None:
+            if not d.finished:
+                d.link_gone(self.clock(), f"{err} (reopening is off: reopen_for_s = 0)")
+                self._events()
+            return False
+        last = ""
+        while not d.finished:
+            now = self.clock()
+            if now - t0 >= self.reopen_for_s:
+                break
+            self._operator(now)
+            self.reopen_attempts += 1
             try:
-                self.transport = self.reopen()
-                log.warning("link reopened after %.1f s", self.clock() - t0)
+                transport = self.reopen()
+            except LinkError as again:
+                last = str(again)
+            else:
+                self.transport = transport
+                self.reopens += 1
+                after = self.clock() - t0
+                log.warning("link reopened after %.1f s", after)
+                d.link_restored(self.clock(), after, transport.description)
+                self._events()
                 return True
-            except LinkError:
-                time.sleep(0.2)
-            # keep the director's timers (stale telemetry -> descent) running meanwhile
-            self.director.poll(self.clock())
+            # keep the director's timers running meanwhile (stale telemetry, vehicle lost); what
+            # it would send has nowhere to go
+            d.poll(self.clock())
             self._events()
+            remaining = self.reopen_for_s - (self.clock() - t0)
+            if remaining > 0.0:
+                self.sleep(min(REOPEN_RETRY_S, remaining))
+        d.link_gone(self.clock(), f"{err}; could not reopen it within {self.reopen_for_s:g} s"
+                    + (f" (last try: {last})" if last else ""))
+        self._events()
         return False
