@@ -283,6 +283,11 @@ class FlightLogWriter:
         chunked: write MCAP chunks (compressed, indexed) closed at every flush; ``False``
             writes unchunked records. ``None``: chunked when the installed ``mcap`` has
             ``Writer.flush()`` (mcap >= 1.6).
+        on_error: called once, on the writer thread, with a one-line description of the write
+            error that stopped logging (e.g. a full disk). It must not block. With it the owner
+            tells the user (``quadii fly`` shows one line on its console), so the writer logs the
+            error and the drop count at close at INFO level instead of ERROR / WARNING; without
+            it they are logged at ERROR / WARNING.
 
     Raises:
         LogError: the directory cannot be created, the file cannot be created or the
@@ -306,12 +311,14 @@ class FlightLogWriter:
         overwrite: bool = False,
         opener: Opener | None = None,
         chunked: bool | None = None,
+        on_error: Callable[[str], None] | None = None,
     ) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size = {queue_size}: expected >= 1")
         if not flush_interval_s > 0:
             raise ValueError(f"flush_interval_s = {flush_interval_s}: expected > 0 (s)")
         self.path = Path(path)
+        self._on_error = on_error
         self._topics = topics
         self._clock = clock
         self._flush_interval = float(flush_interval_s)
@@ -539,10 +546,12 @@ class FlightLogWriter:
                     self._drop_closed += late
                 s = self.stats
                 if s.dropped:
-                    logger.warning("flight log %s: closed; %d message(s) written, %d dropped "
-                                   "(queue full %d, invalid %d, write error %d, after close %d)",
-                                   self.path, s.written, s.dropped, s.dropped_queue_full,
-                                   s.dropped_invalid, s.dropped_error, s.dropped_closed)
+                    # the owner that took on_error reports the counts itself (one line, not two)
+                    logger.log(logging.INFO if self._on_error is not None else logging.WARNING,
+                               "flight log %s: closed; %d message(s) written, %d dropped "
+                               "(queue full %d, invalid %d, write error %d, after close %d)",
+                               self.path, s.written, s.dropped, s.dropped_queue_full,
+                               s.dropped_invalid, s.dropped_error, s.dropped_closed)
                 else:
                     logger.info("flight log %s: closed; %d message(s), %d bytes", self.path,
                                 s.written, s.bytes)
@@ -760,9 +769,14 @@ class FlightLogWriter:
         if self._error is None:
             reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
             self._error = f"{type(err).__name__}: {reason}"
-            logger.error("flight log %s: write failed (%s); logging stopped, further messages are "
-                         "dropped and counted", self.path, self._error,
-                         exc_info=not isinstance(err, OSError))
+            logger.log(logging.INFO if self._on_error is not None else logging.ERROR,
+                       "flight log %s: write failed (%s); logging stopped, further messages are "
+                       "dropped and counted", self.path, self._error, exc_info=not isinstance(err, OSError))
+            if self._on_error is not None:
+                try:
+                    self._on_error(f"flight log {self.path}: write failed ({reason})")
+                except Exception:  # a broken callback must not kill the writer thread
+                    logger.exception("flight log %s: on_error callback failed", self.path)
         self._failed = True
         self._drop_error += self._pending
         self._pending = 0

@@ -5,10 +5,19 @@ Implements :class:`quadii.ground.runner.Recorder`. Decoded telemetry goes to the
 ``/ground/*`` (one of each per control step), phases and failsafes as events, and
 every raw MAVLink frame in both directions to ``/mavlink/rx`` and ``/mavlink/tx``
 with its Unix receive/send time. Nothing here blocks: the writer queues and drops.
+
+Log faults never stop a flight: before it starts, :func:`check_log_path` refuses a log
+path that cannot be written (a directory, a missing explicit directory, no permission,
+too little free space); in flight, a write error (a full disk) stops the log, is shown
+once as an ``error`` event and counted, and what was written before stays readable.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -30,8 +39,9 @@ from link.messages import (
     SysStatus,
 )
 from quadii.control.gains import ControllerConfig, dump_controller_config
-from quadii.flightlog import FlightLogWriter, default_log_path, flight_metadata
+from quadii.flightlog import FlightLogWriter, LogError, default_log_path, flight_metadata
 from quadii.flightlog import payloads as pl
+from quadii.flightlog.writer import Opener
 from quadii.ground.flight import FlightDirector, FlightEvent
 from quadii.model.params import VehicleParams, dump_vehicle
 from quadii.rotation import euler_from_quat
@@ -54,6 +64,13 @@ class FlightRecorder:
         self._eta_hat: tuple[float, float, float] | None = None
         self._next_link_ns = 0
         self._last_phase = ""
+        #: set from the writer thread (FlightLogWriter's on_error), shown once from the runner's
+        self.write_error: str | None = None
+        self._write_error_shown = False
+
+    def on_write_error(self, text: str) -> None:
+        """The writer's ``on_error`` (writer thread): only a note; the runner's thread shows it."""
+        self.write_error = text
 
     @property
     def path(self) -> str:
@@ -121,6 +138,10 @@ class FlightRecorder:
 
     def after_frame(self, director: FlightDirector, rx: Received, wall_s: float) -> None:
         """After a position sample: the control step's reference, setpoint and internals."""
+        if self.write_error is not None and not self._write_error_shown:
+            self._write_error_shown = True
+            director.report(wall_s, "error", f"{self.write_error}: the flight continues without a log; "
+                            "further log messages are dropped and counted (see the summary)")
         w = self.writer
         if isinstance(rx.message, LocalPosition):
             ref, sp = director.last_reference, director.last_setpoint
@@ -157,11 +178,90 @@ class FlightRecorder:
     def close(self) -> None:
         self.writer.close()
 
+    def summary(self) -> dict[str, object]:
+        """The log's part of ``quadii fly``'s summary (final after :meth:`close`).
 
-def open_flight_recorder(path: str | None, director: FlightDirector, nominal: VehicleParams,
+        ``log_written``/``log_dropped``: messages in the file / lost (all reasons);
+        ``log_dropped_by_reason``: queue full, write error, invalid, after close;
+        ``log_error``: the write error that stopped logging, or None; ``log_complete``: the
+        file was closed with its summary and footer (False: readable up to the last complete
+        chunk; ``quadii log recover`` rewrites it complete).
+        """
+        s = self.writer.stats
+        return {
+            "log_path": self.path, "log_written": s.written, "log_dropped": s.dropped,
+            "log_dropped_by_reason": {"queue_full": s.dropped_queue_full, "write_error": s.dropped_error,
+                                      "invalid": s.dropped_invalid, "after_close": s.dropped_closed},
+            "log_error": s.error, "log_complete": s.closed and s.error is None,
+        }
+
+
+def resolve_log_path(path: str | None, vehicle_name: str) -> tuple[Path, bool]:
+    """The log file of a flight and whether it is the default one (``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap``)."""
+    if path:
+        return Path(path), False
+    return default_log_path(LOG_DIR, vehicle_name), True
+
+
+def check_log_path(path: Path, *, create_dirs: bool, min_free_mb: float) -> None:
+    """Refuse, before anything connects or arms, a log path the flight could not write.
+
+    Checks, with a clear :class:`LogError` naming the path: it is not a directory and not an
+    existing file (logs are never overwritten); its directory exists and is a directory (a
+    missing one is acceptable only with ``create_dirs``: the default ``logs/``, not an explicit
+    ``--log`` whose directory may be a mount point that is not mounted); a file can be created
+    and written there (a probe file, removed again: permission bits alone do not tell, e.g.
+    for root or a read-only mount); at least ``min_free_mb`` MB (10^6 bytes) are free there.
+    Nothing is left behind except, with ``create_dirs``, the created directory.
+    """
+    if path.is_dir():
+        raise LogError(f"cannot create the flight log {path}: it is a directory (give a file name, "
+                       "e.g. --log DIR/flight.mcap)")
+    if path.exists() or path.is_symlink():
+        raise LogError(f"cannot create the flight log {path}: the file exists (refusing to overwrite a log)")
+    parent = path.parent
+    if not parent.is_dir():
+        if parent.exists():
+            raise LogError(f"cannot create the flight log {path}: {parent} is not a directory")
+        if not create_dirs:
+            raise LogError(f"cannot create the flight log {path}: directory {parent} does not exist "
+                           "(create it first, or choose another --log)")
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise LogError(f"cannot create the log directory {parent}: {err.strerror or err}") from err
+    probe = parent / f".{path.name}.quadii-probe-{os.getpid()}"
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except OSError as err:
+        raise LogError(f"cannot create the flight log {path}: {err.strerror or err} (directory {parent})") from err
+    try:
+        os.write(fd, b"\0" * 4096)
+        os.fsync(fd)
+    except OSError as err:
+        why = "no space left on the device" if err.errno == errno.ENOSPC else (err.strerror or str(err))
+        raise LogError(f"cannot write the flight log {path}: {why}") from err
+    finally:
+        os.close(fd)
+        # (failing to remove it is harmless: a hidden file named after the log)
+        with contextlib.suppress(OSError):
+            os.unlink(probe)
+    if min_free_mb > 0:
+        free_mb = shutil.disk_usage(parent).free / 1e6
+        if free_mb < min_free_mb:
+            raise LogError(f"cannot start the flight log {path}: only {free_mb:.0f} MB free on its file system, "
+                           f"at least {min_free_mb:g} MB wanted (log_min_free_mb in the ground config): free "
+                           "some space or choose another --log")
+
+
+def open_flight_recorder(path: str | Path | None, director: FlightDirector, nominal: VehicleParams,
                          controller: ControllerConfig, connection: str,
-                         argv: list[str] | None = None, sim_scenario: str | None = None) -> FlightRecorder:
+                         argv: list[str] | None = None, sim_scenario: str | None = None, *,
+                         create_dirs: bool = True, opener: Opener | None = None) -> FlightRecorder:
     """Open the log (``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap`` unless ``path``); LogError if it cannot.
+
+    ``create_dirs``: create a missing log directory; ``opener``: the writer's file opener
+    (tests inject a failing file).
 
     With ``sim_scenario`` (``fly --sim``) the simulated world is recorded too: its scenario
     text, the true m/b and the fan windows, so plots can show the truth and shade the wind.
@@ -188,8 +288,12 @@ def open_flight_recorder(path: str | None, director: FlightDirector, nominal: Ve
     metadata = flight_metadata(vehicle_name=nominal.name, controller_law=f"{controller.position_law}",
                                config=config, command_line=argv, connection=connection,
                                attitude_law=controller.attitude_law, extra=extra)
-    writer = FlightLogWriter(log_path, metadata=metadata)
-    return FlightRecorder(writer, director)
+    holder: list[FlightRecorder] = []
+    writer = FlightLogWriter(log_path, metadata=metadata, create_dirs=create_dirs, opener=opener,
+                             on_error=lambda text: holder[0].on_write_error(text) if holder else None)
+    recorder = FlightRecorder(writer, director)
+    holder.append(recorder)
+    return recorder
 
 
 def _plain(obj: object) -> object:
