@@ -3,6 +3,10 @@
 ``--sim`` starts the loopback vehicle (``quadii sim``) as a child process on a
 free UDP port on 127.0.0.1 and flies it over real MAVLink bytes: the same code
 path as a real vehicle, only the connection differs.
+
+Before anything connects or arms, the log path is checked (:func:`check_log_path`) and
+the link is opened: a log that cannot be written, a port in use or a missing / busy
+device is a one-line error naming it (exit codes 2 and 3), with nothing sent to a vehicle.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.flight import FlightDirector, Outcome
-from quadii.ground.flight_recorder import FlightRecorder
+from quadii.ground.flight_recorder import FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
@@ -145,6 +149,10 @@ def run_fly(args: argparse.Namespace) -> int:
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    # the log first: a flight that cannot be recorded does not start (nothing connected yet)
+    log_path, default_log = resolve_log_path(args.log, nominal.name) if not args.no_log else (None, False)
+    if log_path is not None:
+        check_log_path(log_path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
     with contextlib.ExitStack() as stack:
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
@@ -154,7 +162,9 @@ def run_fly(args: argparse.Namespace) -> int:
         if args.sim:
             controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
         transport: Transport = open_transport(conn, baud=args.baud)
-        stack.callback(transport.close)
+        runner_box: list[GroundRunner] = []
+        # the runner may have replaced the transport by a reopened one: close whichever is current
+        stack.callback(lambda: (runner_box[0].transport if runner_box else transport).close())
         baud = getattr(transport, "baudrate", None)
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
                                   baud=baud if isinstance(baud, int) else None)
@@ -162,9 +172,8 @@ def run_fly(args: argparse.Namespace) -> int:
         if args.sim:
             from quadii.sim.scenario import load_scenario
             director.mb_true = load_scenario(args.sim_scenario).true.mass_over_thrust
-        recorder = _open_log(args, stack, director, nominal, controller, conn)
+        recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn)
         live = sys.stderr.isatty() and not args.quiet and not args.json
-        runner_box: list[GroundRunner] = []
 
         def link_stats() -> tuple[int, int, int]:
             c = runner_box[0].codec.counters if runner_box else None
@@ -192,8 +201,13 @@ def run_fly(args: argparse.Namespace) -> int:
             signal.signal(signal.SIGTERM, old_term)
             view.close(director)
         summary = director.summary()
-        summary["log_path"] = recorder.path if recorder is not None else None
+        if recorder is not None:
+            recorder.close()        # final counts (idempotent: the exit stack closes it again)
+            summary.update(recorder.summary())
+        else:
+            summary["log_path"] = None
         summary["link_error"] = runner.link_error
+        summary["link_reopens"] = runner.reopens
         if args.json:
             print(json.dumps(summary, default=str))
         else:
@@ -203,14 +217,16 @@ def run_fly(args: argparse.Namespace) -> int:
         return int(outcome)
 
 
-def _open_log(args: argparse.Namespace, stack: contextlib.ExitStack, director: FlightDirector,
-              nominal: VehicleParams, controller: ControllerConfig, conn: str) -> FlightRecorder | None:
-    if args.no_log:
+def _open_log(args: argparse.Namespace, log_path: Path | None, create_dirs: bool, stack: contextlib.ExitStack,
+              director: FlightDirector, nominal: VehicleParams, controller: ControllerConfig,
+              conn: str) -> FlightRecorder | None:
+    if log_path is None:
         return None
     from quadii.ground.flight_recorder import open_flight_recorder
 
-    recorder = open_flight_recorder(args.log, director, nominal, controller, conn, argv=sys.argv,
-                                    sim_scenario=args.sim_scenario if args.sim else None)
+    recorder = open_flight_recorder(log_path, director, nominal, controller, conn, argv=sys.argv,
+                                    sim_scenario=args.sim_scenario if args.sim else None,
+                                    create_dirs=create_dirs)
     stack.callback(recorder.close)
     return recorder
 
@@ -232,5 +248,21 @@ def _print_summary(s: dict[str, object]) -> None:
              f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}",
              f"m/b estimate {float(s['mb_estimate']):.4g}, position law {s['position_law']}",  # type: ignore[arg-type]
              f"failsafes: {_failsafe_kinds(s['failsafes'])}",
-             f"log: {s.get('log_path') or 'none'}"]
+             _log_line(s)]
+    if s.get("link_error"):
+        lines.append(f"link: {s['link_error']} (reopened {s.get('link_reopens', 0)} time(s))")
     print("\n".join(lines))
+
+
+def _log_line(s: dict[str, object]) -> str:
+    """One line about the log: where, and whether anything is missing from it."""
+    path = s.get("log_path")
+    if not path:
+        return "log: none"
+    written, dropped, error = s.get("log_written"), s.get("log_dropped"), s.get("log_error")
+    if error:
+        return (f"log: {path} INCOMPLETE: {error}; {written} messages written, {dropped} dropped; it reads up to "
+                f"the failure, `quadii log recover {path}` rewrites it as a complete file")
+    if dropped:
+        return f"log: {path} ({written} messages, {dropped} dropped: see /ground/log_stats)"
+    return f"log: {path}"
