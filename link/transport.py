@@ -313,7 +313,9 @@ class Transport(ABC):
         message = f"{self.description}: {reason}"
         if self._dead is None:
             self._dead = message
-            _log.warning("%s", message)
+            # INFO, not WARNING: the caller gets this message as the LinkError and reports it
+            # (``quadii fly`` shows it once, as a link failsafe)
+            _log.info("%s", message)
             try:
                 self._release()
             except Exception:  # releasing a dead link must not mask why it died

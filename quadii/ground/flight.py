@@ -223,6 +223,7 @@ class FlightDirector:
         self._glitches_in_a_row = 0
         self._outside_count = 0
         self._land_in_place = False
+        self._vehicle_in_charge = False     # it left offboard in flight (its failsafe, the pilot)
         self._disarm_retry_at: float | None = None
         self._disarm_first_at: float | None = None
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
@@ -396,6 +397,16 @@ class FlightDirector:
 
     def _control(self, state: VehicleState, now: float) -> None:
         assert self._plan is not None
+        if not self._vehicle_in_charge and self._vehicle_left_offboard():
+            # its own failsafe (offboard loss) or the pilot flies it now and our setpoints are
+            # ignored: never go on with the trajectory (we do not ask for offboard again). The law
+            # is not switched here: if the ignored setpoints wind the I&I estimate up to its
+            # bounds, the controller failsafe switches to eq. (47), as replay knows to redo
+            self._vehicle_in_charge = True
+            self._failsafe(now, "mode", f"the vehicle left offboard (mode {self.mode_name})",
+                           "land (the vehicle flies itself until it is back in offboard)")
+            if self.phase is not Phase.LAND:
+                self._begin_land(now, from_state=True, why="the vehicle left offboard")
         t = state.t
         ref = self._plan.sample(t - self._plan_t0)
         if self._land_in_place:
@@ -438,6 +449,22 @@ class FlightDirector:
             return
         self._send_setpoint(sp)
 
+    def _vehicle_left_offboard(self) -> bool:
+        """The vehicle's latest HEARTBEAT shows a mode other than offboard (we fly it only in offboard)."""
+        hb = self._modes.last_heartbeat if self._modes is not None else None
+        return hb is not None and self.profile is not None and not self.profile.is_offboard(hb)
+
+    def _switch_to_nominal(self) -> None:
+        """The nominal law (eq. 47) from now on, bumpless: its integral starts from the I&I's."""
+        if self.law == "nominal":
+            return
+        old = self.position_controller
+        new = NominalPositionController(self.nominal, self.controller_config.position)
+        if isinstance(old, IIAdaptivePositionController):
+            new.e_I = list(old.e_I)
+        self.position_controller = new
+        self.law = "nominal"
+
     def _estimator_fault(self) -> str:
         c = self.position_controller
         if isinstance(c, IIAdaptivePositionController) and c.projection_active:
@@ -446,14 +473,9 @@ class FlightDirector:
 
     def _controller_fault(self, now: float, why: str) -> None:
         """Switch to the nominal law (bumpless: its integral starts from the I&I's), or land."""
-        old = self.position_controller
         if self.config.on_estimator_fault == "nominal" and self.law != "nominal":
             self._failsafe(now, "controller", why, "switch to the nominal controller (eq. 47)")
-            new = NominalPositionController(self.nominal, self.controller_config.position)
-            if isinstance(old, IIAdaptivePositionController):
-                new.e_I = list(old.e_I)
-            self.position_controller = new
-            self.law = "nominal"
+            self._switch_to_nominal()
         else:
             self._failsafe(now, "controller", why, "land with the nominal controller")
             self.position_controller = make_position_controller("nominal", self.nominal,

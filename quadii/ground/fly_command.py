@@ -15,6 +15,7 @@ import argparse
 import contextlib
 import gc
 import json
+import logging
 import math
 import signal
 import socket
@@ -194,9 +195,16 @@ def run_fly(args: argparse.Namespace) -> int:
         gc.freeze()
         old_int = signal.signal(signal.SIGINT, on_signal)
         old_term = signal.signal(signal.SIGTERM, on_signal)
+        # the status view shows every flight event once; the director's own log records of them
+        # would print each a second time (unless -v asks for everything)
+        director_log = logging.getLogger("quadii.ground.flight")
+        old_level = director_log.level
+        if not getattr(args, "verbose", False):
+            director_log.setLevel(logging.CRITICAL)
         try:
             outcome = runner.run(max_wall_s=args.max_time)
         finally:
+            director_log.setLevel(old_level)
             signal.signal(signal.SIGINT, old_int)
             signal.signal(signal.SIGTERM, old_term)
             view.close(director)

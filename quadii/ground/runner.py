@@ -160,7 +160,7 @@ class GroundRunner:
     def _recover(self, err: LinkError) -> bool:
         """The link died: tell the director, try to reopen it for a while. False if it stays dead."""
         self.link_error = str(err)
-        log.error("link error: %s", err)
+        log.info("link error: %s", err)      # the director's link event tells the user
         d = self.director
         t0 = self.clock()
         trying = self.reopen is not None and self.reopen_for_s > 0.0
@@ -191,7 +191,7 @@ class GroundRunner:
                 self.transport = transport
                 self.reopens += 1
                 after = self.clock() - t0
-                log.warning("link reopened after %.1f s", after)
+                log.info("link reopened after %.1f s", after)
                 d.link_restored(self.clock(), after, transport.description)
                 self._events()
                 return True
