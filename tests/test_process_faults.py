@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import gc
+import itertools
 import json
 import os
 import re
@@ -352,7 +353,7 @@ def test_refused_disarm_backs_off_tells_the_operator_once_and_gives_up() -> None
     assert still_armed
     # asked after 0, 1, 2 and 4 s (back-off), not every second: 4 requests in the 8 s allowed
     assert len(calls) == 4 == director.stats.disarm_refusals, calls
-    gaps = [b - a for a, b in zip(calls, calls[1:], strict=False)]
+    gaps = [b - a for a, b in itertools.pairwise(calls)]
     for gap, want in zip(gaps, (1.0, 2.0, 4.0), strict=True):
         assert want - 0.05 <= gap <= want + 1.0, gaps
     texts = [f"{e.kind}: {e.text}" for e in events]
