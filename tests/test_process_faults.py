@@ -18,6 +18,7 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -375,3 +376,99 @@ def test_disarm_by_rc_after_a_refusal_is_noticed_from_the_heartbeat() -> None:
     assert outcome is Outcome.COMPLETED, [e.text for e in events]
     assert len(calls) == 2 == director.stats.disarm_refusals       # no third request: it saw the disarm
     assert any("HEARTBEAT shows it" in e.text for e in events)
+
+
+# ------------------------------------------------------------------------------ the link dies in flight
+
+
+class _Unpluggable(Transport):
+    """The ground's transport; once ``pull`` is set it is dead, as a serial device that vanished."""
+
+    def __init__(self, inner: Transport) -> None:
+        super().__init__(inner.description)
+        self.inner = inner
+        self.pull = threading.Event()
+
+    def fileno(self) -> int | None:
+        return self.inner.fileno()
+
+    def _send(self, data: bytes) -> bool:
+        if self.pull.is_set():
+            raise self._die("device lost (unplugged by the test)")
+        self.inner.send(data)
+        return True
+
+    def _recv(self, timeout: float) -> bytes:
+        if self.pull.is_set():
+            raise self._die("device lost (unplugged by the test)")
+        return self.inner.recv(timeout)
+
+    def _close(self) -> None:
+        self.inner.close()
+
+
+def _fly_and_pull(reopen_for_s: float, *, reopen: bool) -> tuple[Outcome, FlightDirector, list[str], Any, int]:
+    vehicle = open_transport("udpin:127.0.0.1:0")
+    port = vehicle.local_address[1]  # type: ignore[attr-defined]
+    ground = _Unpluggable(open_transport(f"udpout:127.0.0.1:{port}"))
+    reopened: list[Transport] = []
+
+    def reopen_link() -> Transport:
+        reopened.append(open_transport(f"udpout:127.0.0.1:{port}"))    # the same vehicle, a new socket
+        return reopened[-1]
+
+    with sim_thread(vehicle, scenario("paper-case1")) as handle:
+        world = handle.world
+
+        def puller() -> None:
+            while world.t < 10.0:          # in the trajectory phase
+                time.sleep(0.001)
+            ground.pull.set()
+
+        th = threading.Thread(target=puller, daemon=True)
+        th.start()
+        nominal, controller = default_parts()
+        config = replace(FAST, reopen_for_s=reopen_for_s, trajectory_duration_s=10.0, telemetry_stale_s=1.0)
+        director = FlightDirector(config, nominal, controller, named_trajectory("paper-case1"))
+        seen: list[str] = []
+        runner = GroundRunner(ground, director, on_event=lambda e: seen.append(f"{e.kind}: {e.text}"),
+                              reopen=reopen_link if reopen else None)
+        try:
+            outcome = runner.run(max_wall_s=60)
+        finally:
+            runner.transport.close()
+        th.join(5)
+        deadline = time.monotonic() + 20
+        while handle.autopilot.armed and time.monotonic() < deadline:
+            time.sleep(0.05)        # (the vehicle on its own lands and disarms itself)
+        assert not handle.error, handle.error
+    return outcome, director, seen, handle, len(reopened)
+
+
+def test_link_back_at_once_the_ground_lands_the_vehicle_itself() -> None:
+    outcome, director, seen, handle, reopens = _fly_and_pull(2.0, reopen=True)
+    assert reopens == 1
+    assert outcome is Outcome.FAILSAFE_LANDED, seen
+    # the outage was far shorter than the vehicle's offboard-loss timeout (0.5 s): it stayed in
+    # OFFBOARD and the ground's own landing brought it down (a stall of this loaded machine may add
+    # a stale-telemetry failsafe, or even the vehicle's, which the "mode" failsafe then reports)
+    kinds = [k for k, _, _ in director.record.failsafes]
+    assert kinds[0] == "link", seen
+    assert ("mode" in kinds) == (handle.autopilot.counters.failsafes > 0), kinds
+    phases = [p for p, _, _ in director.record.phases]
+    assert phases[phases.index("trajectory") + 1:] == ["land", "disarm", "done"], phases
+    assert any(t.startswith("warning: link reopened after") for t in seen), seen
+    assert not handle.autopilot.armed and handle.autopilot.landed
+
+
+def test_reopen_off_ends_at_once_with_link_lost() -> None:
+    t0 = time.monotonic()
+    outcome, director, seen, handle, reopens = _fly_and_pull(0.0, reopen=True)
+    assert reopens == 0 and outcome is Outcome.LINK_LOST and int(outcome) == 3
+    last = [t for t in seen if t.startswith("error: link lost:")]
+    assert len(last) == 1 and "reopening is off: reopen_for_s = 0" in last[0], seen
+    assert "own offboard-loss failsafe must land it" in last[0]
+    assert [k for k, _, _ in director.record.failsafes] == ["link"]
+    assert director.summary()["outcome"] == "link_lost"
+    assert handle.autopilot.counters.failsafes == 1 and not handle.autopilot.armed   # it landed itself
+    assert time.monotonic() - t0 < 60

@@ -775,7 +775,8 @@ class FlightDirector:
                        "its own failsafe must land it")
             return
         last = self.last_telemetry_wall
-        if last is not None and now - last > cfg.telemetry_stale_s:
+        # _stale already set: the link was lost (link_lost), so no need to wait for the timeout
+        if last is not None and (self._stale or now - last > cfg.telemetry_stale_s):
             if not self._stale:
                 self._stale = True
                 self._failsafe(now, "telemetry_stale", f"no position for {now - last:.2f} s",

@@ -173,7 +173,8 @@ class GroundRunner:
             log.debug("closing the dead transport failed", exc_info=True)
         if d.finished or not trying or self.reopen is None:
             if not d.finished:
-                d.link_gone(self.clock(), f"{err} (reopening is off: reopen_for_s = 0)")
+                why = "this link cannot be reopened" if self.reopen is None else "reopening is off: reopen_for_s = 0"
+                d.link_gone(self.clock(), f"{err} ({why})")
                 self._events()
             return False
         last = ""
