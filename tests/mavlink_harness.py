@@ -128,6 +128,7 @@ def fly(transport: Transport, *, trajectory: Trajectory | None = None, config: G
         controller = replace(controller, position_law=position_law)
     director = FlightDirector(config or GroundConfig(), nominal, controller,
                               trajectory or named_trajectory("paper-case1"), baud=baud)
+    director.record.keep_samples = True          # true_errors() compares each reference with the truth
     events: list[FlightEvent] = []
     runner = GroundRunner(transport, director, on_event=events.append)
     if callable(runner_hook):

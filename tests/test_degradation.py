@@ -161,13 +161,18 @@ def _check_cut(r: FlightResult, kinds: list[str]) -> None:
 
 def test_latency_50ms_each_way_completes_or_lands_on_the_controller_failsafe(
         matrix: dict[str, FlightResult]) -> None:
-    """+100 ms round trip is at the edge: measured 2 of 2 runs ending on the controller failsafe."""
+    """+100 ms round trip is at the edge: measured 2 of 2 runs ending on the controller failsafe.
+
+    After that failsafe the ground flies the nominal law (eq. 47), which the same latency can also push
+    out of the geofence; the geofence failsafe then lands it (seen once on a loaded machine). Either
+    way the flight must end on the ground's failsafes, landed and disarmed."""
     r = matrix[LATENCY_50]
     why = _describe(r)
     assert not r.stalled and not r.ground_traceback and not r.vehicle_traceback and r.vehicle_code == 0, why
     assert r.vehicle_disarmed_on_ground and r.vehicle_failsafes == [], why
     if r.outcome != "completed":
-        assert r.ground_code == 7 and [k for k, _, _ in r.ground_failsafes] == ["controller"], why
+        kinds = [k for k, _, _ in r.ground_failsafes]
+        assert r.ground_code == 7 and kinds in (["controller"], ["controller", "geofence"]), why
 
 
 @pytest.mark.xfail(strict=True, reason=(
@@ -182,12 +187,9 @@ def test_lockstep_duplication_flies_through(matrix: dict[str, FlightResult]) -> 
     assert r.outcome == "completed" and r.rms_cm - base.rms_cm <= SMALL_EXTRA_CM, _describe(r)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug (quadii/ground/flight.py): the ground does not notice the vehicle's own failsafe: after an uplink-only "
-    "cut the vehicle's HEARTBEAT shows AUTO.LAND and its STATUSTEXT says 'Failsafe: offboard setpoints lost', "
-    "yet the ground keeps flying its trajectory phase to the planned end; its m/b estimate runs into the "
-    "bound meanwhile (a misleading 'controller' failsafe)"))
 def test_ground_leaves_the_trajectory_when_the_vehicle_fails_safe(matrix: dict[str, FlightResult]) -> None:
+    """After an uplink-only cut the vehicle's own failsafe lands it (AUTO.LAND in its HEARTBEAT); the
+    ground must see the mode change ('mode' failsafe) and leave the trajectory, not fly on to the end."""
     r = matrix[UP_CUT]
     assert len(r.vehicle_failsafes) == 1, _describe(r)
     t_fs = r.vehicle_failsafes[0][0]

@@ -142,14 +142,54 @@ class FlightStats:
 
 
 @dataclass
+class TrackingScore:
+    """Running RMS and max of the position error per axis (world ENU, m), in constant memory.
+
+    A flight of any length keeps four numbers per axis here instead of every sample, so a
+    30-minute flight's memory stays flat (the samples themselves are in the MCAP log).
+    """
+
+    count: int = 0
+    sum_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    max_abs: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def add(self, e: Vec3) -> None:
+        """One error sample e_P = xi - xi_d, m."""
+        self.count += 1
+        for i in range(3):
+            v = e[i]
+            self.sum_sq[i] += v * v
+            if abs(v) > self.max_abs[i]:
+                self.max_abs[i] = abs(v)
+
+    def rms(self) -> list[float]:
+        """RMS per axis, m (NaN before the first sample)."""
+        return [math.sqrt(q / self.count) if self.count else math.nan for q in self.sum_sq]
+
+    def max(self) -> list[float]:
+        """Largest |error| per axis, m (NaN before the first sample)."""
+        return list(self.max_abs) if self.count else [math.nan] * 3
+
+
+@dataclass
 class FlightRecord:
-    """What the director did, for the summary and the log (times in s)."""
+    """What the director did, for the summary and the log (times in s).
+
+    ``keep_samples``: also keep every trajectory-phase (t, xi_d) and (t, e_P) in ``references``
+    and ``errors`` (tests and benchmarks that compare against the truth; memory grows with the
+    flight, ~0.5 kB per control step). Off in ``quadii fly``: the log has them.
+    """
 
     phases: list[tuple[str, float, float | None]] = field(default_factory=list)   # (phase, wall, vehicle)
     failsafes: list[tuple[str, str, float | None]] = field(default_factory=list)   # (kind, reason, vehicle t)
-    errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
     #: vehicle time the trajectory phase began (scores count from here + score_after_s)
     trajectory_t0: float | None = None
+    #: the score of the trajectory phase from trajectory_t0 + the director's score_after_s
+    score: TrackingScore = field(default_factory=TrackingScore)
+    #: control steps of the trajectory phase (scored or not)
+    trajectory_steps: int = 0
+    keep_samples: bool = False
+    errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
     references: list[tuple[float, Vec3]] = field(default_factory=list)           # (vehicle t, xi_d)
 
 
@@ -181,6 +221,8 @@ class FlightDirector:
         self.outcome: Outcome | None = None
         self.events: list[FlightEvent] = []
         self.record = FlightRecord()
+        #: the trajectory phase is scored from this long after it began, vehicle s
+        self.score_after_s = 10.0
         self.stats = FlightStats()
         own = config.system_id
         self._hb = HeartbeatSupervisor(gcs_heartbeat(), own_sysid=own)
@@ -437,10 +479,7 @@ class FlightDirector:
             sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
         self.last_command = cmd
         if self.phase is Phase.TRAJECTORY:
-            self.record.references.append((t, ref.position))
-            self.record.errors.append((t, (state.position[0] - ref.position[0],
-                                           state.position[1] - ref.position[1],
-                                           state.position[2] - ref.position[2])))
+            self._score(t, state.position, ref.position)
         if self.phase is Phase.LAND and self._touchdown(state, now):
             self._event(now, "info", f"touchdown at {_fmt(state.position)} m")
             self._enter(Phase.DISARM, now, "touchdown")
@@ -899,22 +938,40 @@ class FlightDirector:
             raise ValueError(f"report kind {kind!r}: expected 'info', 'warning' or 'error'")
         self._event(now, kind, text)
 
+    def _score(self, t: float, position: Vec3, reference: Vec3) -> None:
+        """One trajectory-phase sample: into the running score once score_after_s has passed."""
+        rec = self.record
+        rec.trajectory_steps += 1
+        e = (position[0] - reference[0], position[1] - reference[1], position[2] - reference[2])
+        if rec.trajectory_t0 is not None and t - rec.trajectory_t0 >= self.score_after_s:
+            rec.score.add(e)
+        if rec.keep_samples:
+            rec.references.append((t, reference))
+            rec.errors.append((t, e))
+
     # ================================================================== summary
-    def summary(self, score_after_s: float = 10.0) -> dict[str, object]:
+    def summary(self, score_after_s: float | None = None) -> dict[str, object]:
         """Scores and what happened (the ``--json`` of ``quadii fly``).
 
         Errors are measured position minus reference (world ENU, m) during the trajectory
-        phase, from ``score_after_s`` after it began (take-off and landing are not scored).
+        phase, from ``score_after_s`` (default: the director's ``score_after_s``, 10 s) after it
+        began (take-off and landing are not scored). Another ``score_after_s`` than the
+        director's needs ``record.keep_samples``.
         """
-        t0 = self.record.trajectory_t0
-        errs = [e for t, e in self.record.errors if t0 is not None and t - t0 >= score_after_s]
+        after = self.score_after_s if score_after_s is None else score_after_s
+        if after == self.score_after_s:
+            score = self.record.score
+        elif self.record.keep_samples:
+            t0 = self.record.trajectory_t0
+            score = TrackingScore()
+            for t, e in self.record.errors:
+                if t0 is not None and t - t0 >= after:
+                    score.add(e)
+        else:
+            raise ValueError(f"summary(score_after_s={after}): the director scored from {self.score_after_s} s "
+                             "and kept no samples (set record.keep_samples = True before the flight)")
+        rms, mx = score.rms(), score.max()
         wall0 = self.record.phases[0][1] if self.record.phases else 0.0
-        rms, mx = [math.nan] * 3, [math.nan] * 3
-        if errs:
-            for i in range(3):
-                col = [e[i] for e in errs]
-                rms[i] = math.sqrt(sum(v * v for v in col) / len(col))
-                mx[i] = max(abs(v) for v in col)
         mb = self.last_command.mb_estimate if self.last_command else math.nan
         vt = [v for _, _, v in self.record.phases if v is not None]
         sim_seconds = (vt[-1] - vt[0]) if len(vt) >= 2 else 0.0
@@ -923,7 +980,7 @@ class FlightDirector:
         return {
             "outcome": self.outcome.name.lower() if self.outcome is not None else None,
             "exit_code": int(self.outcome) if self.outcome is not None else None,
-            "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": score_after_s,
+            "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": after,
             "mb_true": self.mb_true if self.mb_true is not None else math.nan,
             "sim_seconds": sim_seconds, "wall_seconds": wall_seconds,
             "realtime_factor": sim_seconds / wall_seconds if wall_seconds > 0 else math.nan,
