@@ -27,7 +27,7 @@ from quadii.errors import ConfigError
 _MISSING = object()
 
 
-def _as_number(value: object) -> float | None:
+def as_number(value: object) -> float | None:
     """A finite float from an int, float or numeric string, else None.
 
     Strings are accepted because YAML 1.1 (PyYAML) reads ``1e-7`` (no dot) as
@@ -210,13 +210,13 @@ class ConfigNode:
                 raise self.missing(key, expected)
             return tuple(float(v) for v in default)
         value = self._data[key]
-        if allow_scalar and _as_number(value) is not None:
+        if allow_scalar and as_number(value) is not None:
             value = [value] * length
         if not isinstance(value, (list, tuple)) or len(value) != length:
             raise self.error(key, value, expected)
         out = []
         for item in value:
-            number = _as_number(item)
+            number = as_number(item)
             if number is None or not self._in_range(number, minimum, maximum, exclusive_min):
                 raise self.error(key, value, expected)
             out.append(number)
@@ -274,7 +274,7 @@ class ConfigNode:
 
     def _check_number(self, key: str, value: object, expected: str, minimum: float | None,
                       maximum: float | None, exclusive_min: bool) -> float:
-        number = _as_number(value)
+        number = as_number(value)
         if number is None:
             raise self.error(key, value, expected)
         if not math.isfinite(number) or not self._in_range(number, minimum, maximum, exclusive_min):

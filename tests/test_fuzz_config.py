@@ -20,12 +20,13 @@ properties:
 * values that are still valid load fine: a float nudged by 0.1 %, a number written as a
   string, an integral float written as an int, the file re-serialised as is.
 
-Known bugs (strict xfails at the end; the general properties step around them, see the
-``*_BUG`` flags): extreme trajectory numbers (huge, or tiny but positive) crash the trajectory
-builders or give an error that does not name the key; a waypoint ``file:`` with a NUL raises
-ValueError and a missing one is not traced to the scenario and key; a bare-list waypoint takes
-no numeric strings. Regression tests for what 56d76d6 fixed: the scenario's ``vehicle:`` /
-``controller:`` references (missing file, NUL).
+Bugs found (regression tests at the end; the ``*_BUG`` flags, now False, let the general
+properties step around a bug while it is open): extreme trajectory numbers (huge, or tiny but
+positive) crashed the trajectory builders or gave an error that did not name the key (now
+every trajectory number has physical bounds, :mod:`quadii.trajectory.limits`); a waypoint
+``file:`` with a NUL raised ValueError and a missing one was not traced to the scenario and
+key; a bare-list waypoint took no numeric strings. Regression tests for what 56d76d6 fixed:
+the scenario's ``vehicle:`` / ``controller:`` references (missing file, NUL).
 """
 
 from __future__ import annotations
@@ -77,20 +78,20 @@ BASES: dict[str, tuple[Callable[[Path], object], dict[str, Any]]] = {
 
 #: known bug (xfail test at the end): the error for a missing or unreadable waypoint ``file:``
 #: names only that file, neither the scenario nor the key; set to False once fixed
-FILE_REFERENCE_MESSAGE_BUG = True
+FILE_REFERENCE_MESSAGE_BUG = False
 #: the keys that name another file
 FILE_KEYS = {"vehicle", "controller", "file"}
 #: known bug (xfail tests at the end): extreme trajectory numbers (magnitude >= 1e15, or tiny
 #: but nonzero, <= 1e-15) crash the trajectory builders (OverflowError / ZeroDivisionError /
 #: ValueError) or give a ConfigError that does not name the key; inputs with one are left to
 #: those tests; set to False once fixed
-TRAJECTORY_EXTREME_BUG = True
+TRAJECTORY_EXTREME_BUG = False
 #: known bug (xfail test at the end): a waypoint ``file:`` with a NUL character raises
 #: ValueError ("embedded null byte"); such inputs are left to that test; set to False once fixed
-NUL_IN_WAYPOINT_FILE_BUG = True
+NUL_IN_WAYPOINT_FILE_BUG = False
 #: known bug (xfail test at the end): a bare-list inline waypoint [x, y, z] takes no numeric
 #: strings (YAML 1.1's 1e-3), unlike every other vector; set to False once fixed
-WAYPOINT_NUMERIC_STRING_BUG = True
+WAYPOINT_NUMERIC_STRING_BUG = False
 
 
 @pytest.fixture(scope="module")
@@ -352,7 +353,7 @@ def test_a_bad_file_reference_is_a_config_error_naming_the_scenario_and_the_key(
     assert str(path) in str(err) and key in str(err), str(err)
 
 
-# ------------------------------------------------------------- bugs found (xfail)
+# ---------------------------------- regressions of the bugs found (fixed in the fuzz branch)
 
 def _set_trajectory(workdir: Path, name: str, key: Path_, value: object) -> tuple[Path, ConfigError | None]:
     data = copy.deepcopy(BASES[name][1])
@@ -361,18 +362,18 @@ def _set_trajectory(workdir: Path, name: str, key: Path_, value: object) -> tupl
     return path, load(name, path)
 
 
-@pytest.mark.xfail(strict=True, raises=(ValueError, ZeroDivisionError), reason=(
-    "BUG (quadii/trajectory/*, partly fixed by 56d76d6 which turns OverflowError / ZeroDivisionError "
-    "inside the builders into a ConfigError): a waypoint coordinate 1e308 or max_speed_mps 5e-324 -> "
-    "ValueError 'duration = nan'; waypoints max_speed_mps 1e50 -> numpy LinAlgError (a ValueError); "
-    "goto ramp_s 1e-200 -> ZeroDivisionError in GoTo._evaluate (T * T underflows), raised by "
-    "load_scenario's StartFromState outside the builders"))
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.filterwarnings("error::RuntimeWarning")   # no overflow computed with
 @pytest.mark.parametrize("name,key,value", [
     ("case1-box_spline", ("points", 1, "position_m", 0), 1e308),
     ("case1-box_spline", ("max_speed_mps",), 5e-324),
     ("case1-takeoff_zigzag_land", ("pieces", 1, "max_speed_mps"), 1e50),
     ("case1-paper_case2", ("ramp_s",), 1e-200),
+    ("case1-paper_case2", ("start_m", 0), -1e15),
+    ("case1-paper_case1", ("amplitude_m",), 1e15),
+    ("case1-circle", ("period_s",), 1e-300),
+    ("case1-figure_eight", ("amplitude_m", 1), 5e-324),
+    ("case1-box_spline", ("points", 1, "yaw_rad"), 1e300),
+    ("case1-takeoff_zigzag_land", ("pieces", 0, "ramp_s"), 5e-324),
 ])
 def test_extreme_trajectory_values_are_config_errors(workdir: Path, name: str, key: Path_, value: float) -> None:
     """Found by test_a_mutated_key_is_loaded_or_named_in_a_config_error."""
@@ -381,11 +382,30 @@ def test_extreme_trajectory_values_are_config_errors(workdir: Path, name: str, k
     assert_names(err, path, name, ("trajectory", *key))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (quadii/trajectory/config.py, trajectory_from_config, as fixed by 56d76d6): the ConfigError "
-    "for a value too large to build the trajectory names the mapping ('trajectory (kind two_sine): a "
-    "value is too large ...'), not the key (omega_x_radps, points[1].position_m, max_speed_mps)"))
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("name,key,value,accepted", [
+    ("case1-paper_case1", ("amplitude_m",), 1e15, "<= 10000 (m)"),
+    ("case1-paper_case2", ("ramp_s",), 1e-200, ">= 0.01 and <= 10000 (s)"),
+    ("case1-circle", ("period_s",), 1e-300, ">= 0.1 and <= 10000 (s)"),
+    ("case1-box_spline", ("max_speed_mps",), 1e50, ">= 0.01 and <= 100 (m/s)"),
+    ("case1-box_spline", ("points", 0, 2), 2e4, "each >= -10000 and <= 10000"),
+])
+def test_an_out_of_range_trajectory_value_error_gives_the_accepted_range(workdir: Path, name: str, key: Path_,
+                                                                        value: float, accepted: str) -> None:
+    _, err = _set_trajectory(workdir, name, key, value)
+    assert err is not None and accepted in str(err), str(err)
+
+
+def test_timed_waypoints_closer_than_one_loop_step_are_an_error_naming_the_row(workdir: Path) -> None:
+    """Times 1e-300 s apart made the quintics' 1 / h^5 overflow (ZeroDivisionError, no key)."""
+    data = copy.deepcopy(BASES["case1"][1])
+    data["trajectory"] = {"kind": "waypoints", "points": [{"position_m": [0, 0, 1], "t_s": 0},
+                                                          {"position_m": [1, 0, 1], "t_s": 1e-300}]}
+    path = write(workdir, "case1", dump(data))
+    err = load("case1", path)
+    assert err is not None and "trajectory.points[1].t_s" in str(err) and ">= 0.01 s" in str(err), str(err)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")   # no overflow computed with
 @pytest.mark.parametrize("name,key,value", [
     ("case1-paper_case1", ("omega_x_radps",), 1e103),
     ("case1-box_spline", ("points", 1, "position_m", 0), 1e155),
@@ -398,10 +418,6 @@ def test_huge_trajectory_value_errors_name_the_key(workdir: Path, name: str, key
     assert_names(err, path, name, ("trajectory", *key))
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, ValueError), reason=(
-    "BUG (quadii/trajectory/waypoints.py, waypoint files): a missing or unreadable waypoint file: gives "
-    "'<dir>/x.csv: file not found' / \"unknown waypoint file type ''\", naming neither the scenario "
-    "nor trajectory.file; a NUL in the name raises ValueError('embedded null byte')"))
 @pytest.mark.parametrize("ref", ["no-such-file.csv", "paths", "paths/sq\0uare.csv"])
 def test_a_bad_waypoint_file_reference_is_a_config_error_naming_the_scenario_and_the_key(workdir: Path,
                                                                                         ref: str) -> None:
@@ -410,10 +426,6 @@ def test_a_bad_waypoint_file_reference_is_a_config_error_naming_the_scenario_and
     assert str(path) in str(err) and "trajectory.file" in str(err), str(err)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG (quadii/trajectory/waypoints.py, _points_from_node): an inline waypoint written as a bare "
-    "list takes only int/float items, so [1e-3, 0, 1] (YAML 1.1 reads 1e-3 as the string '1e-3') is "
-    "rejected, while {position_m: [1e-3, 0, 1]} and every other vector (ConfigNode.vector) accept it"))
 def test_numbers_written_as_strings_in_inline_waypoints_load(workdir: Path) -> None:
     """Found by test_values_that_are_still_valid_load_fine."""
     text = dump(BASES["case1-box_spline"][1]).replace("- - 0.0\n    - 1.0\n    - 0.8", "- - 1e-3\n    - 1.0\n    - 0.8")

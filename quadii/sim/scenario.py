@@ -30,6 +30,7 @@ from quadii.model.params import (
 )
 from quadii.model.sensing import SensingParams, sensing_from_config
 from quadii.trajectory import StartFromState, Trajectory, trajectory_from_config
+from quadii.trajectory.limits import MAX_ANGLE_RAD, MAX_DISTANCE_M, MAX_TIME_S, MIN_TIME_S
 from quadii.types import Vec3
 
 T = TypeVar("T")
@@ -140,15 +141,19 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
     controller = _referenced(node, "controller", controller_ref, lambda: load_controller_config(controller_path))
 
     init_node = node.child("initial_state", default_empty=True)
-    pos = init_node.vector("position_m", 3, (0.0, 0.0, 0.0), unit="m")
+    # the trajectory's bounds (quadii.trajectory.limits): the blend subtracts one from the other
+    pos = init_node.vector("position_m", 3, (0.0, 0.0, 0.0), minimum=-MAX_DISTANCE_M,
+                           maximum=MAX_DISTANCE_M, unit="m")
+    max_deg = math.degrees(MAX_ANGLE_RAD)
     initial = InitialState(position=(pos[0], pos[1], max(pos[2], 0.0)),
-                           yaw=math.radians(init_node.number("yaw_deg", 0.0, unit="deg")))
+                           yaw=math.radians(init_node.number("yaw_deg", 0.0, minimum=-max_deg,
+                                                             maximum=max_deg, unit="deg")))
     init_node.finish()
 
     traj_node = node.child("trajectory")
     inner = trajectory_from_config(traj_node, base)
     start_from_state = node.boolean("start_from_state", True)
-    blend_s = node.number("blend_s", 3.0, minimum=0.0, exclusive_min=True, unit="s")
+    blend_s = node.number("blend_s", 3.0, minimum=MIN_TIME_S, maximum=MAX_TIME_S, unit="s")
     trajectory: Trajectory = (StartFromState(inner, initial.position, (0.0, 0.0, 0.0),
                                              initial.yaw, blend_s)
                               if start_from_state else inner)

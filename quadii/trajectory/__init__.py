@@ -81,6 +81,13 @@ are errors. Vectors are lists; ``[x, y]`` centres are horizontal (world ENU).
     finite), ``blend_s`` (optional, > 0: start every piece from the previous one's end with
     a :class:`StartFromState` blend of that length).
 
+Bounds (:mod:`quadii.trajectory.limits`; a value outside is an error naming the key and the
+range): coordinates, centres, heights, amplitudes and radii within +-10000 m (radii and
+figure-eight half-extents >= 0.001 m); yaws and phases within +-1000 rad; ``ramp_s``,
+``blend_s`` 0.01 to 10000 s; ``period_s`` 0.1 to 10000 s; ``|angular_rate_radps|`` 0.001 to
+100 rad/s, ``|omega_*_radps|`` <= 100 rad/s; ``max_speed_mps``, ``max_yaw_rate_radps`` 0.01 to
+100; waypoint times <= 10000 s and at least 0.01 s apart.
+
 Example::
 
     kind: two_sine

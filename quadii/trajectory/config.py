@@ -14,6 +14,16 @@ from pathlib import Path
 from quadii.configio import ConfigNode
 from quadii.errors import ConfigError
 from quadii.trajectory.base import Trajectory
+from quadii.trajectory.limits import (
+    MAX_ANGLE_RAD,
+    MAX_ANGULAR_RATE_RADPS,
+    MAX_DISTANCE_M,
+    MAX_TIME_S,
+    MIN_ANGULAR_RATE_RADPS,
+    MIN_PERIOD_S,
+    MIN_SIZE_M,
+    MIN_TIME_S,
+)
 from quadii.trajectory.periodic import Circle, FigureEight, TwoSine
 from quadii.trajectory.sequence import Concat
 from quadii.trajectory.setpoint import GoTo, Hover
@@ -23,14 +33,31 @@ __all__ = ["KINDS", "NAMED_TRAJECTORIES", "load_trajectory", "named_trajectory",
            "trajectory_from_config"]
 
 
+# Every number is bounded (quadii.trajectory.limits): a value far outside what a micro
+# quadrotor can fly is a typo, and computing with it overflows or underflows.
+
 def _vec3(node: ConfigNode, key: str) -> tuple[float, float, float]:
-    x, y, z = node.vector(key, 3, unit="m")
+    x, y, z = node.vector(key, 3, minimum=-MAX_DISTANCE_M, maximum=MAX_DISTANCE_M, unit="m")
     return (x, y, z)
 
 
 def _vec2(node: ConfigNode, key: str, default: tuple[float, float]) -> tuple[float, float]:
-    x, y = node.vector(key, 2, default, unit="m")
+    x, y = node.vector(key, 2, default, minimum=-MAX_DISTANCE_M, maximum=MAX_DISTANCE_M, unit="m")
     return (x, y)
+
+
+def _height(node: ConfigNode) -> float:
+    return node.number("height_m", 1.0, minimum=-MAX_DISTANCE_M, maximum=MAX_DISTANCE_M, unit="m")
+
+
+def _angle(node: ConfigNode, key: str) -> float:
+    """An angle (yaw, phase) that defaults to 0, rad."""
+    return node.number(key, 0.0, minimum=-MAX_ANGLE_RAD, maximum=MAX_ANGLE_RAD, unit="rad")
+
+
+def _duration(node: ConfigNode, key: str) -> float:
+    """A required ramp or blend length, s (MIN_TIME_S to MAX_TIME_S)."""
+    return node.number(key, minimum=MIN_TIME_S, maximum=MAX_TIME_S, unit="s", required=True)
 
 
 def _rate(node: ConfigNode, default_period_s: float) -> tuple[float | None, float | None]:
@@ -39,12 +66,13 @@ def _rate(node: ConfigNode, default_period_s: float) -> tuple[float | None, floa
         raise node.error("period_s", node.raw("period_s"),
                          "no period_s when angular_rate_radps is given (give one of them)")
     if node.has("angular_rate_radps"):
+        expected = (f"a number with {MIN_ANGULAR_RATE_RADPS:g} <= |rate| <= {MAX_ANGULAR_RATE_RADPS:g} "
+                    "(rad/s, positive = counter-clockwise)")
         rate = node.number("angular_rate_radps", unit="rad/s, positive = counter-clockwise")
-        if rate == 0.0:
-            raise node.error("angular_rate_radps", node.raw("angular_rate_radps"),
-                             "a nonzero number (rad/s, positive = counter-clockwise)")
+        if not MIN_ANGULAR_RATE_RADPS <= abs(rate) <= MAX_ANGULAR_RATE_RADPS:
+            raise node.error("angular_rate_radps", node.raw("angular_rate_radps"), expected)
         return rate, None
-    return None, node.number("period_s", default_period_s, minimum=0.0, exclusive_min=True,
+    return None, node.number("period_s", default_period_s, minimum=MIN_PERIOD_S, maximum=MAX_TIME_S,
                              unit="s")
 
 
@@ -53,7 +81,7 @@ def _yaw_mode(node: ConfigNode) -> str:
 
 
 def _hover(node: ConfigNode, base_dir: Path) -> Trajectory:
-    return Hover(_vec3(node, "position_m"), node.number("yaw_rad", 0.0, unit="rad"))
+    return Hover(_vec3(node, "position_m"), _angle(node, "yaw_rad"))
 
 
 def _goto(node: ConfigNode, base_dir: Path) -> Trajectory:
@@ -61,24 +89,26 @@ def _goto(node: ConfigNode, base_dir: Path) -> Trajectory:
     return GoTo(
         _vec3(node, "start_m"),
         _vec3(node, "target_m"),
-        node.number("ramp_s", minimum=0.0, exclusive_min=True, unit="s", required=True),
-        node.number("yaw_rad", 0.0, unit="rad"),
+        _duration(node, "ramp_s"),
+        _angle(node, "yaw_rad"),
         "linear" if shape == "linear" else "smooth",
     )
 
 
 def _two_sine(node: ConfigNode, base_dir: Path) -> Trajectory:
-    ax, ay = node.vector("amplitude_m", 2, (0.7, 0.7), unit="m", allow_scalar=True)
+    ax, ay = node.vector("amplitude_m", 2, (0.7, 0.7), minimum=-MAX_DISTANCE_M, maximum=MAX_DISTANCE_M,
+                         unit="m", allow_scalar=True)
+    w = MAX_ANGULAR_RATE_RADPS
     return TwoSine(
         amplitude_x=ax,
         amplitude_y=ay,
-        omega_x=node.number("omega_x_radps", 0.5, unit="rad/s"),
-        omega_y=node.number("omega_y_radps", 0.3, unit="rad/s"),
-        phase_x=node.number("phase_x_rad", 0.0, unit="rad"),
-        phase_y=node.number("phase_y_rad", 0.0, unit="rad"),
+        omega_x=node.number("omega_x_radps", 0.5, minimum=-w, maximum=w, unit="rad/s"),
+        omega_y=node.number("omega_y_radps", 0.3, minimum=-w, maximum=w, unit="rad/s"),
+        phase_x=_angle(node, "phase_x_rad"),
+        phase_y=_angle(node, "phase_y_rad"),
         center=_vec2(node, "center_m", (0.0, 0.0)),
-        height=node.number("height_m", 1.0, unit="m"),
-        yaw=node.number("yaw_rad", 0.0, unit="rad"),
+        height=_height(node),
+        yaw=_angle(node, "yaw_rad"),
     )
 
 
@@ -86,19 +116,19 @@ def _circle(node: ConfigNode, base_dir: Path) -> Trajectory:
     rate, period = _rate(node, 10.0)
     return Circle(
         center=_vec2(node, "center_m", (0.0, 0.0)),
-        radius=node.number("radius_m", 0.5, minimum=0.0, exclusive_min=True, unit="m"),
+        radius=node.number("radius_m", 0.5, minimum=MIN_SIZE_M, maximum=MAX_DISTANCE_M, unit="m"),
         angular_rate=rate,
         period=period,
-        height=node.number("height_m", 1.0, unit="m"),
-        phase=node.number("phase_rad", 0.0, unit="rad"),
+        height=_height(node),
+        phase=_angle(node, "phase_rad"),
         yaw_mode="tangent" if _yaw_mode(node) == "tangent" else "fixed",
-        yaw=node.number("yaw_rad", 0.0, unit="rad"),
+        yaw=_angle(node, "yaw_rad"),
     )
 
 
 def _figure_eight(node: ConfigNode, base_dir: Path) -> Trajectory:
     rate, period = _rate(node, 12.0)
-    ax, ay = node.vector("amplitude_m", 2, (0.8, 0.4), minimum=0.0, exclusive_min=True,
+    ax, ay = node.vector("amplitude_m", 2, (0.8, 0.4), minimum=MIN_SIZE_M, maximum=MAX_DISTANCE_M,
                          unit="m", allow_scalar=True)
     return FigureEight(
         amplitude_x=ax,
@@ -106,10 +136,10 @@ def _figure_eight(node: ConfigNode, base_dir: Path) -> Trajectory:
         angular_rate=rate,
         period=period,
         center=_vec2(node, "center_m", (0.0, 0.0)),
-        height=node.number("height_m", 1.0, unit="m"),
-        phase=node.number("phase_rad", 0.0, unit="rad"),
+        height=_height(node),
+        phase=_angle(node, "phase_rad"),
         yaw_mode="tangent" if _yaw_mode(node) == "tangent" else "fixed",
-        yaw=node.number("yaw_rad", 0.0, unit="rad"),
+        yaw=_angle(node, "yaw_rad"),
     )
 
 
@@ -118,8 +148,7 @@ def _waypoints(node: ConfigNode, base_dir: Path) -> Trajectory:
 
 
 def _sequence(node: ConfigNode, base_dir: Path) -> Trajectory:
-    blend = (node.number("blend_s", minimum=0.0, exclusive_min=True, unit="s")
-             if node.has("blend_s") else None)
+    blend = _duration(node, "blend_s") if node.has("blend_s") else None
     children = node.children("pieces")
     if not children:
         raise node.missing("pieces", "a non-empty list of trajectory mappings (each with kind:)")

@@ -29,6 +29,9 @@ explicit times (closer than 1 um and turning less than 1 urad counts as identica
 Derived segment times are at least ``MIN_SEGMENT_S`` = 0.1 s and at least 1 % of
 the longest segment's (slower than the limit there, never faster).
 
+Bounds (:mod:`quadii.trajectory.limits`): coordinates within +-10000 m, yaws within
++-1000 rad, times at most 10000 s and at least 0.01 s apart.
+
 CSV format
 ----------
 A header row naming the columns, then one waypoint per row::
@@ -68,10 +71,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadii.configio import ConfigNode
+from quadii.configio import ConfigNode, as_number
 from quadii.errors import ConfigError
 from quadii.rotation import wrap_pi
 from quadii.trajectory.base import TrajectoryBase, as_vec3, check_finite
+from quadii.trajectory.limits import (
+    MAX_ANGLE_RAD,
+    MAX_DISTANCE_M,
+    MAX_SPEED_MPS,
+    MAX_TIME_S,
+    MIN_SPEED_MPS,
+    MIN_TIME_S,
+)
 from quadii.trajectory.polynomial import (
     Quintic,
     eval_quintic,
@@ -96,6 +107,8 @@ _SAME_YAW_RAD = 1e-6  # this) are the same point: they need explicit times
 _MIN_SPAN = 1e-2  # derived segment times are at least this fraction of the longest one
 MIN_SEGMENT_S = 0.1
 """Shortest derived segment time, s (a 1 mm hop must not become a jerk spike)."""
+_POSITION_EXPECTED = f"3 numbers, each >= {-MAX_DISTANCE_M:g} and <= {MAX_DISTANCE_M:g} (m)"
+_YAW_EXPECTED = f"a number >= {-MAX_ANGLE_RAD:g} and <= {MAX_ANGLE_RAD:g} (rad)"
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,9 +168,12 @@ class Waypoints(TrajectoryBase):
         positions = []
         for i, p in enumerate(pts):
             try:
-                positions.append(as_vec3(p.position, "position"))
+                position = as_vec3(p.position, "position")
             except ValueError:
-                raise WaypointError(i, "position", p.position, "3 finite numbers (m)") from None
+                raise WaypointError(i, "position", p.position, _POSITION_EXPECTED) from None
+            if max(abs(v) for v in position) > MAX_DISTANCE_M:
+                raise WaypointError(i, "position", p.position, _POSITION_EXPECTED)
+            positions.append(position)
         yaws = self._unwrapped_yaws(pts, check_finite(yaw, "yaw", "rad"))
         times = self._check_times(pts)
         self._stop = bool(stop_at_waypoints)
@@ -181,6 +197,8 @@ class Waypoints(TrajectoryBase):
                 continue
             if not math.isfinite(p.yaw):
                 raise WaypointError(i, "yaw", p.yaw, "a finite number (rad)")
+            if abs(p.yaw) > MAX_ANGLE_RAD:
+                raise WaypointError(i, "yaw", p.yaw, _YAW_EXPECTED)
             yaws.append(yaws[-1] + wrap_pi(p.yaw - yaws[-1]) if yaws else float(p.yaw))
         return yaws
 
@@ -200,9 +218,15 @@ class Waypoints(TrajectoryBase):
                 raise WaypointError(0, "t", p.t, "0 for the first waypoint (s)")
             if not math.isfinite(t):
                 raise WaypointError(i, "t", p.t, "a finite number (s)")
+            if t > MAX_TIME_S:
+                raise WaypointError(i, "t", p.t, f"a number <= {MAX_TIME_S:g} (s)")
             if i > 0 and not t > times[-1]:
                 raise WaypointError(i, "t", p.t,
                                     f"a time > {times[-1]:g} s (the previous waypoint's)")
+            # a gap far below one position-loop step makes the quintics' 1 / h^5 overflow
+            if i > 0 and not t >= times[-1] + MIN_TIME_S:
+                raise WaypointError(i, "t", p.t, f"a time >= {times[-1] + MIN_TIME_S:g} s (the previous "
+                                    f"waypoint's + {MIN_TIME_S:g} s)")
             times.append(t)
         return times
 
@@ -323,14 +347,25 @@ _CSV_COLUMNS = {"x": "x", "x_m": "x", "y": "y", "y_m": "y", "z": "z", "z_m": "z"
 _CSV_UNITS = {"x": "m", "y": "m", "z": "m", "yaw": "rad", "t": "s"}
 
 
+#: accepted range of each field (quadii.trajectory.limits)
+_CSV_RANGES = {"x": (-MAX_DISTANCE_M, MAX_DISTANCE_M), "y": (-MAX_DISTANCE_M, MAX_DISTANCE_M),
+               "z": (-MAX_DISTANCE_M, MAX_DISTANCE_M), "yaw": (-MAX_ANGLE_RAD, MAX_ANGLE_RAD),
+               "t": (0.0, MAX_TIME_S)}
+
+
 def _csv_number(path: Path, row: int, column: str, text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
+    field = _CSV_COLUMNS[column]
+    low, high = _CSV_RANGES[field]
     if not math.isfinite(value):
         raise ConfigError(f"{path}: row {row}, column {column} = {text!r}: "
-                          f"expected a finite number ({_CSV_UNITS[_CSV_COLUMNS[column]]})")
+                          f"expected a finite number ({_CSV_UNITS[field]})")
+    if not low <= value <= high:
+        raise ConfigError(f"{path}: row {row}, column {column} = {text!r}: "
+                          f"expected a number >= {low:g} and <= {high:g} ({_CSV_UNITS[field]})")
     return value
 
 
@@ -341,8 +376,8 @@ def _load_csv(path: Path) -> tuple[list[Waypoint], list[str], dict[str, str]]:
             lines = list(enumerate(f, start=1))
     except FileNotFoundError as err:
         raise ConfigError(f"{path}: file not found") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read: {err}") from err
+    except (OSError, UnicodeDecodeError, ValueError) as err:   # ValueError: a NUL in the path
+        raise ConfigError(f"{path!r}: cannot read: {err}") from err
     rows = [(n, line) for n, line in lines if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
         raise ConfigError(f"{path}: empty: expected a header row 'x,y,z[,yaw][,t]' and waypoints")
@@ -387,8 +422,8 @@ def _load_csv(path: Path) -> tuple[list[Waypoint], list[str], dict[str, str]]:
 def _points_from_node(node: ConfigNode, key: str) -> tuple[list[Waypoint], list[str]]:
     """Parse the ``points`` list under ``key``: items ``[x, y, z]`` or mappings."""
     items = node.raw(key)
-    expected_item = ("a list [x, y, z] (m) or a mapping with position_m: [x, y, z] "
-                     "and optional yaw_rad, t_s")
+    expected_item = (f"a list [x, y, z] (m, each >= {-MAX_DISTANCE_M:g} and <= {MAX_DISTANCE_M:g}) or a "
+                     "mapping with position_m: [x, y, z] and optional yaw_rad, t_s")
     if not isinstance(items, list):
         raise node.error(key, items, "a list of waypoints, each " + expected_item)
     points: list[Waypoint] = []
@@ -396,17 +431,18 @@ def _points_from_node(node: ConfigNode, key: str) -> tuple[list[Waypoint], list[
     for i, item in enumerate(items):
         label = f"{key}[{i}]"
         if isinstance(item, list):
-            ok = len(item) == 3 and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in item)
-            if not ok:
+            # numbers as ConfigNode.vector takes them (YAML 1.1 reads 1e-3 as a string)
+            xyz = [as_number(v) for v in item]
+            if len(xyz) != 3 or any(v is None or abs(v) > MAX_DISTANCE_M for v in xyz):
                 raise node.error(label, item, expected_item)
-            points.append(Waypoint((float(item[0]), float(item[1]), float(item[2]))))
+            x, y, z = (float(v) for v in xyz if v is not None)
+            points.append(Waypoint((x, y, z)))
         elif isinstance(item, dict):
             child = ConfigNode(item, node.source, node.key_path(label))
-            pos = child.vector("position_m", 3, unit="m")
-            yaw = child.number("yaw_rad", unit="rad") if child.has("yaw_rad") else None
-            t = child.number("t_s", minimum=0.0, unit="s") if child.has("t_s") else None
+            pos = child.vector("position_m", 3, minimum=-MAX_DISTANCE_M, maximum=MAX_DISTANCE_M, unit="m")
+            yaw = (child.number("yaw_rad", minimum=-MAX_ANGLE_RAD, maximum=MAX_ANGLE_RAD, unit="rad")
+                   if child.has("yaw_rad") else None)
+            t = child.number("t_s", minimum=0.0, maximum=MAX_TIME_S, unit="s") if child.has("t_s") else None
             child.finish()
             points.append(Waypoint((pos[0], pos[1], pos[2]), yaw, t))
         else:
@@ -457,6 +493,32 @@ def _build(points: list[Waypoint], labels: list[str], fields: dict[str, str], so
         raise ConfigError(f"{source}: {where} = {shown!r}: expected {err.expected}") from err
 
 
+_FILE_EXPECTED = "a readable .csv, .yaml or .yml waypoint file (relative to the config file)"
+
+
+def _waypoint_file(node: ConfigNode, base_dir: Path) -> Path:
+    """The path under ``file`` (relative to ``base_dir``); a name no file can have is a key error."""
+    name = node.string("file")
+    if not name.strip() or "\0" in name:
+        raise node.error("file", name, _FILE_EXPECTED)
+    path = Path(name)
+    return path if path.is_absolute() else base_dir / path
+
+
+def _referenced_file(node: ConfigNode, path: Path) -> tuple[list[Waypoint], list[str], dict[str, str]]:
+    """Load the waypoint file ``node`` names; a missing / unreadable / unknown-type file is an
+    error naming the config file and its ``file`` key (errors inside the file name that file)."""
+    if path.suffix.lower() not in (".csv", ".yaml", ".yml"):
+        raise node.error("file", node.raw("file"), f"{_FILE_EXPECTED}, not a {path.suffix or 'suffix-less'} "
+                                                   "file")
+    try:
+        return _load_file(path)
+    except ConfigError as err:
+        if isinstance(err.__cause__, (OSError, ValueError)):   # not found, a directory, NUL, bad UTF-8
+            raise node.error("file", node.raw("file"), f"{_FILE_EXPECTED}: {err}") from err
+        raise
+
+
 def waypoints_from_node(node: ConfigNode, base_dir: Path) -> Waypoints:
     """Build :class:`Waypoints` from a ``kind: waypoints`` mapping (keys: :mod:`quadii.trajectory`).
 
@@ -471,15 +533,13 @@ def waypoints_from_node(node: ConfigNode, base_dir: Path) -> Waypoints:
         raise node.missing("points", "either file: (a .csv/.yaml waypoint file) "
                            "or points: (a list)")
     stop = node.boolean("stop_at_waypoints", False)
-    yaw = node.number("yaw_rad", 0.0, unit="rad")
-    vmax = node.number("max_speed_mps", 0.5, minimum=0.0, exclusive_min=True, unit="m/s")
-    rmax = node.number("max_yaw_rate_radps", 1.0, minimum=0.0, exclusive_min=True, unit="rad/s")
+    yaw = node.number("yaw_rad", 0.0, minimum=-MAX_ANGLE_RAD, maximum=MAX_ANGLE_RAD, unit="rad")
+    vmax = node.number("max_speed_mps", 0.5, minimum=MIN_SPEED_MPS, maximum=MAX_SPEED_MPS, unit="m/s")
+    rmax = node.number("max_yaw_rate_radps", 1.0, minimum=MIN_SPEED_MPS, maximum=MAX_SPEED_MPS,
+                       unit="rad/s")
     if has_file:
-        name = node.string("file")
-        path = Path(name)
-        if not path.is_absolute():
-            path = base_dir / path
-        points, labels, fields = _load_file(path)
+        path = _waypoint_file(node, base_dir)
+        points, labels, fields = _referenced_file(node, path)
         source, list_key, csv_style = str(path), "points", path.suffix.lower() == ".csv"
     else:
         points, labels = _points_from_node(node, "points")
