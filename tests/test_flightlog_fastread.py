@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from quadii.flightlog import FlightLogWriter, LogError, read_log
+from quadii.flightlog import FlightLogWriter, LogError, fastread, read_log
 from quadii.flightlog.fastread import fast_read_log, iter_topic_messages
 
 TOPICS = ["/vehicle/local_position", "/ground/phase", "/ground/setpoint"]
@@ -55,3 +55,39 @@ def test_not_mcap_is_a_log_error(tmp_path: Path) -> None:
         list(iter_topic_messages(bad, TOPICS))
     with pytest.raises(LogError, match="cannot read"):
         fast_read_log(tmp_path / "missing.mcap", TOPICS)
+
+
+def _first_message_index_offset(data: bytes, topic: str) -> int:
+    """File offset of the first entry's offset field in the first Message Index of ``topic``."""
+    channels = fastread._summary_channels(data)
+    assert channels is not None
+    o = len(fastread.MAGIC)
+    while o + 9 <= len(data):
+        op, length = data[o], int.from_bytes(data[o + 1:o + 9], "little")
+        if op == 0x07 and channels.get(int.from_bytes(data[o + 9:o + 11], "little")) == topic:
+            return o + 9 + 2 + 4 + 8
+        o += 9 + length
+    raise AssertionError(f"no message index of {topic} in the file")
+
+
+def test_read_topics_uses_the_message_indexes_and_falls_back_on_a_bad_one(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    path = _log(tmp_path / "c.mcap")
+    plain = read_log(path, TOPICS)
+    walked = fastread._read_topics(path.read_bytes(), set(TOPICS), {}, use_index=False)
+    assert walked == plain.messages
+    with monkeypatch.context() as m:      # a clean file is read through the indexes: no chunk is walked
+        m.setattr(fastread, "_walk_chunk", lambda *a: pytest.fail("walked a chunk of a clean file"))
+        meta: dict[str, dict[str, str]] = {}
+        assert fastread.read_topics(path, TOPICS, metadata=meta) == plain.messages
+        assert meta == plain.metadata
+    data = bytearray(path.read_bytes())
+    at = _first_message_index_offset(bytes(data), "/ground/setpoint")
+    data[at:at + 8] = (int.from_bytes(data[at:at + 8], "little") + 1).to_bytes(8, "little")
+    bad = tmp_path / "bad-index.mcap"
+    bad.write_bytes(bytes(data))
+    walks = []
+    real_walk = fastread._walk_chunk
+    monkeypatch.setattr(fastread, "_walk_chunk", lambda *a: walks.append(1) or real_walk(*a))
+    assert fastread.read_topics(bad, TOPICS) == plain.messages   # an index that lies: walked instead
+    assert walks

@@ -3,39 +3,86 @@
 mcap's Python stream reader builds an object per record, message indexes included,
 and a flight log is mostly raw MAVLink frames the replay does not need. This walks
 the file's records with ``struct.unpack_from`` itself: chunks are decompressed and
-only the messages of the wanted channels are sliced out and JSON-decoded; message
-indexes, statistics and the summary are skipped. Works on truncated files (stops at
-the last complete record).
+only the messages of the wanted channels are sliced out and JSON-decoded (a chunk's
+messages of one topic in one ``json`` call, as one array); statistics and the rest of
+the summary are skipped. Works on truncated files (stops at the last complete record).
+
+:func:`read_topics` goes further on a file closed cleanly: the summary's Channel records
+give every channel up front, and the Message Index records that follow each chunk give
+the offsets of its messages per channel, so only the wanted messages are visited, not
+every record of the chunk. A chunk whose index group is incomplete or missing (a file cut
+short, a writer without message indexes), or names a channel the summary does not, is
+walked record by record instead; an index offset that does not point at a message of its
+channel makes the whole file be read by walking.
 
 MCAP record layout used (spec, "Records"): ``opcode u8 | length u64 | body``; strings are
 ``u32 length + utf-8``; maps are ``u32 byte length + entries``.
 Channel ``id u16 | schema_id u16 | topic | ...``; Message ``channel_id u16 | sequence u32 |
 log_time u64 | publish_time u64 | data``; Chunk ``start u64 | end u64 | uncompressed_size u64 |
-uncompressed_crc u32 | compression | records_length u64 | records``; Metadata ``name | map``.
+uncompressed_crc u32 | compression | records_length u64 | records``; Message Index
+``channel_id u16 | records: u32 byte length + (log_time u64, offset u64)...`` (offsets into the
+chunk's uncompressed records); Metadata ``name | map``; Footer ``summary_start u64 |
+summary_offset_start u64 | summary_crc u32``, then the closing magic.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import os
 import struct
 from collections.abc import Iterable, Iterator
+from operator import itemgetter
 from typing import Any
 
 from quadii.flightlog.errors import LogError
 from quadii.flightlog.reader import FlightLogData, TopicInfo
 
 MAGIC = b"\x89MCAP0\r\n"
+_OP_FOOTER = 0x02
 _OP_CHANNEL = 0x04
 _OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
+_OP_MESSAGE_INDEX = 0x07
 _OP_METADATA = 0x0C
-_OP_FOOTER = 0x02
+_OP_DATA_END = 0x0F
+_FOOTER_LEN = 1 + 8 + 20           # opcode, length, summary_start, summary_offset_start, summary_crc
+_MESSAGE_DATA = 1 + 8 + 2 + 4 + 8 + 8   # from a Message record's opcode to its data
 _U64 = struct.Struct("<Q").unpack_from
 _U32 = struct.Struct("<I").unpack_from
 _U16 = struct.Struct("<H").unpack_from
+#: opcode, record length, channel_id, sequence, log_time of a Message record
+_MESSAGE_HEAD = struct.Struct("<BQHIQ").unpack_from
+_OP_AND_CHANNEL = itemgetter(0, 2)
+_LOG_TIME = itemgetter(4)
 #: str -> object without json.loads' per-call type checks and encoding detection (messages are UTF-8)
 _DECODE = json.JSONDecoder().decode
+
+Topics = dict[str, list[tuple[int, dict[str, Any]]]]
+
+
+class _IndexMismatchError(Exception):
+    """A message index offset that is not a message of its channel: read the file by walking."""
+
+
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """No automatic cyclic garbage collection inside the block (restored after it, nesting allowed).
+
+    Decoding a long log allocates dicts and lists that all stay alive (850,000 of them for the
+    replay topics of a 10-minute log): every 700 allocations the collector would scan the young
+    ones and, again and again, the growing older generations, for nothing (JSON payloads hold no
+    reference cycles). Pausing it made that read 25-45 % faster (measured, 4 runs on the shared
+    2-core machine). Reference counting still frees memory.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -58,16 +105,7 @@ def _string(buf: bytes, o: int) -> tuple[str, int]:
     return buf[o + 4:o + 4 + n].decode(), o + 4 + n
 
 
-def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
-                        metadata: dict[str, dict[str, str]] | None = None
-                        ) -> Iterator[tuple[str, int, dict[str, Any]]]:
-    """(topic, log_time_ns, payload) of the wanted topics, in file order.
-
-    ``metadata``, if given, is filled with the metadata records met on the way (name -> map).
-    Raises LogError if the file cannot be read or is not MCAP.
-    """
-    wanted = set(topics)
-    channel_topic: dict[int, str] = {}
+def _read(path: str | os.PathLike[str]) -> bytes:
     try:
         with open(path, "rb") as f:
             data = f.read()
@@ -75,6 +113,34 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
         raise LogError(f"{path}: cannot read: {err.strerror or err}") from err
     if not data.startswith(MAGIC):
         raise LogError(f"{path}: not an MCAP file (expected the MCAP magic bytes at the start)")
+    return data
+
+
+def _metadata(data: bytes, body: int, metadata: dict[str, dict[str, str]]) -> None:
+    name, p = _string(data, body)
+    (map_len,) = _U32(data, p)
+    p += 4
+    stop = p + map_len
+    record: dict[str, str] = {}
+    while p < stop:
+        key, p = _string(data, p)
+        value, p = _string(data, p)
+        record[key] = value
+    metadata.setdefault(name, {}).update(record)
+
+
+def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
+                        metadata: dict[str, dict[str, str]] | None = None
+                        ) -> Iterator[tuple[str, int, dict[str, Any]]]:
+    """(topic, log_time_ns, payload) of the wanted topics, in file order (across topics too).
+
+    ``metadata``, if given, is filled with the metadata records met on the way (name -> map).
+    Raises LogError if the file cannot be read or is not MCAP. :func:`read_topics` is faster
+    when the order across topics does not matter.
+    """
+    wanted = set(topics)
+    channel_topic: dict[int, str] = {}
+    data = _read(path)
     end = len(data)
     o = len(MAGIC)
     while o + 9 <= end:
@@ -86,11 +152,7 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
             return                      # truncated: the last record is incomplete
         if op == _OP_CHUNK:
             if wanted:
-                (size,) = _U64(data, body + 16)
-                compression, p = _string(data, body + 28)
-                (rec_len,) = _U64(data, p)
-                records = _decompress(compression, data[p + 8:p + 8 + rec_len], size)
-                yield from _walk(records, wanted, channel_topic)
+                yield from _walk(_chunk_records(data, body), wanted, channel_topic)
         elif op == _OP_CHANNEL:
             (cid,) = _U16(data, body)
             channel_topic[cid] = _string(data, body + 4)[0]
@@ -99,19 +161,18 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
             if topic in wanted:
                 yield topic, _U64(data, body + 6)[0], _DECODE(data[body + 22:nxt].decode())
         elif op == _OP_METADATA and metadata is not None:
-            name, p = _string(data, body)
-            (map_len,) = _U32(data, p)
-            p += 4
-            stop = p + map_len
-            record: dict[str, str] = {}
-            while p < stop:
-                key, p = _string(data, p)
-                value, p = _string(data, p)
-                record[key] = value
-            metadata.setdefault(name, {}).update(record)
+            _metadata(data, body, metadata)
         elif op == _OP_FOOTER:
             return
         o = nxt
+
+
+def _chunk_records(data: bytes, body: int) -> bytes:
+    """The uncompressed records of the Chunk record whose body starts at ``body``."""
+    (size,) = _U64(data, body + 16)
+    compression, p = _string(data, body + 28)
+    (rec_len,) = _U64(data, p)
+    return _decompress(compression, data[p + 8:p + 8 + rec_len], size)
 
 
 def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Iterator[tuple[str, int, dict[str, Any]]]:
@@ -132,8 +193,173 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
             channel_topic[u16(data, body)[0]] = _string(data, body + 4)[0]
 
 
+# -- per-topic bulk reading --------------------------------------------------------------
+
+def _summary_channels(data: bytes) -> dict[int, str] | None:
+    """channel id -> topic from the summary of a cleanly closed file (None: no summary or no channels)."""
+    end = len(data)
+    foot = end - len(MAGIC) - _FOOTER_LEN
+    if foot < len(MAGIC) or data[end - len(MAGIC):] != MAGIC or data[foot] != _OP_FOOTER:
+        return None
+    (summary_start,) = _U64(data, foot + 9)
+    if not len(MAGIC) <= summary_start < foot:
+        return None
+    channels: dict[int, str] = {}
+    o = summary_start
+    while o + 9 <= foot:
+        op = data[o]
+        (length,) = _U64(data, o + 1)
+        body = o + 9
+        if body + length > foot:
+            return None
+        if op == _OP_CHANNEL:
+            channels[_U16(data, body)[0]] = _string(data, body + 4)[0]
+        o = body + length
+    return channels or None
+
+
+def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> None:
+    """Decode one chunk's messages of one topic with a single json call (a JSON array of them)."""
+    if not raw:
+        return
+    try:
+        payloads = _DECODE((b"[" + b",".join(raw) + b"]").decode())
+    except ValueError:
+        payloads = None
+    if not isinstance(payloads, list) or len(payloads) != len(raw):
+        payloads = [_DECODE(r.decode()) for r in raw]     # one by one: the same error as before
+    out.setdefault(topic, []).extend(zip(times, payloads, strict=True))
+
+
+def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics) -> None:
+    """Every record of a chunk: register its channels, collect the wanted messages per topic."""
+    end = len(records)
+    o = 0
+    u64, u16 = _U64, _U16
+    batch: dict[str, tuple[list[int], list[bytes]]] = {}
+    while o + 9 <= end:
+        op = records[o]
+        (length,) = u64(records, o + 1)
+        body = o + 9
+        o = body + length
+        if op == _OP_MESSAGE:
+            topic = channel_topic.get(u16(records, body)[0])
+            if topic in wanted:
+                times, raw = batch.setdefault(topic, ([], []))
+                times.append(u64(records, body + 6)[0])
+                raw.append(records[body + 22:o])
+        elif op == _OP_CHANNEL:
+            channel_topic[u16(records, body)[0]] = _string(records, body + 4)[0]
+    for topic, (times, raw) in batch.items():
+        _add_batch(out, topic, times, raw)
+
+
+def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: dict[int, str],
+                   out: Topics) -> None:
+    """The wanted messages of a chunk, straight from its message indexes (channel -> offsets)."""
+    head = _MESSAGE_HEAD
+    n = len(records)
+    for cid, offs in offsets.items():
+        topic = wanted_ids.get(cid)
+        if topic is None or not offs:
+            continue
+        offs.sort()                  # file order (the writer appends in order: already sorted)
+        try:
+            heads = [head(records, o) for o in offs]
+        except struct.error as err:
+            raise _IndexMismatchError from err
+        # every offset is a Message record of this channel, and the last one ends inside the chunk
+        if set(map(_OP_AND_CHANNEL, heads)) != {(_OP_MESSAGE, cid)} or offs[-1] + 9 + heads[-1][1] > n:
+            raise _IndexMismatchError
+        _add_batch(out, topic, list(map(_LOG_TIME, heads)),
+                   [records[o + _MESSAGE_DATA:o + 9 + h[1]] for o, h in zip(offs, heads, strict=True)])
+
+
+def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None,
+                 use_index: bool) -> Topics:
+    out: Topics = {}
+    summary = _summary_channels(data) if use_index else None
+    channel_topic: dict[int, str] = dict(summary) if summary else {}
+    wanted_ids = {cid: t for cid, t in channel_topic.items() if t in wanted}
+    end = len(data)
+    o = len(MAGIC)
+    pending: int | None = None          # body offset of a chunk whose message indexes are being gathered
+    offsets: dict[int, list[int]] = {}
+    index_ok = True                     # every index record of the pending chunk was well formed
+
+    def finish_chunk(complete: bool) -> None:
+        assert pending is not None
+        records = _chunk_records(data, pending)
+        if summary is not None and complete and index_ok and offsets and all(cid in channel_topic
+                                                                               for cid in offsets):
+            _indexed_chunk(records, offsets, wanted_ids, out)
+        else:
+            _walk_chunk(records, wanted, channel_topic, out)
+
+    while o + 9 <= end:
+        op = data[o]
+        (length,) = _U64(data, o + 1)
+        body = o + 9
+        nxt = body + length
+        if nxt > end:
+            break                       # truncated: the last record is incomplete
+        if op == _OP_MESSAGE_INDEX and pending is not None:
+            (cid,) = _U16(data, body)
+            (n,) = _U32(data, body + 2)
+            if length >= 6 + n and n % 16 == 0:
+                offsets[cid] = list(struct.unpack_from(f"<{n // 8}Q", data, body + 6)[1::2])
+            else:
+                index_ok = False
+            o = nxt
+            continue
+        if pending is not None:         # the chunk's index group ended with a complete record
+            finish_chunk(True)
+            pending, offsets, index_ok = None, {}, True
+        if op == _OP_CHUNK:
+            if wanted:
+                pending = body
+        elif op == _OP_CHANNEL:
+            channel_topic.setdefault(_U16(data, body)[0], _string(data, body + 4)[0])
+        elif op == _OP_MESSAGE:
+            topic = channel_topic.get(_U16(data, body)[0])
+            if topic in wanted:
+                out.setdefault(topic, []).append((_U64(data, body + 6)[0], _DECODE(data[body + 22:nxt].decode())))
+        elif op == _OP_METADATA and metadata is not None:
+            _metadata(data, body, metadata)
+        elif op in (_OP_DATA_END, _OP_FOOTER):
+            break
+        o = nxt
+    if pending is not None:             # the file ends after the chunk (or inside its indexes)
+        finish_chunk(False)
+    return out
+
+
+def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
+                metadata: dict[str, dict[str, str]] | None = None) -> Topics:
+    """topic -> [(log_time_ns, payload), ...] of the wanted topics, each in file order.
+
+    The same messages as :func:`iter_topic_messages` (and :func:`quadii.flightlog.read_log`),
+    grouped by topic; on a cleanly closed file through the message indexes (module docstring).
+    ``metadata``, if given, is filled with the metadata records (name -> map).
+    Raises LogError if the file cannot be read or is not MCAP.
+    """
+    wanted = set(topics)
+    data = _read(path)
+    meta: dict[str, dict[str, str]] = {}
+    with gc_paused():
+        try:
+            out = _read_topics(data, wanted, meta, use_index=True)
+        except _IndexMismatchError:
+            meta = {}
+            out = _read_topics(data, wanted, meta, use_index=False)
+    if metadata is not None:
+        for name, record in meta.items():
+            metadata.setdefault(name, {}).update(record)
+    return out
+
+
 def fast_read_log(path: str | os.PathLike[str], topics: Iterable[str]) -> FlightLogData:
-    """:func:`quadii.flightlog.read_log` for a few topics, through the fast walker.
+    """:func:`quadii.flightlog.read_log` for a few topics, through the fast reader.
 
     Same messages (per topic, file order) and metadata; ``clean`` when the file ends with a
     footer and the closing magic; ``topics`` lists the wanted topics present (schemas not parsed).
@@ -146,8 +372,7 @@ def fast_read_log(path: str | os.PathLike[str], topics: Iterable[str]) -> Flight
         data.file_size = p.stat().st_size
     except OSError as err:
         raise LogError(f"{p}: cannot read: {err.strerror or err}") from err
-    for topic, log_ns, payload in iter_topic_messages(p, topics, metadata=data.metadata):
-        data.messages.setdefault(topic, []).append((log_ns, payload))
+    data.messages = read_topics(p, topics, metadata=data.metadata)
     for topic in data.messages:
         data.topics[topic] = TopicInfo(topic=topic, message_encoding="json", schema_name="", schema_encoding="",
                                        schema=None)

@@ -36,7 +36,7 @@ from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
 from quadii.flightlog import payloads as pl
-from quadii.flightlog.fastread import iter_topic_messages
+from quadii.flightlog.fastread import gc_paused, read_topics
 from quadii.model.params import VehicleParams, vehicle_from_config
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
@@ -126,7 +126,8 @@ def apply_sets(mapping: dict[str, Any], sets: Sequence[str]) -> dict[str, Any]:
 
 
 def _state(p: Mapping[str, Any]) -> VehicleState:
-    return VehicleState(t=float(p["t_s"]), position=tuple(p["position_m"]), velocity=tuple(p["velocity_mps"]))
+    """A /vehicle/local_position payload as the director's VehicleState (positional: faster)."""
+    return VehicleState(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]))
 
 
 def _reference(p: Mapping[str, Any]) -> ReferenceSample:
@@ -157,34 +158,29 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
         keep_outputs: keep every replayed output (for :func:`write_what_if`).
         check_internals: also compare the law's own output u with the logged internals.
     """
-    p = Path(path)
+    # the log's payloads and the loop's outputs hold no reference cycles: the cyclic collector
+    # would only rescan them (a 10-minute log's replay topics are 850,000 dicts and lists)
+    with gc_paused():
+        return _replay(Path(path), overrides, config_file, keep_outputs, check_internals)
+
+
+def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, keep_outputs: bool,
+            check_internals: bool) -> ReplayResult:
     t_read = time.perf_counter()
     meta: dict[str, dict[str, str]] = {}
     wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
               "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
-    positions: dict[float, dict[str, Any]] = {}
-    setpoints: dict[float, dict[str, Any]] = {}
-    references: list[dict[str, Any]] = []
-    ref_log_ns: list[int] = []
-    takeoffs: list[float] = []
-    switches: list[float] = []
-    logged_u: dict[float, Any] = {}
-    for topic, log_ns, payload in iter_topic_messages(p, wanted, metadata=meta):
-        if topic == "/vehicle/local_position":
-            positions[payload["t_s"]] = payload
-        elif topic == "/ground/reference":
-            references.append(payload)
-            ref_log_ns.append(log_ns)
-        elif topic == "/ground/setpoint":
-            setpoints[payload["t_s"]] = payload
-        elif topic == "/ground/phase":
-            if payload.get("phase") == "takeoff" and payload.get("t_s") is not None:
-                takeoffs.append(payload["t_s"])
-        elif topic == "/ground/failsafe":
-            if payload.get("kind") == "controller" and payload.get("t_s") is not None:
-                switches.append(payload["t_s"])
-        else:
-            logged_u[payload["t_s"]] = payload.get("u")
+    topics = read_topics(p, wanted, metadata=meta)
+    # keyed by the sample's vehicle time, as the director logged them (the last one of a t wins)
+    positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
+    setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
+    logged_refs = topics.get("/ground/reference", [])
+    takeoffs = [m["t_s"] for _, m in topics.get("/ground/phase", ())
+                if m.get("phase") == "takeoff" and m.get("t_s") is not None]
+    switches = [m["t_s"] for _, m in topics.get("/ground/failsafe", ())
+                if m.get("kind") == "controller" and m.get("t_s") is not None]
+    logged_u: dict[float, Any] = {m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())}
+    del topics
     read_s = time.perf_counter() - t_read
     nominal, raw = logged_config(meta, p)
     what_if = bool(overrides) or config_file is not None
@@ -193,7 +189,7 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
         raw = {k: node.raw(k) for k in node}
     raw = apply_sets(raw, overrides)
     config = controller_config_from_config(ConfigNode(raw, f"{p} [controller]" if not what_if else "what-if"))
-    if not references:
+    if not logged_refs:
         raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
 
     law = config.position_law
@@ -202,8 +198,12 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
     result = ReplayResult(read_s=read_s, what_if=what_if)
     reset_at = sorted(takeoffs)
     switch_at = sorted(switches)
+    keep = keep_outputs or check_internals
+    # the loop runs 100 times per flight second: bound methods and counters in locals
+    update, map_update = controller.update, mapper.update
+    frames = compared = 0
     t0 = time.perf_counter()
-    for k, ref_payload in enumerate(references):
+    for log_ns, ref_payload in logged_refs:
         t = ref_payload["t_s"]
         while reset_at and t >= reset_at[0]:
             reset_at.pop(0)
@@ -215,7 +215,7 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
         state, ref = _state(pos), _reference(ref_payload)
         cmd: PositionCommand | None
         try:
-            cmd = controller.update(t, state, ref)
+            cmd = update(t, state, ref)
         except ControlError:
             cmd = None
         if switch_at and t >= switch_at[0]:
@@ -226,27 +226,30 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
                 if isinstance(controller, IIAdaptivePositionController):
                     new.e_I = list(controller.e_I)
                 controller, law = new, "nominal"
-                cmd = controller.update(t, state, ref)
+                update = controller.update
+                cmd = update(t, state, ref)
         if cmd is None:
             raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s")
-        sp = mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
-        result.frames += 1
-        if keep_outputs or check_internals:
+        sp = map_update(t, cmd.u, ref.yaw, ref.yaw_rate)
+        frames += 1
+        if keep:
             result.outputs.append((t, law, controller.internals(), sp))
-            result.log_times_ns.append(ref_log_ns[k])
+            result.log_times_ns.append(log_ns)
         logged = setpoints.get(t)
-        if logged is not None and (logged.get("collective_rad2ps2") or 0.0) != 0.0:
-            result.compared += 1
-            if sp.thrust == logged["thrust"] and list(sp.attitude) == logged["q_wxyz"] and \
-                    list(sp.body_rates) == logged["body_rates_radps"]:
-                continue                                   # bit for bit (the common case)
-            d = max(_diff(sp.attitude, logged["q_wxyz"]), _diff(sp.body_rates, logged["body_rates_radps"]),
-                    _diff((sp.thrust,), (logged["thrust"],)))
-            if d != 0.0:
-                result.mismatches += 1
-                if result.first_mismatch_t is None:
-                    result.first_mismatch_t = t
-                result.max_abs_diff = max(result.max_abs_diff, d)
+        if logged is None or not logged.get("collective_rad2ps2"):
+            continue                                       # no setpoint, or an idle one (not the law's)
+        compared += 1
+        if sp.thrust == logged["thrust"] and list(sp.attitude) == logged["q_wxyz"] and \
+                list(sp.body_rates) == logged["body_rates_radps"]:
+            continue                                       # bit for bit (the common case)
+        d = max(_diff(sp.attitude, logged["q_wxyz"]), _diff(sp.body_rates, logged["body_rates_radps"]),
+                _diff((sp.thrust,), (logged["thrust"],)))
+        if d != 0.0:
+            result.mismatches += 1
+            if result.first_mismatch_t is None:
+                result.first_mismatch_t = t
+            result.max_abs_diff = max(result.max_abs_diff, d)
+    result.frames, result.compared = frames, compared
     result.wall_s = time.perf_counter() - t0
     if check_internals:
         _compare_u(result, logged_u)
