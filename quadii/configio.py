@@ -209,16 +209,16 @@ class ConfigNode:
             if default is None:
                 raise self.missing(key, expected)
             return tuple(float(v) for v in default)
-        value = self._data[key]
+        given = value = self._data[key]     # errors show what the file says, not the broadcast list
         if allow_scalar and as_number(value) is not None:
             value = [value] * length
         if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.error(key, value, expected)
+            raise self.error(key, given, expected)
         out = []
         for item in value:
             number = as_number(item)
             if number is None or not self._in_range(number, minimum, maximum, exclusive_min):
-                raise self.error(key, value, expected)
+                raise self.error(key, given, expected)
             out.append(number)
         return tuple(out)
 
