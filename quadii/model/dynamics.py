@@ -27,7 +27,6 @@ simulator runs this at 1 kHz and must stay far faster than real time.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import NamedTuple
 
 from quadii.model.params import ROTOR_SPIN, VehicleParams
@@ -35,9 +34,6 @@ from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.types import IDENTITY_QUAT, ZERO3, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
-_Deriv = Callable[[float, float, float, float, float, float, float, float, float, float,
-                   tuple[float, ...], tuple[float, ...]], tuple[float, ...]]
-
 
 
 class RigidBodyState(NamedTuple):
@@ -83,7 +79,16 @@ class QuadrotorDynamics:
         self._cd = params.drag_coefficient
         self._jr = params.rotor_inertia_kgm2
         self._s1, self._s2, self._s3, self._s4 = ROTOR_SPIN
-        self._deriv = self._make_deriv()
+        inv_m = 1.0 / params.mass_kg
+        jx, jy, jz = params.inertia_kgm2
+        ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
+        kx, ky, kz = params.translational_damping
+        kr, kp, kq = params.rotational_damping
+        # eqs. (10) and (4) divided through by m and J once: K_xi / m, K_Theta / J and the
+        # inertia differences of Omega x J Omega over J, so a stage needs no division
+        self._inv_m, self._inv_j = inv_m, (ijx, ijy, ijz)
+        self._k = (params.gravity_mps2, kx * inv_m, ky * inv_m, kz * inv_m, kr * ijx, kp * ijy, kq * ijz,
+                   (jz - jy) * ijx, (jx - jz) * ijy, (jy - jx) * ijz)
         self._decay_dt, self._e_half = 0.0, 1.0       # cached exp(-dt / 2 T_m) for the last dt
 
     def clamp_command(self, omega_cmd: Rotor4) -> Rotor4:
@@ -110,112 +115,149 @@ class QuadrotorDynamics:
         """
         c1, c2, c3, c4 = self.clamp_command(omega_cmd)
         r1, r2, r3, r4 = state.rotor_speeds
-        forces = self._rotor_forces
+        rotor = self._rotor_terms
         if self._tm > 0.0:
             # exact first-order response to a held command, at the RK4 stage times
             if dt != self._decay_dt:
                 self._decay_dt, self._e_half = dt, math.exp(-0.5 * dt / self._tm)
             e_half = self._e_half
             e_full = e_half * e_half
-            f_start = forces(r1, r2, r3, r4)
-            f_half = forces(c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,
-                            c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half)
             w_end: Rotor4 = (c1 + (r1 - c1) * e_full, c2 + (r2 - c2) * e_full,
                              c3 + (r3 - c3) * e_full, c4 + (r4 - c4) * e_full)
-            f_end = forces(*w_end)
+            f_start = rotor(r1, r2, r3, r4, torque_disturbance)
+            f_half = rotor(c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,
+                           c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half, torque_disturbance)
+            f_end = rotor(w_end[0], w_end[1], w_end[2], w_end[3], torque_disturbance)
         else:
             # ideal motors follow the command at once
             w_end = (c1, c2, c3, c4)
-            f_start = f_half = f_end = forces(c1, c2, c3, c4)
+            f_start = f_half = f_end = rotor(c1, c2, c3, c4, torque_disturbance)
 
+        # The four RK4 stages are written out on local floats: at 1 kHz the call and tuple
+        # layers of a generic right-hand-side function cost as much as its arithmetic.
+        # Stage k evaluates, at its (v, q, Omega) and rotor terms (a_T, alpha, gyro):
+        #   a       = a_T R(q) e3 - (K_xi/m) v + F_ext/m - g e3                        (10)
+        #   q_dot   = 1/2 q (x) (0, Omega)                                              (2)
+        #   Omega_dot = alpha - gyro - (K_Theta/J) Omega - (Omega x J Omega)/J       (4), (6)
+        g, kxm, kym, kzm, krx, kpy, kqz, jzy, jxz, jyx = self._k
+        inv_m = self._inv_m
+        fx, fy, fz = force_disturbance
+        bx, by, bz = fx * inv_m, fy * inv_m, fz * inv_m - g     # acceleration independent of the state
         px, py, pz = state.position
         vx, vy, vz = state.velocity
         qw, qx, qy, qz = state.attitude
         ox, oy, oz = state.body_rates
-        dist = (*torque_disturbance, *force_disturbance)
-        deriv = self._deriv
         h = 0.5 * dt
-        # classical RK4; stage k: (acceleration, quaternion rate, angular acceleration)
-        ax1, ay1, az1, dw1, dx1, dy1, dz1, ox1, oy1, oz1 = deriv(
-            vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, f_start, dist)
+
+        # stage 1: at t, the state itself
+        a_t, al1, al2, al3, gy1, gy2 = f_start
+        zx = 2.0 * (qx * qz + qw * qy)                 # R e3: third column of R(q), eq. (1)
+        zy = 2.0 * (qy * qz - qw * qx)
+        zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+        ax1 = a_t * zx - kxm * vx + bx
+        ay1 = a_t * zy - kym * vy + by
+        az1 = a_t * zz - kzm * vz + bz
+        dw1 = -0.5 * (qx * ox + qy * oy + qz * oz)
+        dx1 = 0.5 * (qw * ox + qy * oz - qz * oy)
+        dy1 = 0.5 * (qw * oy - qx * oz + qz * ox)
+        dz1 = 0.5 * (qw * oz + qx * oy - qy * ox)
+        ox1 = al1 - gy1 * oy - krx * ox - jzy * oy * oz
+        oy1 = al2 + gy2 * ox - kpy * oy - jxz * ox * oz
+        oz1 = al3 - kqz * oz - jyx * ox * oy
+
+        # stage 2: at t + dt/2 along stage 1
         vx2, vy2, vz2 = vx + h * ax1, vy + h * ay1, vz + h * az1
-        ax2, ay2, az2, dw2, dx2, dy2, dz2, ox2, oy2, oz2 = deriv(
-            vx2, vy2, vz2, qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1,
-            ox + h * ox1, oy + h * oy1, oz + h * oz1, f_half, dist)
+        sw, sx, sy, sz = qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1
+        sox, soy, soz = ox + h * ox1, oy + h * oy1, oz + h * oz1
+        a_t, al1, al2, al3, gy1, gy2 = f_half
+        zx = 2.0 * (sx * sz + sw * sy)
+        zy = 2.0 * (sy * sz - sw * sx)
+        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
+        ax2 = a_t * zx - kxm * vx2 + bx
+        ay2 = a_t * zy - kym * vy2 + by
+        az2 = a_t * zz - kzm * vz2 + bz
+        dw2 = -0.5 * (sx * sox + sy * soy + sz * soz)
+        dx2 = 0.5 * (sw * sox + sy * soz - sz * soy)
+        dy2 = 0.5 * (sw * soy - sx * soz + sz * sox)
+        dz2 = 0.5 * (sw * soz + sx * soy - sy * sox)
+        ox2 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
+        oy2 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
+        oz2 = al3 - kqz * soz - jyx * sox * soy
+
+        # stage 3: at t + dt/2 along stage 2 (same rotor terms)
         vx3, vy3, vz3 = vx + h * ax2, vy + h * ay2, vz + h * az2
-        ax3, ay3, az3, dw3, dx3, dy3, dz3, ox3, oy3, oz3 = deriv(
-            vx3, vy3, vz3, qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2,
-            ox + h * ox2, oy + h * oy2, oz + h * oz2, f_half, dist)
+        sw, sx, sy, sz = qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2
+        sox, soy, soz = ox + h * ox2, oy + h * oy2, oz + h * oz2
+        zx = 2.0 * (sx * sz + sw * sy)
+        zy = 2.0 * (sy * sz - sw * sx)
+        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
+        ax3 = a_t * zx - kxm * vx3 + bx
+        ay3 = a_t * zy - kym * vy3 + by
+        az3 = a_t * zz - kzm * vz3 + bz
+        dw3 = -0.5 * (sx * sox + sy * soy + sz * soz)
+        dx3 = 0.5 * (sw * sox + sy * soz - sz * soy)
+        dy3 = 0.5 * (sw * soy - sx * soz + sz * sox)
+        dz3 = 0.5 * (sw * soz + sx * soy - sy * sox)
+        ox3 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
+        oy3 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
+        oz3 = al3 - kqz * soz - jyx * sox * soy
+
+        # stage 4: at t + dt along stage 3
         vx4, vy4, vz4 = vx + dt * ax3, vy + dt * ay3, vz + dt * az3
-        ax4, ay4, az4, dw4, dx4, dy4, dz4, ox4, oy4, oz4 = deriv(
-            vx4, vy4, vz4, qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3,
-            ox + dt * ox3, oy + dt * oy3, oz + dt * oz3, f_end, dist)
+        sw, sx, sy, sz = qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3
+        sox, soy, soz = ox + dt * ox3, oy + dt * oy3, oz + dt * oz3
+        a_t, al1, al2, al3, gy1, gy2 = f_end
+        zx = 2.0 * (sx * sz + sw * sy)
+        zy = 2.0 * (sy * sz - sw * sx)
+        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
+        ax4 = a_t * zx - kxm * vx4 + bx
+        ay4 = a_t * zy - kym * vy4 + by
+        az4 = a_t * zz - kzm * vz4 + bz
+        dw4 = -0.5 * (sx * sox + sy * soy + sz * soz)
+        dx4 = 0.5 * (sw * sox + sy * soz - sz * soy)
+        dy4 = 0.5 * (sw * soy - sx * soz + sz * sox)
+        dz4 = 0.5 * (sw * soz + sx * soy - sy * sox)
+        ox4 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
+        oy4 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
+        oz4 = al3 - kqz * soz - jyx * sox * soy
+
         s = dt / 6.0
         nqw = qw + s * (dw1 + 2.0 * (dw2 + dw3) + dw4)
         nqx = qx + s * (dx1 + 2.0 * (dx2 + dx3) + dx4)
         nqy = qy + s * (dy1 + 2.0 * (dy2 + dy3) + dy4)
         nqz = qz + s * (dz1 + 2.0 * (dz2 + dz3) + dz4)
         n = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
+        new_z = pz + s * (vz + 2.0 * (vz2 + vz3) + vz4)
         new = RigidBodyState(
-            position=(px + s * (vx + 2.0 * (vx2 + vx3) + vx4),
-                      py + s * (vy + 2.0 * (vy2 + vy3) + vy4),
-                      pz + s * (vz + 2.0 * (vz2 + vz3) + vz4)),
-            velocity=(vx + s * (ax1 + 2.0 * (ax2 + ax3) + ax4),
-                      vy + s * (ay1 + 2.0 * (ay2 + ay3) + ay4),
-                      vz + s * (az1 + 2.0 * (az2 + az3) + az4)),
-            attitude=(nqw * n, nqx * n, nqy * n, nqz * n),
-            body_rates=(ox + s * (ox1 + 2.0 * (ox2 + ox3) + ox4),
-                        oy + s * (oy1 + 2.0 * (oy2 + oy3) + oy4),
-                        oz + s * (oz1 + 2.0 * (oz2 + oz3) + oz4)),
-            rotor_speeds=w_end,
-            on_ground=False,
+            (px + s * (vx + 2.0 * (vx2 + vx3) + vx4), py + s * (vy + 2.0 * (vy2 + vy3) + vy4), new_z),
+            (vx + s * (ax1 + 2.0 * (ax2 + ax3) + ax4), vy + s * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+             vz + s * (az1 + 2.0 * (az2 + az3) + az4)),
+            (nqw * n, nqx * n, nqy * n, nqz * n),
+            (ox + s * (ox1 + 2.0 * (ox2 + ox3) + ox4), oy + s * (oy1 + 2.0 * (oy2 + oy3) + oy4),
+             oz + s * (oz1 + 2.0 * (oz2 + oz3) + oz4)),
+            w_end,
+            False,
         )
-        if new.position[2] > 0.0:
+        if new_z > 0.0:
             return new
         return self._ground_contact(new)
 
-    def _rotor_forces(self, w1: float, w2: float, w3: float, w4: float) -> tuple[float, ...]:
-        """(thrust N, tau_1..3 N m of eq. 7, J_r omega_r) for rotor speeds w (rad/s)."""
+    def _rotor_terms(self, w1: float, w2: float, w3: float, w4: float,
+                     torque_disturbance: Vec3) -> tuple[float, float, float, float, float, float]:
+        """What the rotors at speeds w (rad/s) and d(t) (N m) give one RK4 stage.
+
+        Returns (a_T, alpha_1..3, g_1, g_2): the thrust acceleration b f_bar / m (m/s^2), the
+        angular accelerations (tau_i of eq. 7 + d_i) / J_i (rad/s^2), and the gyroscopic
+        coefficients J_r omega_r / J_x, J_r omega_r / J_y (1/s) of tau_g = Omega x (J_r omega_r e3).
+        """
         q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
         k = self._k_rp
-        return (self._b * (q1 + q2 + q3 + q4), k * (-q1 - q2 + q3 + q4), k * (-q1 + q2 + q3 - q4),
-                self._cd * (q1 - q2 + q3 - q4),
-                self._jr * (self._s1 * w1 + self._s2 * w2 + self._s3 * w3 + self._s4 * w4))
-
-    def _make_deriv(self) -> _Deriv:
-        """The right-hand side with every parameter bound as a local (no attribute lookups)."""
-        p = self.params
-        inv_m = 1.0 / p.mass_kg
-        g = p.gravity_mps2
-        jx, jy, jz = p.inertia_kgm2
-        ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
-        jzy, jxz, jyx = jz - jy, jx - jz, jy - jx
-        kx, ky, kz = p.translational_damping
-        kr, kp, kq = p.rotational_damping
-
-        def deriv(vx: float, vy: float, vz: float, qw: float, qx: float, qy: float, qz: float,
-                  ox: float, oy: float, oz: float, f: tuple[float, ...],
-                  dist: tuple[float, ...]) -> tuple[float, ...]:
-            """(xi_ddot, q_dot, Omega_dot) for the state and the rotor forces f."""
-            thrust, tau1, tau2, tau3, jr_or = f
-            # R e3: third column of the rotation matrix of q (eq. 1)
-            zx = 2.0 * (qx * qz + qw * qy)
-            zy = 2.0 * (qy * qz - qw * qx)
-            zz = 1.0 - 2.0 * (qx * qx + qy * qy)
-            return (
-                (thrust * zx - kx * vx + dist[3]) * inv_m,                                 # (10)
-                (thrust * zy - ky * vy + dist[4]) * inv_m,
-                (thrust * zz - kz * vz + dist[5]) * inv_m - g,
-                -0.5 * (qx * ox + qy * oy + qz * oz),                                      # q_dot
-                0.5 * (qw * ox + qy * oz - qz * oy),
-                0.5 * (qw * oy - qx * oz + qz * ox),
-                0.5 * (qw * oz + qx * oy - qy * ox),
-                (tau1 - jr_or * oy - kr * ox + dist[0] - jzy * oy * oz) * ijx,             # (4), (6)
-                (tau2 + jr_or * ox - kp * oy + dist[1] - jxz * ox * oz) * ijy,
-                (tau3 - kq * oz + dist[2] - jyx * ox * oy) * ijz,
-            )
-
-        return deriv
+        ijx, ijy, ijz = self._inv_j
+        d1, d2, d3 = torque_disturbance
+        jr_or = self._jr * (self._s1 * w1 + self._s2 * w2 + self._s3 * w3 + self._s4 * w4)
+        return (self._b * (q1 + q2 + q3 + q4) * self._inv_m,
+                (k * (-q1 - q2 + q3 + q4) + d1) * ijx, (k * (-q1 + q2 + q3 - q4) + d2) * ijy,
+                (self._cd * (q1 - q2 + q3 - q4) + d3) * ijz, jr_or * ijx, jr_or * ijy)
 
     def _ground_contact(self, s: RigidBodyState) -> RigidBodyState:
         """The ground plane z = 0: no falling through; at rest on it, level and still.
