@@ -36,7 +36,8 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
     - ``ms/sim-s``: median x calls, the wall milliseconds it costs per simulated
       second; ``% budget`` is that against the 20 ms a simulated second may take
       at 50x real time. ``OnboardAttitudeLoop.step`` includes its attitude law
-      (``DOAttitudeController.update``), so only the loop-level rows are added up.
+      (``DOAttitudeController.tau_bar``, the plain-value form of ``update`` that the loop
+      calls), so only the loop-level rows are added up.
 
 [2b] The same pieces timed inside a real ``ClosedLoopSim.run`` (each call of the
     instance's method wrapped in a ``perf_counter_ns`` timer; the parts are found
@@ -78,7 +79,6 @@ if str(REPO) not in sys.path:  # run as a script from a checkout without `pip in
 
 import numpy as np  # noqa: E402
 
-from quadii.control.base import AttitudeMeasurement, AttitudeReference  # noqa: E402
 from quadii.control.do_attitude import DOAttitudeController  # noqa: E402
 from quadii.control.ii_position import IIAdaptivePositionController  # noqa: E402
 from quadii.control.nominal_attitude import NominalAttitudeController  # noqa: E402
@@ -186,7 +186,9 @@ class Recording:
     """Every call the closed loop made in [RECORD_FROM_S, RECORD_TO_S), in order."""
 
     position: list[tuple[float, VehicleState, ReferenceSample]] = field(default_factory=list)
-    attitude: list[tuple[float, AttitudeMeasurement, AttitudeReference]] = field(
+    #: the arguments of the attitude law's ``tau_bar`` (t, Theta, Omega, omega_r, Theta_d,
+    #: Omega_d, Omega_dot_d): what the onboard loop calls at 1 kHz
+    attitude: list[tuple[float, Vec3, Vec3, float, Vec3, Vec3, Vec3]] = field(
         default_factory=list)
     physics: list[tuple[RigidBodyState, Rotor4, float, Vec3, Vec3]] = field(default_factory=list)
     #: ("sp", setpoint) or ("step", (t, attitude, rates, rotor_speeds)), in call order
@@ -246,14 +248,16 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     onboard = find_part(sim, OnboardAttitudeLoop)
     att = onboard.controller
-    att_update = att.update
+    att_tau_bar = att.tau_bar
 
-    def attitude_update(t: float, m: AttitudeMeasurement, r: AttitudeReference) -> Any:
+    def attitude_tau_bar(t: float, e: Vec3, w: Vec3, wr: float, ed: Vec3, wd: Vec3,
+                         ad: Vec3) -> Vec3:
         if keep(t):
-            rec.attitude.append((t, m, r))
-        return att_update(t, m, r)
+            rec.attitude.append((t, e, w, wr, ed, wd, ad))
+        out: Vec3 = att_tau_bar(t, e, w, wr, ed, wd, ad)
+        return out
 
-    patch(att, "update", attitude_update)
+    patch(att, "tau_bar", attitude_tau_bar)
 
     ob_step, ob_set = onboard.step, onboard.set_setpoint
 
@@ -365,10 +369,10 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
             out = [0] * n
             m = len(data)
             for k in range(n):
-                t, meas, ref = data[k % m]
+                t, e, w, wr, ed, wd, ad = data[k % m]
                 tt = t + (k // m) * lap
                 t0 = pc()
-                ctrl.update(tt, meas, ref)
+                ctrl.tau_bar(tt, e, w, wr, ed, wd, ad)
                 out[k] = pc() - t0
             return out
         return run
@@ -482,8 +486,8 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
         ("IIAdaptivePositionController.update", pos_hz,
          position_bench(IIAdaptivePositionController)),
         ("NominalPositionController.update", pos_hz, position_bench(NominalPositionController)),
-        ("DOAttitudeController.update", att_hz, attitude_bench(DOAttitudeController)),
-        ("NominalAttitudeController.update", att_hz, attitude_bench(NominalAttitudeController)),
+        ("DOAttitudeController.tau_bar", att_hz, attitude_bench(DOAttitudeController)),
+        ("NominalAttitudeController.tau_bar", att_hz, attitude_bench(NominalAttitudeController)),
         ("QuadrotorDynamics.step (RK4)", phys_hz, physics_run),
         ("OnboardAttitudeLoop.step (incl. DO law)", att_hz, onboard_run),
         ("ThrustAttitudeMapper.update", pos_hz, mapper_run),
@@ -593,8 +597,8 @@ def _timed(acc: dict[str, list[int]], label: str, fn: Callable[..., Any]) -> Cal
 IN_SITU_PIECES: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...] = (
     ("QuadrotorDynamics.step", lambda sim: find_part(sim, QuadrotorDynamics), "step", False),
     ("OnboardAttitudeLoop.step", lambda sim: find_part(sim, OnboardAttitudeLoop), "step", False),
-    ("  of which DOAttitudeController.update",
-     lambda sim: find_part(sim, OnboardAttitudeLoop).controller, "update", True),
+    ("  of which DOAttitudeController.tau_bar",
+     lambda sim: find_part(sim, OnboardAttitudeLoop).controller, "tau_bar", True),
     ("ClosedLoopSim.ground_step", lambda sim: sim, "ground_step", False),
     ("  of which IIAdaptivePositionController.update",
      lambda sim: sim.position_controller, "update", True),

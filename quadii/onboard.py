@@ -15,16 +15,16 @@ parameters the firmware was built with (the nominal vehicle).
 
 from __future__ import annotations
 
-import math
+from math import sqrt
 
 from quadii.control.base import AttitudeMeasurement, AttitudeReference, Controller, TorqueCommand
 from quadii.control.do_attitude import DOAttitudeController
 from quadii.control.gains import AttitudeGains
 from quadii.control.nominal_attitude import NominalAttitudeController
-from quadii.model.mixer import mix_with_limits
+from quadii.model.mixer import mix, mix_with_limits
 from quadii.model.params import ROTOR_SPIN, VehicleParams
 from quadii.rotation import euler_from_quat, euler_rates, wrap_pi
-from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
+from quadii.types import ZERO3, AttitudeThrustSetpoint, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
 AttitudeController = Controller[AttitudeMeasurement, AttitudeReference, TorqueCommand]
@@ -78,16 +78,22 @@ class OnboardAttitudeLoop:
         sp = self.setpoint
         if sp is None:
             return None
+        th = self._propagate(t, sp)
+        return AttitudeReference((th[0], th[1], th[2]), sp.body_rates)
+
+    def _propagate(self, t: float, sp: AttitudeThrustSetpoint) -> list[float]:
+        """Theta_d (rad) moved to time t (s) along Theta_d_dot = T(Theta_d) Omega_d (eq. 2)."""
         th = self._theta_d
         w = sp.body_rates
-        if self._t_prop is not None and t > self._t_prop and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0):
-            dt = t - self._t_prop
-            d_phi, d_theta, d_psi = euler_rates(th[0], th[1], sp.body_rates)   # eq. (2)
+        t_prop = self._t_prop
+        if t_prop is not None and t > t_prop and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0):
+            dt = t - t_prop
+            d_phi, d_theta, d_psi = euler_rates(th[0], th[1], w)
             th[0] += dt * d_phi
             th[1] += dt * d_theta
             th[2] = wrap_pi(th[2] + dt * d_psi)
         self._t_prop = t
-        return AttitudeReference((th[0], th[1], th[2]), sp.body_rates)
+        return th
 
     def step(self, t: float, attitude: Quat, body_rates: Vec3, rotor_speeds: Rotor4) -> Rotor4:
         """Rotor-speed commands (rad/s) for onboard time t (s) and the onboard estimate.
@@ -97,17 +103,21 @@ class OnboardAttitudeLoop:
             body_rates: gyro, body FLU, rad/s.
             rotor_speeds: the rotor speeds for the gyroscopic term (commanded or measured), rad/s.
         """
-        ref = self.attitude_reference(t)
-        if ref is None or self.setpoint is None:
+        sp = self.setpoint
+        if sp is None:
             self.last_command = (0.0, 0.0, 0.0, 0.0)
             return self.last_command
+        th = self._propagate(t, sp)
         s1, s2, s3, s4 = ROTOR_SPIN
         omega_r = s1 * rotor_speeds[0] + s2 * rotor_speeds[1] + s3 * rotor_speeds[2] + s4 * rotor_speeds[3]
-        meas = AttitudeMeasurement(euler_from_quat(attitude), body_rates, omega_r)
-        tau = self.controller.update(t, meas, ref).tau_bar
-        collective = self.setpoint.thrust * self._f_full
-        result = mix_with_limits(collective, tau, self._w_min, self._w_max)
-        self.saturated = result.saturated
-        w = result.omega_squared
-        self.last_command = (math.sqrt(w[0]), math.sqrt(w[1]), math.sqrt(w[2]), math.sqrt(w[3]))
+        # the law on plain values (no measurement/reference tuples built at 1 kHz); Omega_dot_d = 0
+        tau = self.controller.tau_bar(t, euler_from_quat(attitude), body_rates, omega_r,
+                                      (th[0], th[1], th[2]), sp.body_rates, ZERO3)
+        w_min, w_max = self._w_min, self._w_max
+        w = mix(sp.thrust * self._f_full, tau)
+        if w_min <= min(w) and max(w) <= w_max:
+            self.saturated = False
+        else:
+            w, self.saturated = mix_with_limits(sp.thrust * self._f_full, tau, w_min, w_max)
+        self.last_command = (sqrt(w[0]), sqrt(w[1]), sqrt(w[2]), sqrt(w[3]))
         return self.last_command

@@ -23,6 +23,7 @@ bounded (``eta_max``, ``disturbance_max``) so a sensor glitch cannot wind them u
 from __future__ import annotations
 
 import math
+from typing import NoReturn
 
 from quadii.control.base import (
     AttitudeMeasurement,
@@ -69,26 +70,27 @@ class NominalModelTerms:
         )
 
 
-def check_attitude_inputs(m: AttitudeMeasurement, ref: AttitudeReference) -> None:
-    """ControlError if any input is NaN or infinite (one isfinite on a sum: NaN and inf propagate).
+def reject_attitude_inputs(euler: Vec3, body_rates: Vec3, omega_r: float, euler_d: Vec3,
+                           rates_d: Vec3, accel_d: Vec3) -> NoReturn:
+    """Raise the ControlError for attitude inputs whose sum was found non-finite.
 
-    Written out on scalars because it runs at the onboard rate (1 kHz).
+    The laws test one isfinite on the sum of their inputs (NaN and inf propagate through a
+    sum) and call this only then, to name what was wrong.
     """
-    e, w, re, rw, ra = m.euler, m.body_rates, ref.euler, ref.body_rates, ref.body_accel
-    total = (e[0] + e[1] + e[2] + w[0] + w[1] + w[2] + m.rotor_rate_sum + re[0] + re[1] + re[2]
-             + rw[0] + rw[1] + rw[2] + ra[0] + ra[1] + ra[2])
-    if not math.isfinite(total):
-        require_finite("attitude measurement or reference", e, w, (m.rotor_rate_sum,), re, rw, ra)
-        raise ControlError(f"non-finite attitude input {m}, {ref}: expected finite values")
+    require_finite("attitude measurement or reference", euler, body_rates, (omega_r,), euler_d,
+                   rates_d, accel_d)
+    raise ControlError(f"non-finite attitude input {euler}, {body_rates}, {omega_r}, {euler_d}, "
+                       f"{rates_d}, {accel_d}: expected finite values")
 
 
-def sliding_terms(Lambda: Vec3, m: AttitudeMeasurement, ref: AttitudeReference) -> tuple[Vec3, Vec3, Vec3]:
-    """(e_Omega, T e_Omega, s) of eqs. (28)-(29) for one sample."""
-    phi, theta, psi = m.euler
-    e_theta = (phi - ref.euler[0], theta - ref.euler[1], wrap_pi(psi - ref.euler[2]))
-    ex = m.body_rates[0] - ref.body_rates[0]
-    ey = m.body_rates[1] - ref.body_rates[1]
-    ez = m.body_rates[2] - ref.body_rates[2]
+def sliding_terms(Lambda: Vec3, euler: Vec3, body_rates: Vec3, euler_d: Vec3,
+                  rates_d: Vec3) -> tuple[Vec3, Vec3, Vec3]:
+    """(e_Omega, T e_Omega, s) of eqs. (28)-(29) for one sample (angles rad, rates rad/s)."""
+    phi, theta, psi = euler
+    e_theta = (phi - euler_d[0], theta - euler_d[1], wrap_pi(psi - euler_d[2]))
+    ex = body_rates[0] - rates_d[0]
+    ey = body_rates[1] - rates_d[1]
+    ez = body_rates[2] - rates_d[2]
     sp, cp = math.sin(phi), math.cos(phi)
     tt, sec = math.tan(theta), 1.0 / math.cos(theta)
     T_e = (ex + sp * tt * ey + cp * tt * ez, cp * ey - sp * ez, sp * sec * ey + cp * sec * ez)  # eq. (2)
@@ -98,68 +100,140 @@ def sliding_terms(Lambda: Vec3, m: AttitudeMeasurement, ref: AttitudeReference) 
 
 
 class DOAttitudeController:
-    """The onboard DO-based robust adaptive attitude law of section III-B."""
+    """The onboard DO-based robust adaptive attitude law of section III-B.
+
+    Attributes:
+        eta_hat: the adaptive bounds eta_hat of eq. (34), per axis, rad/s^2.
+        D_hat: the lumped-disturbance estimate of eq. (35), per axis, rad/s^2.
+    """
 
     name = "do"
 
     def __init__(self, nominal: VehicleParams, gains: AttitudeGains) -> None:
         self.nominal = nominal
-        self.gains = gains
         self._model = NominalModelTerms(nominal)
+        self.gains = gains
         self.reset()
+
+    @property
+    def gains(self) -> AttitudeGains:
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: AttitudeGains) -> None:
+        """New gains from the next update on; the states (p, eta_hat, D_hat) are kept."""
+        self._gains = gains
+        g, m = gains, self._model
+        # every constant of eqs. (29)-(36) as one flat tuple: the 1 kHz update unpacks it into
+        # locals at once instead of indexing gain and model tuples per axis
+        self._k = (*g.Lambda, *g.k_s, *g.l_Omega, *g.gamma_eta, *g.sigma_eta, 1.0 / g.epsilon,
+                   g.eta_max, g.disturbance_max, *m.A1, *m.A2, *m.A3, *m.B)
 
     def reset(self) -> None:
         self._clock = Clock()
-        self.eta_hat = [0.0, 0.0, 0.0]
-        self.p: list[float] | None = None
-        self.D_hat = [0.0, 0.0, 0.0]
-        self._last_s: Vec3 = (0.0, 0.0, 0.0)
-        self._last_e_omega: Vec3 = (0.0, 0.0, 0.0)
-        self._last_tau: Vec3 | None = None
+        self.eta_hat: Vec3 = (0.0, 0.0, 0.0)
+        self.p: Vec3 | None = None
+        self.D_hat: Vec3 = (0.0, 0.0, 0.0)
+        #: (s, e_Omega, tau_bar) of the last update, for internals()
+        self._last: tuple[Vec3, Vec3, Vec3] | None = None
 
     def update(
         self, t: float, measurement: AttitudeMeasurement, reference: AttitudeReference
     ) -> TorqueCommand:
         """tau_bar (rad^2/s^2) for the attitude measured at vehicle time t (s)."""
-        check_attitude_inputs(measurement, reference)
+        return TorqueCommand(self.tau_bar(t, measurement.euler, measurement.body_rates,
+                                          measurement.rotor_rate_sum, reference.euler,
+                                          reference.body_rates, reference.body_accel))
+
+    def tau_bar(self, t: float, euler: Vec3, body_rates: Vec3, omega_r: float, euler_d: Vec3,
+                rates_d: Vec3, accel_d: Vec3) -> Vec3:
+        """:meth:`update` on plain values (what the onboard loop calls at 1 kHz), rad^2/s^2.
+
+        Args:
+            t: vehicle time, s.  euler: Theta = (phi, theta, psi), rad.  body_rates: Omega, body
+            FLU, rad/s.  omega_r: rotor-speed sum of the gyroscopic term, rad/s.  euler_d,
+            rates_d, accel_d: Theta_d (rad), Omega_d (rad/s), Omega_dot_d (rad/s^2).
+
+        Written out per axis on local floats (the same arithmetic, in the same order, as
+        :func:`sliding_terms` and :meth:`NominalModelTerms.nominal_torque`; the tests check
+        that this law with its observer and bound switched off is exactly eq. (32)).
+        """
+        phi, theta, psi = euler
+        ox, oy, oz = body_rates
+        phi_d, theta_d, psi_d = euler_d
+        oxd, oyd, ozd = rates_d
+        axd, ayd, azd = accel_d
+        if not math.isfinite(phi + theta + psi + ox + oy + oz + omega_r + phi_d + theta_d + psi_d
+                             + oxd + oyd + ozd + axd + ayd + azd):
+            reject_attitude_inputs(euler, body_rates, omega_r, euler_d, rates_d, accel_d)
         dt = self._clock.advance(t)
-        g = self.gains
-        e_omega, T_e, s = sliding_terms(g.Lambda, measurement, reference)
-        inv_eps = 1.0 / g.epsilon
-        th = (math.tanh(s[0] * inv_eps), math.tanh(s[1] * inv_eps), math.tanh(s[2] * inv_eps))
-        eta, l_omega, lim = self.eta_hat, g.l_Omega, g.disturbance_max
+        (L1, L2, L3, ks1, ks2, ks3, l1, l2, l3, ge1, ge2, ge3, se1, se2, se3, inv_eps, eta_max, lim,
+         A11, A12, A13, A21, A22, A23, A31, A32, A33, B1, B2, B3) = self._k
+
+        # e_Omega, T(Theta) e_Omega (eq. 2) and s (eq. 29); the yaw error wrapped to [-pi, pi)
+        ex, ey, ez = ox - oxd, oy - oyd, oz - ozd
+        sp, cp = math.sin(phi), math.cos(phi)
+        tt, sec = math.tan(theta), 1.0 / math.cos(theta)
+        Te1 = ex + sp * tt * ey + cp * tt * ez
+        Te2 = cp * ey - sp * ez
+        Te3 = sp * sec * ey + cp * sec * ez
+        s1 = L1 * (phi - phi_d) + ex
+        s2 = L2 * (theta - theta_d) + ey
+        s3 = L3 * ((psi - psi_d + _PI) % _TWO_PI - _PI) + ez
+        th1, th2, th3 = math.tanh(s1 * inv_eps), math.tanh(s2 * inv_eps), math.tanh(s3 * inv_eps)
+
+        eta1, eta2, eta3 = self.eta_hat
         if self.p is None:
-            self.p = [-l_omega[0] * e_omega[0], -l_omega[1] * e_omega[1], -l_omega[2] * e_omega[2]]
-            p = self.p                                                   # D_hat(0) = 0
+            p1, p2, p3 = -l1 * ex, -l2 * ey, -l3 * ez                   # D_hat(0) = 0
         else:
-            p = self.p
+            p1, p2, p3 = self.p
             if dt > 0.0:
-                for i in (0, 1, 2):
-                    eta_dot = g.gamma_eta[i] * (th[i] * s[i] - g.sigma_eta[i] * eta[i])      # (34)
-                    p_dot = -l_omega[i] * (-g.k_s[i] * s[i] - g.Lambda[i] * T_e[i]
-                                           - th[i] * eta[i])                                # (35)
-                    e = eta[i] + dt * eta_dot
-                    eta[i] = 0.0 if e < 0.0 else (g.eta_max if e > g.eta_max else e)
-                    p[i] += dt * p_dot
-        d_hat = self.D_hat
-        for i in (0, 1, 2):
-            d = p[i] + l_omega[i] * e_omega[i]                                               # (35)
-            if d > lim or d < -lim:
-                d = lim if d > 0 else -lim
-                p[i] = d - l_omega[i] * e_omega[i]
-            d_hat[i] = d
-        tau_N = self._model.nominal_torque(g.k_s, g.Lambda, s, T_e, measurement.body_rates,
-                                           measurement.rotor_rate_sum, reference.body_accel)
-        B = self._model.B
-        tau = (tau_N[0] + (-th[0] * eta[0] - d_hat[0]) / B[0],
-               tau_N[1] + (-th[1] * eta[1] - d_hat[1]) / B[1],
-               tau_N[2] + (-th[2] * eta[2] - d_hat[2]) / B[2])                               # (31), (36)
-        self._last_s, self._last_e_omega, self._last_tau = s, e_omega, tau
-        return TorqueCommand(tau)
+                # eq. (35)'s p_dot uses eta_hat before this step's eq. (34) update
+                p1 += dt * (-l1 * (-ks1 * s1 - L1 * Te1 - th1 * eta1))                   # (35)
+                p2 += dt * (-l2 * (-ks2 * s2 - L2 * Te2 - th2 * eta2))
+                p3 += dt * (-l3 * (-ks3 * s3 - L3 * Te3 - th3 * eta3))
+                e1 = eta1 + dt * (ge1 * (th1 * s1 - se1 * eta1))                         # (34)
+                e2 = eta2 + dt * (ge2 * (th2 * s2 - se2 * eta2))
+                e3 = eta3 + dt * (ge3 * (th3 * s3 - se3 * eta3))
+                eta1 = 0.0 if e1 < 0.0 else (eta_max if e1 > eta_max else e1)
+                eta2 = 0.0 if e2 < 0.0 else (eta_max if e2 > eta_max else e2)
+                eta3 = 0.0 if e3 < 0.0 else (eta_max if e3 > eta_max else e3)
+                self.eta_hat = (eta1, eta2, eta3)
+        # D_hat = p + l_Omega e_Omega (35), bounded by moving p
+        d1, d2, d3 = p1 + l1 * ex, p2 + l2 * ey, p3 + l3 * ez
+        if d1 > lim or d1 < -lim:
+            d1 = lim if d1 > 0 else -lim
+            p1 = d1 - l1 * ex
+        if d2 > lim or d2 < -lim:
+            d2 = lim if d2 > 0 else -lim
+            p2 = d2 - l2 * ey
+        if d3 > lim or d3 < -lim:
+            d3 = lim if d3 > 0 else -lim
+            p3 = d3 - l3 * ez
+        self.p = (p1, p2, p3)
+        self.D_hat = (d1, d2, d3)
+
+        # tau_bar = tau_N (32) + tau_RA (36), with phi_1 = (oy oz, ox oz, ox oy),
+        # phi_2 = omega_r (-oy, ox, 0), phi_3 = -Omega
+        tau = (
+            (-ks1 * s1 - L1 * Te1 - A11 * (oy * oz) - A21 * (-oy * omega_r) - A31 * -ox + axd) / B1
+            + (-th1 * eta1 - d1) / B1,
+            (-ks2 * s2 - L2 * Te2 - A12 * (ox * oz) - A22 * (ox * omega_r) - A32 * -oy + ayd) / B2
+            + (-th2 * eta2 - d2) / B2,
+            (-ks3 * s3 - L3 * Te3 - A13 * (ox * oy) - A23 * 0.0 - A33 * -oz + azd) / B3
+            + (-th3 * eta3 - d3) / B3,
+        )
+        self._last = ((s1, s2, s3), (ex, ey, ez), tau)
+        return tau
 
     def internals(self) -> dict[str, Signal]:
         """s, e_omega, D_hat (rad/s^2), eta_hat (rad/s^2), tau_bar (last update; empty before)."""
-        if self._last_tau is None:
+        if self._last is None:
             return {}
-        return {"s": self._last_s, "e_omega": self._last_e_omega, "D_hat": tuple(self.D_hat),
-                "eta_hat": tuple(self.eta_hat), "tau_bar": self._last_tau}
+        s, e_omega, tau = self._last
+        return {"s": s, "e_omega": e_omega, "D_hat": self.D_hat, "eta_hat": self.eta_hat,
+                "tau_bar": tau}
+
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
