@@ -27,7 +27,7 @@ from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.model.dynamics import RigidBodyState
 from quadii.sim.scenario import Scenario
 from quadii.sim.world import SimulatedWorld
-from quadii.types import ReferenceSample, VehicleState
+from quadii.types import ZERO3, ReferenceSample, VehicleState
 
 #: A flight counts as diverged past these (position error m, tilt rad).
 DIVERGED_POSITION_ERROR_M = 5.0
@@ -135,18 +135,18 @@ class ClosedLoopSim:
         trace = Trace()
         diverged, reason = False, ""
         wall0 = time.perf_counter()
-        for k in range(n_steps):
-            if k % pos_every == 0:
-                meas = world.telemetry()
-                if meas is not None:
-                    self.ground_step(meas)
-                ref_now = sc.trajectory.sample(world.t)
-                self._record(trace, world.state, ref_now)
-                reason = self._divergence(world.state, ref_now)
-                if reason:
-                    diverged = True
-                    break
-            world.step()
+        for k in range(0, n_steps, pos_every):
+            # a ground tick, then the physics steps up to the next one
+            meas = world.telemetry()
+            if meas is not None:
+                self.ground_step(meas)
+            ref_now = sc.trajectory.sample(world.t)
+            self._record(trace, world.state, ref_now)
+            reason = self._divergence(world.state, ref_now)
+            if reason:
+                diverged = True
+                break
+            world.advance(min(pos_every, n_steps - k))
         wall = time.perf_counter() - wall0
         return self._score(trace, world.t, wall, diverged, reason)
 
@@ -161,8 +161,7 @@ class ClosedLoopSim:
         trace.attitude_d.append(sp.attitude if sp else (1.0, 0.0, 0.0, 0.0))
         trace.mb_estimate.append(self._last_mb)
         trace.thrust.append(sp.thrust if sp else 0.0)
-        d_hat = getattr(self.onboard.controller, "D_hat", None)      # the DO law's; none for eq. (32)
-        trace.D_hat.append((d_hat[0], d_hat[1], d_hat[2]) if d_hat is not None else (0.0, 0.0, 0.0))
+        trace.D_hat.append(getattr(self.onboard.controller, "D_hat", ZERO3))   # none for eq. (32)
 
     def _divergence(self, state: RigidBodyState, ref_now: ReferenceSample) -> str:
         t = ref_now.t

@@ -20,7 +20,7 @@ from quadii.model.sensing import GaussianNoise, TelemetrySensor, noisy_attitude
 from quadii.onboard import OnboardAttitudeLoop
 from quadii.rotation import quat_from_euler
 from quadii.sim.scenario import Scenario
-from quadii.types import VehicleState
+from quadii.types import Quat, Vec3, VehicleState
 
 Rotor4 = tuple[float, float, float, float]
 
@@ -74,25 +74,50 @@ class SimulatedWorld:
 
     def step(self) -> None:
         """Advance one physics step."""
-        k = self.steps
-        state = self.state
-        if k % self.attitude_every == 0:
-            if self.motors_enabled:
-                att, rates = state.attitude, state.body_rates
-                if self._noisy_onboard:
-                    if self._att_noise.sigma > 0.0:
-                        att = noisy_attitude(att, self._att_noise)
-                    if self._rate_noise.sigma > 0.0:
-                        n = self._rate_noise.draw()
-                        rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
-                self.omega_cmd = self.onboard.step(k * self.dt, att, rates, self.omega_cmd)
-            else:
-                self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
-        if self._disturbed:
-            torque, force = self.scenario.disturbance.evaluate(k * self.dt)
-            state = self.dynamics.step(state, self.omega_cmd, self.dt, torque, force)
-        else:
-            state = self.dynamics.step(state, self.omega_cmd, self.dt)
-        self.state = state
-        self.steps = k + 1
-        self.sensor.record((k + 1) * self.dt, state)
+        self.advance(1)
+
+    def advance(self, n: int) -> None:
+        """Advance ``n`` physics steps: the same as ``n`` calls of :meth:`step`.
+
+        The loop's attribute lookups are done once per call rather than once per step (the
+        in-process closed loop runs the 10 steps between ground ticks in one call). Nothing
+        outside the world may change it in between, so the locals stay valid; on an exception
+        (a ControlError of the attitude law) the completed steps are kept.
+        """
+        dt = self.dt
+        every = self.attitude_every
+        onboard_step = self.onboard.step
+        physics_step = self.dynamics.step
+        record = self.sensor.record
+        evaluate = self.scenario.disturbance.evaluate if self._disturbed else None
+        motors = self.motors_enabled
+        noisy = self._noisy_onboard
+        state, steps, cmd = self.state, self.steps, self.omega_cmd
+        try:
+            for k in range(steps, steps + n):
+                if k % every == 0:
+                    if motors:
+                        att, rates = state.attitude, state.body_rates
+                        if noisy:
+                            att, rates = self._noisy_estimate(att, rates)
+                        cmd = onboard_step(k * dt, att, rates, cmd)
+                    else:
+                        cmd = (0.0, 0.0, 0.0, 0.0)
+                if evaluate is not None:
+                    torque, force = evaluate(k * dt)
+                    state = physics_step(state, cmd, dt, torque, force)
+                else:
+                    state = physics_step(state, cmd, dt)
+                steps = k + 1
+                record(steps * dt, state)
+        finally:
+            self.state, self.steps, self.omega_cmd = state, steps, cmd
+
+    def _noisy_estimate(self, att: Quat, rates: Vec3) -> tuple[Quat, Vec3]:
+        """The onboard attitude estimate and gyro: the true values plus the onboard noise."""
+        if self._att_noise.sigma > 0.0:
+            att = noisy_attitude(att, self._att_noise)
+        if self._rate_noise.sigma > 0.0:
+            n = self._rate_noise.draw()
+            rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
+        return att, rates
