@@ -195,6 +195,7 @@ class Recording:
     onboard: list[tuple[str, Any]] = field(default_factory=list)
     mapper: list[tuple[float, Vec3, float, float]] = field(default_factory=list)
     sensor: list[tuple[float, RigidBodyState]] = field(default_factory=list)
+    #: the times of every Trajectory.sample call (ground law and scoring)
     traj_t: list[float] = field(default_factory=list)
 
 
@@ -241,7 +242,6 @@ def record_inputs(scenario: Scenario) -> Recording:
     def position_update(t: float, m: VehicleState, r: ReferenceSample) -> Any:
         if keep(t):
             rec.position.append((t, m, r))
-            rec.traj_t.append(r.t)
         return pc_update(t, m, r)
 
     patch(pc, "update", position_update)
@@ -311,7 +311,21 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     patch(sensor, "record", sensor_step)
 
-    sim.run(duration_s=hi)
+    # every Trajectory.sample call of the loop (the class is patched for the run: trajectories
+    # have __slots__), to replay them and to count how many a ground tick makes
+    traj_cls = type(sim.scenario.trajectory)
+    traj_sample = traj_cls.sample
+
+    def sample_traj(self: Any, t: float) -> ReferenceSample:
+        if keep(t):
+            rec.traj_t.append(t)
+        return traj_sample(self, t)
+
+    traj_cls.sample = sample_traj  # type: ignore[method-assign]
+    try:
+        sim.run(duration_s=hi)
+    finally:
+        traj_cls.sample = traj_sample  # type: ignore[method-assign]
     return rec
 
 
@@ -491,7 +505,7 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
         ("QuadrotorDynamics.step (RK4)", phys_hz, physics_run),
         ("OnboardAttitudeLoop.step (incl. DO law)", att_hz, onboard_run),
         ("ThrustAttitudeMapper.update", pos_hz, mapper_run),
-        ("Trajectory.sample (2 per ground tick)", 2.0 * pos_hz, trajectory_run),
+        ("Trajectory.sample", len(rec.traj_t) / (RECORD_TO_S - RECORD_FROM_S), trajectory_run),
         ("TelemetrySensor.record", phys_hz, sensor_run),
         ("TelemetrySensor.sample", pos_hz, sample_run),
         ("DisturbanceModel.evaluate", phys_hz, disturbance_run),
@@ -503,7 +517,7 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
 LOOP_ROWS = (
     "IIAdaptivePositionController.update", "QuadrotorDynamics.step (RK4)",
     "OnboardAttitudeLoop.step (incl. DO law)", "ThrustAttitudeMapper.update",
-    "Trajectory.sample (2 per ground tick)", "TelemetrySensor.record", "TelemetrySensor.sample",
+    "Trajectory.sample", "TelemetrySensor.record", "TelemetrySensor.sample",
     "DisturbanceModel.evaluate",
 )
 

@@ -113,11 +113,11 @@ class OnboardAttitudeLoop:
         # the law on plain values (no measurement/reference tuples built at 1 kHz); Omega_dot_d = 0
         tau = self.controller.tau_bar(t, euler_from_quat(attitude), body_rates, omega_r,
                                       (th[0], th[1], th[2]), sp.body_rates, ZERO3)
-        w_min, w_max = self._w_min, self._w_max
-        w = mix(sp.thrust * self._f_full, tau)
-        if w_min <= min(w) and max(w) <= w_max:
-            self.saturated = False
+        lo, hi = self._w_min, self._w_max
+        w1, w2, w3, w4 = mix(sp.thrust * self._f_full, tau)
+        if lo <= w1 <= hi and lo <= w2 <= hi and lo <= w3 <= hi and lo <= w4 <= hi:
+            self.saturated = False      # the common case, without mix_with_limits' result tuple
         else:
-            w, self.saturated = mix_with_limits(sp.thrust * self._f_full, tau, w_min, w_max)
-        self.last_command = (sqrt(w[0]), sqrt(w[1]), sqrt(w[2]), sqrt(w[3]))
+            (w1, w2, w3, w4), self.saturated = mix_with_limits(sp.thrust * self._f_full, tau, lo, hi)
+        self.last_command = (sqrt(w1), sqrt(w2), sqrt(w3), sqrt(w4))
         return self.last_command

@@ -59,6 +59,11 @@ class RigidBodyState(NamedTuple):
                              + sum(self.body_rates) + sum(self.rotor_speeds))
 
 
+#: RigidBodyState built from its field tuple without the generated Python-level __new__ (what
+#: NamedTuple._make does too): half the cost of RigidBodyState(...), once per physics step
+_new_state = tuple.__new__
+
+
 def hover_state(params: VehicleParams, position: Vec3 = (0.0, 0.0, 1.0), yaw: float = 0.0) -> RigidBodyState:
     """A state at rest in the air with every rotor at the hover speed of ``params``."""
     omega = math.sqrt(params.hover_collective / 4.0)
@@ -91,13 +96,6 @@ class QuadrotorDynamics:
                    (jz - jy) * ijx, (jx - jz) * ijy, (jy - jx) * ijz)
         self._decay_dt, self._e_half = 0.0, 1.0       # cached exp(-dt / 2 T_m) for the last dt
 
-    def clamp_command(self, omega_cmd: Rotor4) -> Rotor4:
-        """Rotor-speed commands within [omega_min, omega_max], rad/s."""
-        lo, hi = self._wmin, self._wmax
-        a, b, c, d = omega_cmd
-        return (lo if a < lo else (hi if a > hi else a), lo if b < lo else (hi if b > hi else b),
-                lo if c < lo else (hi if c > hi else c), lo if d < lo else (hi if d > hi else d))
-
     def step(
         self,
         state: RigidBodyState,
@@ -113,7 +111,12 @@ class QuadrotorDynamics:
             torque_disturbance: d(t) of eq. (6), body FLU, N m.
             force_disturbance: external force, world ENU, N (Remark 3's horizontal wind).
         """
-        c1, c2, c3, c4 = self.clamp_command(omega_cmd)
+        lo, hi = self._wmin, self._wmax              # the command within [omega_min, omega_max]
+        c1, c2, c3, c4 = omega_cmd
+        c1 = lo if c1 < lo else (hi if c1 > hi else c1)
+        c2 = lo if c2 < lo else (hi if c2 > hi else c2)
+        c3 = lo if c3 < lo else (hi if c3 > hi else c3)
+        c4 = lo if c4 < lo else (hi if c4 > hi else c4)
         r1, r2, r3, r4 = state.rotor_speeds
         rotor = self._rotor_terms
         if self._tm > 0.0:
@@ -228,7 +231,7 @@ class QuadrotorDynamics:
         nqz = qz + s * (dz1 + 2.0 * (dz2 + dz3) + dz4)
         n = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
         new_z = pz + s * (vz + 2.0 * (vz2 + vz3) + vz4)
-        new = RigidBodyState(
+        new = _new_state(RigidBodyState, (
             (px + s * (vx + 2.0 * (vx2 + vx3) + vx4), py + s * (vy + 2.0 * (vy2 + vy3) + vy4), new_z),
             (vx + s * (ax1 + 2.0 * (ax2 + ax3) + ax4), vy + s * (ay1 + 2.0 * (ay2 + ay3) + ay4),
              vz + s * (az1 + 2.0 * (az2 + az3) + az4)),
@@ -237,7 +240,7 @@ class QuadrotorDynamics:
              oz + s * (oz1 + 2.0 * (oz2 + oz3) + oz4)),
             w_end,
             False,
-        )
+        ))
         if new_z > 0.0:
             return new
         return self._ground_contact(new)

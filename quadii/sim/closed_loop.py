@@ -138,9 +138,14 @@ class ClosedLoopSim:
         for k in range(0, n_steps, pos_every):
             # a ground tick, then the physics steps up to the next one
             meas = world.telemetry()
+            t_now = world.t
+            ref_now: ReferenceSample | None = None
             if meas is not None:
-                self.ground_step(meas)
-            ref_now = sc.trajectory.sample(world.t)
+                ref = self.ground_step(meas)
+                if meas.t == t_now:     # undelayed telemetry: the ground sampled the same time
+                    ref_now = ref
+            if ref_now is None:         # the reference at the true time, for the score
+                ref_now = sc.trajectory.sample(t_now)
             self._record(trace, world.state, ref_now)
             reason = self._divergence(world.state, ref_now)
             if reason:
