@@ -54,19 +54,33 @@ def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
+def _beta_1(gamma_1: float, e_D: float, v: float) -> float:
+    """beta_1 of eq. (19), closed form, one axis."""
+    return -gamma_1 * (0.5 * e_D * e_D + v * e_D)
+
+
+def _beta_2(k_P: float, k_I: float, k_D: float, gamma_1: float, gamma_2: float, G: float,
+            e_I: float, e_P: float, e_D: float, v: float, a: float, theta_hat_1: float) -> float:
+    """beta_2 of eq. (19), closed form, one axis."""
+    integral = (-theta_hat_1 * (0.5 * e_D * e_D + v * e_D)
+                + gamma_1 * (e_D**4 / 8.0 + 0.5 * v * e_D**3 + 0.5 * v * v * e_D * e_D))
+    return gamma_2 * (k_P * e_P * e_D + k_I * e_I * e_D + 0.5 * k_D * e_D * e_D
+                      - G * e_D - a * e_D + integral)
+
+
 class IIAdaptivePositionController:
     """The ground-side I&I adaptive position law (section III-A).
 
     Args:
         nominal: the nominal vehicle parameters (g, and m_N/b_N for the estimate bounds).
-        gains: PositionGains (section V by default).
+        gains: PositionGains (section V by default); fixed for the controller's life.
     """
 
     name = "ii"
 
     def __init__(self, nominal: VehicleParams, gains: PositionGains) -> None:
         self.nominal = nominal
-        self.gains = gains
+        self._gains = gains
         self._G = (0.0, 0.0, nominal.gravity_mps2)
         mb_n = nominal.mass_over_thrust
         self._mb_lo = gains.mb_bounds_ratio[0] * mb_n
@@ -74,7 +88,17 @@ class IIAdaptivePositionController:
         self._single = gains.mb_estimator == "single"
         # the axes whose m/b estimate is adapted: only z (index 2) under Remark 4
         self._mb_axes = (2,) if self._single else (0, 1, 2)
+        g = gains
+        #: per axis (k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, |e_I| limit, adapts m/b),
+        #: unpacked once per axis in update() rather than indexed term by term
+        self._axes = tuple(
+            (g.k_P[i], g.k_I[i], g.k_D[i], g.gamma_1[i], g.gamma_2[i], g.sigma_1[i], g.sigma_2[i],
+             self._G[i], g.integral_limit_m_s[i], i in self._mb_axes) for i in range(3))
         self.reset()
+
+    @property
+    def gains(self) -> PositionGains:
+        return self._gains
 
     def reset(self) -> None:
         """Back to the initial estimates (theta_hat_1(0), theta_hat_2(0)) and zero e_I."""
@@ -86,96 +110,83 @@ class IIAdaptivePositionController:
         #: non-empty when the last update had to project the m/b estimate into its bounds
         self.projection_active = ""
 
-    # -- the closed forms of eq. (19) ---------------------------------------------------
-    def _beta_1(self, i: int, e_D: float, v: float) -> float:
-        return -self.gains.gamma_1[i] * (0.5 * e_D * e_D + v * e_D)
-
-    def _beta_2(self, i: int, e_I: float, e_P: float, e_D: float, v: float, a: float,
-                theta_hat_1: float) -> float:
-        g = self.gains
-        integral = (-theta_hat_1 * (0.5 * e_D * e_D + v * e_D)
-                    + g.gamma_1[i] * (e_D**4 / 8.0 + 0.5 * v * e_D**3 + 0.5 * v * v * e_D * e_D))
-        return g.gamma_2[i] * (g.k_P[i] * e_P * e_D + g.k_I[i] * e_I * e_D + 0.5 * g.k_D[i] * e_D * e_D
-                               - self._G[i] * e_D - a * e_D + integral)
-
-    def _r(self, i: int, e_I: float, e_P: float, e_D: float, a: float, theta_1: float,
-           phi_0: float) -> float:
-        g = self.gains
-        return (-g.k_P[i] * e_P - g.k_I[i] * e_I - g.k_D[i] * e_D - theta_1 * phi_0
-                + self._G[i] + a)
-
     # -- the law ------------------------------------------------------------------------
     def update(self, t: float, measurement: VehicleState, reference: ReferenceSample) -> PositionCommand:
-        """u = f_bar R_d e3 (world ENU, rad^2/s^2) for the state measured at vehicle time t (s)."""
+        """u = f_bar R_d e3 (world ENU, rad^2/s^2) for the state measured at vehicle time t (s).
+
+        One pass over the axes per phase (every term of axis i depends on axis i only);
+        the terms are evaluated in the order of the formulas in the module docstring.
+        """
         require_finite("position measurement", measurement.position, measurement.velocity)
         require_finite("reference", reference.position, reference.velocity,
                        reference.acceleration, reference.jerk)
         dt = self._clock.advance(t)
-        g = self.gains
-        e_P = [measurement.position[i] - reference.position[i] for i in range(3)]
-        e_D = [measurement.velocity[i] - reference.velocity[i] for i in range(3)]
+        mp, mv, rp = measurement.position, measurement.velocity, reference.position
         v, a, j = reference.velocity, reference.acceleration, reference.jerk
+        e_P = (mp[0] - rp[0], mp[1] - rp[1], mp[2] - rp[2])
+        e_D = (mv[0] - v[0], mv[1] - v[1], mv[2] - v[2])
+        e_I, theta_hat_1, theta_hat_2 = self.e_I, self.theta_hat_1, self.theta_hat_2
+        axes = self._axes
 
         if dt > 0.0:
-            # e_I_dot = e_P (eq. 14), limited (anti-windup)
-            e_I_new = [_clamp(self.e_I[i] + dt * e_P[i], -g.integral_limit_m_s[i],
-                              g.integral_limit_m_s[i]) for i in range(3)]
-            th1_dot = [0.0, 0.0, 0.0]
-            for i in range(3):
-                phi_0 = -(e_D[i] + v[i])
-                w = -g.k_P[i] * e_P[i] - g.k_I[i] * self.e_I[i] - g.k_D[i] * e_D[i]
-                theta_1 = self.theta_hat_1[i] + self._beta_1(i, e_D[i], v[i])
-                th1_dot[i] = (-g.gamma_1[i] * phi_0 * w + g.gamma_1[i] * e_D[i] * a[i]
-                              - g.gamma_1[i] * g.sigma_1[i] * theta_1)            # eq. (18)
-            for i in self._mb_axes:
-                eI, eP, eD, vi, ai = self.e_I[i], e_P[i], e_D[i], v[i], a[i]
-                th1 = self.theta_hat_1[i]
+            e_I_new = [0.0, 0.0, 0.0]
+            for i in (0, 1, 2):
+                k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb = axes[i]
+                eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
+                # e_I_dot = e_P (eq. 14), limited (anti-windup)
+                e_I_new[i] = _clamp(eI + dt * eP, -e_I_max, e_I_max)
+                th1 = theta_hat_1[i]
                 phi_0 = -(eD + vi)
-                w = -g.k_P[i] * eP - g.k_I[i] * eI - g.k_D[i] * eD
-                theta_1 = th1 + self._beta_1(i, eD, vi)
-                r = self._r(i, eI, eP, eD, ai, theta_1, phi_0)
-                beta_2_i = self._beta_2(i, eI, eP, eD, vi, ai, th1)
-                gamma_2 = g.gamma_2[i]
-                dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
-                dbeta2_dv = gamma_2 * (-th1 * eD + g.gamma_1[i] * (0.5 * eD**3 + vi * eD * eD))
-                dbeta2_da = -gamma_2 * eD
-                th2_dot = (-gamma_2 * g.k_I[i] * eD * eP - gamma_2 * g.k_P[i] * eD * eD
-                           + gamma_2 * r * w
-                           - dbeta2_dth1 * th1_dot[i] - dbeta2_dv * ai - dbeta2_da * j[i]
-                           - gamma_2 * g.sigma_2[i] * (self.theta_hat_2[i] + beta_2_i))  # eq. (18)
-                self.theta_hat_2[i] += dt * th2_dot
-            for i in range(3):
-                self.theta_hat_1[i] += dt * th1_dot[i]
-            self.e_I = e_I_new
+                w = -k_P * eP - k_I * eI - k_D * eD
+                theta_1 = th1 + _beta_1(gamma_1, eD, vi)
+                th1_dot = (-gamma_1 * phi_0 * w + gamma_1 * eD * ai
+                           - gamma_1 * sigma_1 * theta_1)                              # eq. (18)
+                if adapt_mb:
+                    r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * phi_0 + G + ai
+                    beta_2_i = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
+                    dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
+                    dbeta2_dv = gamma_2 * (-th1 * eD + gamma_1 * (0.5 * eD**3 + vi * eD * eD))
+                    dbeta2_da = -gamma_2 * eD
+                    th2_dot = (-gamma_2 * k_I * eD * eP - gamma_2 * k_P * eD * eD
+                               + gamma_2 * r * w
+                               - dbeta2_dth1 * th1_dot - dbeta2_dv * ai - dbeta2_da * j[i]
+                               - gamma_2 * sigma_2 * (theta_hat_2[i] + beta_2_i))      # eq. (18)
+                    theta_hat_2[i] += dt * th2_dot
+                theta_hat_1[i] = th1 + dt * th1_dot
+            self.e_I = e_I = e_I_new
 
         # outputs with the updated states; estimates projected into their bounds
         beta_1 = [0.0, 0.0, 0.0]
         beta_2 = [0.0, 0.0, 0.0]
         r_out = [0.0, 0.0, 0.0]
-        lo1, hi1 = g.damping_bounds_per_s
-        for i in range(3):
-            beta_1[i] = self._beta_1(i, e_D[i], v[i])
-            theta_1 = self.theta_hat_1[i] + beta_1[i]
+        mb = [0.0, 0.0, 0.0]
+        lo1, hi1 = self.gains.damping_bounds_per_s
+        mb_lo, mb_hi = self._mb_lo, self._mb_hi
+        self.projection_active = ""
+        for i in (0, 1, 2):
+            k_P, k_I, k_D, gamma_1, gamma_2, _, _, G, _, adapt_mb = axes[i]
+            eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
+            b1 = beta_1[i] = _beta_1(gamma_1, eD, vi)
+            theta_1 = theta_hat_1[i] + b1
             if theta_1 < lo1 or theta_1 > hi1:
                 theta_1 = _clamp(theta_1, lo1, hi1)
-                self.theta_hat_1[i] = theta_1 - beta_1[i]
-            r_out[i] = self._r(i, self.e_I[i], e_P[i], e_D[i], a[i], theta_1, -(e_D[i] + v[i]))
-        mb = [0.0, 0.0, 0.0]
-        self.projection_active = ""
-        for i in self._mb_axes:
-            beta_2[i] = self._beta_2(i, self.e_I[i], e_P[i], e_D[i], v[i], a[i], self.theta_hat_1[i])
-            total = self.theta_hat_2[i] + beta_2[i]
-            if total < self._mb_lo or total > self._mb_hi:
-                self.projection_active = (f"m/b estimate {total:.4g} outside "
-                                          f"[{self._mb_lo:.4g}, {self._mb_hi:.4g}]")
-                total = _clamp(total, self._mb_lo, self._mb_hi)
-                self.theta_hat_2[i] = total - beta_2[i]
-            mb[i] = total
+                theta_hat_1[i] = theta_1 - b1
+            r_out[i] = -k_P * eP - k_I * eI - k_D * eD - theta_1 * -(eD + vi) + G + ai    # r
+            if adapt_mb:
+                b2 = beta_2[i] = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai,
+                                         theta_hat_1[i])
+                total = theta_hat_2[i] + b2
+                if total < mb_lo or total > mb_hi:
+                    self.projection_active = (f"m/b estimate {total:.4g} outside "
+                                              f"[{mb_lo:.4g}, {mb_hi:.4g}]")
+                    total = _clamp(total, mb_lo, mb_hi)
+                    theta_hat_2[i] = total - b2
+                mb[i] = total
         if self._single:
             mb[0] = mb[1] = mb[2]
         u: Vec3 = (mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2])   # eq. (17)
         # kept as they are; internals() builds the named view only when someone asks (the log)
-        self._last_step = (tuple(self.e_I), e_P, e_D, tuple(self.theta_hat_1), tuple(self.theta_hat_2),
+        self._last_step = (tuple(e_I), e_P, e_D, tuple(theta_hat_1), tuple(theta_hat_2),
                            beta_1, beta_2, r_out, mb[2], u)
         return PositionCommand(u=u, mb_estimate=mb[2])
 
