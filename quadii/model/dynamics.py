@@ -79,19 +79,18 @@ class QuadrotorDynamics:
         self._tm = params.motor.time_constant_s
         self._wmin = params.motor.omega_min_radps
         self._wmax = params.motor.omega_max_radps
-        self._b = params.thrust_coefficient
-        self._k_rp = params.roll_pitch_torque_factor
-        self._cd = params.drag_coefficient
-        self._jr = params.rotor_inertia_kgm2
-        self._s1, self._s2, self._s3, self._s4 = ROTOR_SPIN
         inv_m = 1.0 / params.mass_kg
         jx, jy, jz = params.inertia_kgm2
         ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
         kx, ky, kz = params.translational_damping
         kr, kp, kq = params.rotational_damping
+        self._inv_m = inv_m
+        #: what _rotor_terms needs, one tuple (unpacked at once, three times per step)
+        self._rotor_k = (params.thrust_coefficient, inv_m, params.roll_pitch_torque_factor,
+                         params.drag_coefficient, params.rotor_inertia_kgm2, *ROTOR_SPIN,
+                         ijx, ijy, ijz)
         # eqs. (10) and (4) divided through by m and J once: K_xi / m, K_Theta / J and the
         # inertia differences of Omega x J Omega over J, so a stage needs no division
-        self._inv_m, self._inv_j = inv_m, (ijx, ijy, ijz)
         self._k = (params.gravity_mps2, kx * inv_m, ky * inv_m, kz * inv_m, kr * ijx, kp * ijy, kq * ijz,
                    (jz - jy) * ijx, (jx - jz) * ijy, (jy - jx) * ijz)
         self._decay_dt, self._e_half = 0.0, 1.0       # cached exp(-dt / 2 T_m) for the last dt
@@ -253,14 +252,13 @@ class QuadrotorDynamics:
         angular accelerations (tau_i of eq. 7 + d_i) / J_i (rad/s^2), and the gyroscopic
         coefficients J_r omega_r / J_x, J_r omega_r / J_y (1/s) of tau_g = Omega x (J_r omega_r e3).
         """
+        b, inv_m, k, cd, jr, s1, s2, s3, s4, ijx, ijy, ijz = self._rotor_k
         q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        k = self._k_rp
-        ijx, ijy, ijz = self._inv_j
         d1, d2, d3 = torque_disturbance
-        jr_or = self._jr * (self._s1 * w1 + self._s2 * w2 + self._s3 * w3 + self._s4 * w4)
-        return (self._b * (q1 + q2 + q3 + q4) * self._inv_m,
+        jr_or = jr * (s1 * w1 + s2 * w2 + s3 * w3 + s4 * w4)
+        return (b * (q1 + q2 + q3 + q4) * inv_m,
                 (k * (-q1 - q2 + q3 + q4) + d1) * ijx, (k * (-q1 + q2 + q3 - q4) + d2) * ijy,
-                (self._cd * (q1 - q2 + q3 - q4) + d3) * ijz, jr_or * ijx, jr_or * ijy)
+                (cd * (q1 - q2 + q3 - q4) + d3) * ijz, jr_or * ijx, jr_or * ijy)
 
     def _ground_contact(self, s: RigidBodyState) -> RigidBodyState:
         """The ground plane z = 0: no falling through; at rest on it, level and still.

@@ -20,7 +20,7 @@ from quadii.model.sensing import GaussianNoise, TelemetrySensor, noisy_attitude
 from quadii.onboard import OnboardAttitudeLoop
 from quadii.rotation import quat_from_euler
 from quadii.sim.scenario import Scenario
-from quadii.types import Quat, Vec3, VehicleState
+from quadii.types import VehicleState
 
 Rotor4 = tuple[float, float, float, float]
 
@@ -51,7 +51,6 @@ class SimulatedWorld:
         self.sensor = TelemetrySensor(scenario.sensing, np.random.default_rng(scenario.seed + 1))
         self._att_noise = GaussianNoise(scenario.sensing.onboard_attitude_noise_rad, self._rng)
         self._rate_noise = GaussianNoise(scenario.sensing.onboard_rate_noise_radps, self._rng)
-        self._noisy_onboard = self._att_noise.sigma > 0.0 or self._rate_noise.sigma > 0.0
         self.dt = 1.0 / scenario.rates.physics_hz
         self.attitude_every = scenario.rates.attitude_every
         self.state = initial_world_state(scenario)
@@ -91,15 +90,20 @@ class SimulatedWorld:
         record = self.sensor.record
         evaluate = self.scenario.disturbance.evaluate if self._disturbed else None
         motors = self.motors_enabled
-        noisy = self._noisy_onboard
+        # the onboard estimate's noise sources (None when off); drawn attitude first, then gyro
+        att_noise = self._att_noise if self._att_noise.sigma > 0.0 else None
+        gyro_noise = self._rate_noise.draw if self._rate_noise.sigma > 0.0 else None
         state, steps, cmd = self.state, self.steps, self.omega_cmd
         try:
             for k in range(steps, steps + n):
                 if k % every == 0:
                     if motors:
                         att, rates = state.attitude, state.body_rates
-                        if noisy:
-                            att, rates = self._noisy_estimate(att, rates)
+                        if att_noise is not None:
+                            att = noisy_attitude(att, att_noise)
+                        if gyro_noise is not None:
+                            g = gyro_noise()
+                            rates = (rates[0] + g[0], rates[1] + g[1], rates[2] + g[2])
                         cmd = onboard_step(k * dt, att, rates, cmd)
                     else:
                         cmd = (0.0, 0.0, 0.0, 0.0)
@@ -112,12 +116,3 @@ class SimulatedWorld:
                 record(steps * dt, state)
         finally:
             self.state, self.steps, self.omega_cmd = state, steps, cmd
-
-    def _noisy_estimate(self, att: Quat, rates: Vec3) -> tuple[Quat, Vec3]:
-        """The onboard attitude estimate and gyro: the true values plus the onboard noise."""
-        if self._att_noise.sigma > 0.0:
-            att = noisy_attitude(att, self._att_noise)
-        if self._rate_noise.sigma > 0.0:
-            n = self._rate_noise.draw()
-            rates = (rates[0] + n[0], rates[1] + n[1], rates[2] + n[2])
-        return att, rates
