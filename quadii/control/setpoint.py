@@ -50,6 +50,7 @@ class ThrustAttitudeMapper:
         self._f_min = limits.thrust_min * self._f_full
         self._f_max = limits.thrust_max * self._f_full
         self._tan_tilt = math.tan(limits.tilt_max_rad)
+        self._uz_min = self._f_min * math.cos(limits.tilt_max_rad)   # the least vertical u kept
         self.reset()
 
     def reset(self) -> None:
@@ -66,7 +67,8 @@ class ThrustAttitudeMapper:
         lim = self.limits
         ux, uy, uz = u
         # keep the thrust pointing up with at least the minimum collective
-        uz_eff = max(uz, self._f_min * math.cos(lim.tilt_max_rad))
+        uz_min = self._uz_min
+        uz_eff = uz if uz >= uz_min else uz_min
         horizontal = math.hypot(ux, uy)
         h_max = uz_eff * self._tan_tilt
         self.tilt_limited = horizontal > h_max or uz_eff != uz
@@ -75,10 +77,12 @@ class ThrustAttitudeMapper:
             ux, uy = ux * scale, uy * scale
         f_bar = math.sqrt(ux * ux + uy * uy + uz_eff * uz_eff)
         zx, zy, zz = ux / f_bar, uy / f_bar, uz_eff / f_bar    # desired body z axis R_d e3
-        f_limited = min(max(f_bar, self._f_min), self._f_max)
+        f_min, f_max = self._f_min, self._f_max
+        f_limited = f_min if f_bar < f_min else (f_max if f_bar > f_max else f_bar)
         self.thrust_limited = f_limited != f_bar
         sp, cp = math.sin(yaw), math.cos(yaw)
-        phi_d = math.asin(max(-1.0, min(1.0, zx * sp - zy * cp)))      # eq. (13)
+        s_phi = zx * sp - zy * cp
+        phi_d = math.asin(-1.0 if s_phi < -1.0 else (1.0 if s_phi > 1.0 else s_phi))   # eq. (13)
         theta_d = math.atan2(zx * cp + zy * sp, zz)                   # eq. (13), atan2 form
         psi_d = wrap_pi(yaw)
 
