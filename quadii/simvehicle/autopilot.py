@@ -101,6 +101,22 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_HOME_POSITION: 0.5,
 }
 
+#: Streams no answer to LOCAL_POSITION_NED depends on: the echo of the ground's own command
+#: (ATTITUDE_TARGET), the onboard loop's internals (DEBUG_VECT) and HOME_POSITION. In lockstep
+#: they leave in a second datagram right after the position frame, so the vehicle encodes them
+#: and the ground decodes them while the other side computes (off the lockstep's critical path).
+DEFERRABLE_STREAMS = frozenset({MSG_ATTITUDE_TARGET, MSG_DEBUG_VECT, MSG_HOME_POSITION})
+#: Streams sampled from the telemetry sensor (one sample per step serves all of them).
+SENSOR_STREAMS = frozenset({MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE})
+
+
+def _send_rank(msg_id: int) -> int:
+    """Where a stream goes in a step's telemetry: LOCAL_POSITION_NED after the other streams the
+    ground's answer may use (the attitude of the same sample must be there when it answers), the
+    deferrable ones after it."""
+    return 2 if msg_id in DEFERRABLE_STREAMS else (1 if msg_id == MSG_LOCAL_POSITION_NED else 0)
+
+
 FORCE_DISARM_MAGIC = 21196.0
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_PX4 = 12
@@ -184,6 +200,8 @@ class SimAutopilot:
         self._hb_due: float | None = None
         self._every: dict[int, int] = {}
         self._every_gcd = 1
+        #: (message id, period in steps) of the streams in sending order (see _send_rank)
+        self._streams: list[tuple[int, int]] = []
         for msg_id, hz in self.config.rates_hz.items():
             self._set_rate(msg_id, hz)
         self._pending: deque[Message] = deque()
@@ -245,6 +263,7 @@ class SimAutopilot:
             self._every[msg_id] = max(1, round(physics_hz / min(hz, physics_hz)))
         # no stream is due between multiples of the periods' gcd: skip those steps cheaply
         self._every_gcd = math.gcd(*self._every.values()) if self._every else 1
+        self._streams = sorted(self._every.items(), key=lambda item: _send_rank(item[0]))
 
     def _status(self, severity: MavSeverity, text: str) -> None:
         log.info("sim vehicle: %s", text)
@@ -450,15 +469,58 @@ class SimAutopilot:
     # ------------------------------------------------------------------ time
     def telemetry_now(self) -> list[Message]:
         """The telemetry due at the current step (call once per step, before :meth:`step`)."""
+        first, deferrable = self._telemetry(self.world.steps)
+        return first + deferrable if deferrable else first
+
+    def telemetry_parts(self) -> tuple[list[Message], list[Message]]:
+        """:meth:`telemetry_now` in two parts: what the ground's answer may depend on (ending with
+        LOCAL_POSITION_NED when it is due), then the :data:`DEFERRABLE_STREAMS` (may be sent later)."""
         return self._telemetry(self.world.steps)
+
+    def quiet_steps(self) -> int:
+        """How many steps from the current one on have no telemetry due (0: some is due now).
+
+        :meth:`advance` may run that many steps without :meth:`telemetry_now` missing anything.
+        """
+        k = self.world.steps
+        n = -k % self._every_gcd                     # steps to the next multiple of the periods' gcd
+        hb_due = self._hb_due
+        if hb_due is None:
+            return 0
+        if n:
+            dt = self.world.dt
+            # the first step whose time (steps * dt, as SimulatedWorld.t) reaches the heartbeat
+            i = max(k, math.ceil(hb_due / dt) - 1)
+            while i * dt < hb_due:
+                i += 1
+            n = min(n, i - k)
+        return n
 
     def step(self) -> list[Message]:
         """The vehicle's own monitors, then one physics step; returns status texts raised."""
+        return self.advance(1)
+
+    def advance(self, n: int) -> list[Message]:
+        """:meth:`step` ``n`` times, without the telemetry between them; returns the status texts raised.
+
+        Only for steps :meth:`telemetry_now` has nothing for (``n <= quiet_steps()``, or after
+        :meth:`telemetry_now` for the first of them).
+        """
+        if n < 0:
+            raise ValueError(f"advance({n}): expected a number of steps >= 0")
         world = self.world
-        if world.steps % self._every.get(MSG_LOCAL_POSITION_NED, 10) == 0:
-            self._supervise()
-        world.step()
-        self._battery(world.dt)
+        every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        dt = world.dt
+        end = world.steps + n
+        while world.steps < end:
+            if world.steps % every == 0:
+                self._supervise()
+            # up to the next supervision nothing outside the world acts on it: step it in one go
+            run = min(end - world.steps, every - world.steps % every)
+            for _ in range(run):
+                world.step()
+            for _ in range(run):
+                self._battery(dt)       # the setpoint and the arm state are constant meanwhile
         return self._drain_pending()
 
     def tick(self) -> list[Message]:
@@ -466,6 +528,8 @@ class SimAutopilot:
         return self.telemetry_now() + self.step()
 
     def _drain_pending(self) -> list[Message]:
+        if not self._pending:
+            return []
         out = list(self._pending)
         self._pending.clear()
         return out
@@ -538,7 +602,8 @@ class SimAutopilot:
         amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
         self._used_mah += amps * dt / 3.6
 
-    def _telemetry(self, k: int) -> list[Message]:
+    def _telemetry(self, k: int) -> tuple[list[Message], list[Message]]:
+        """(messages the ground's answer may depend on, deferrable ones) due at step ``k``."""
         out: list[Message] = []
         now = self.t
         if self._hb_due is None or now >= self._hb_due:
@@ -549,39 +614,38 @@ class SimAutopilot:
             # lockstep, where vehicle time runs faster); what poll would send is ours, sent above
             self._hb.poll(self._wall() if self._wall else now)
         if k % self._every_gcd:
-            return out
-        every = self._every
-        due = [msg_id for msg_id, n in every.items()
-               if k % n == 0 and msg_id not in self.config.disabled_streams]
+            return out, []
+        disabled = self.config.disabled_streams
+        due = [msg_id for msg_id, n in self._streams if k % n == 0 and msg_id not in disabled]
+        later: list[Message] = []
         if not due:
-            return out
-        # LOCAL_POSITION_NED last: the ground answers it, and the attitude of the same sample
-        # must already be there when it does
-        due.sort(key=lambda msg_id: msg_id == MSG_LOCAL_POSITION_NED)
+            return out, later
         meas = None
-        if MSG_LOCAL_POSITION_NED in due or MSG_ATTITUDE_QUATERNION in due or MSG_ATTITUDE in due:
+        if not SENSOR_STREAMS.isdisjoint(due):
             meas = self.world.telemetry()
         for msg_id in due:
-            if msg_id in (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE) and meas is None:
+            if msg_id in SENSOR_STREAMS:
+                if meas is None:
+                    continue
+                if msg_id == MSG_LOCAL_POSITION_NED:
+                    out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
+                    self.awaiting_answer = True
+                elif msg_id == MSG_ATTITUDE_QUATERNION:
+                    out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
+                else:
+                    phi, theta, psi = euler_from_quat(meas.attitude)
+                    out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
                 continue
-            if msg_id == MSG_LOCAL_POSITION_NED and meas is not None:
-                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                self.awaiting_answer = True
-            elif msg_id == MSG_ATTITUDE_QUATERNION and meas is not None:
-                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
-            elif msg_id == MSG_ATTITUDE and meas is not None:
-                phi, theta, psi = euler_from_quat(meas.attitude)
-                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
-            else:
-                msg = self._one_message(msg_id)
-                if msg is not None:
-                    out.append(msg)
-                if msg_id == MSG_DEBUG_VECT:
-                    internals = self.world.onboard.controller.internals()
-                    eta = internals.get("eta_hat")
-                    if isinstance(eta, tuple):
-                        out.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
-        return out
+            dst = later if msg_id in DEFERRABLE_STREAMS else out
+            msg = self._one_message(msg_id)
+            if msg is not None:
+                dst.append(msg)
+            if msg_id == MSG_DEBUG_VECT:
+                internals = self.world.onboard.controller.internals()
+                eta = internals.get("eta_hat")
+                if isinstance(eta, tuple):
+                    dst.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
+        return out, later
 
     def _one_message(self, msg_id: int) -> Message | None:
         """One instance of a message (for streams and REQUEST_MESSAGE); None if unknown."""

@@ -14,6 +14,14 @@ Two clocks:
 The answer to the telemetry of step k is applied before step k is integrated,
 exactly as the in-process closed loop does, so a lockstep MAVLink flight and a
 ``quadii simulate`` run see the same timing.
+
+Lockstep is a strict relay: the ground computes while the vehicle waits and the other
+way round, so what is on that path decides the speed. Per telemetry frame the vehicle
+sends two datagrams: first what the ground's answer may depend on (ending with
+LOCAL_POSITION_NED), then the deferrable streams (ATTITUDE_TARGET, DEBUG_VECT, ...,
+see :data:`~quadii.simvehicle.autopilot.DEFERRABLE_STREAMS`), encoded while the ground
+computes its answer and decoded by the ground while the vehicle integrates. The steps
+between two telemetry frames run in one call (:meth:`SimAutopilot.advance`).
 """
 
 from __future__ import annotations
@@ -119,14 +127,18 @@ class SimVehicleRunner:
         wall0, steps0 = self.clock(), world.steps
         try:
             while (stop is None or not stop.is_set()) and (end is None or world.steps < end):
-                self._out += ap.telemetry_now()
+                first, deferrable = ap.telemetry_parts()
+                self._out += first
                 if self._locked and ap.awaiting_answer:
-                    self._flush()
+                    self._flush()                   # the frame the ground answers, alone
+                    self._out += deferrable
+                    self._flush()                   # the rest while the ground computes
                     self._await_answer()
                     wall0, steps0 = self.clock(), world.steps
                 elif self._locked:
-                    pass            # lockstep: no pacing between telemetry frames
+                    self._out += deferrable         # lockstep: no pacing between telemetry frames
                 else:
+                    self._out += deferrable
                     due = wall0 + (world.steps - steps0) / self._rate
                     now = self.clock()
                     if now - due > MAX_LAG_S:
@@ -140,6 +152,13 @@ class SimVehicleRunner:
                     if self._locked and ap.awaiting_answer:
                         continue        # lockstep just engaged: wait for this step's answer first
                 self._out += ap.step()
+                if self._locked:
+                    # up to the next step with telemetry due nothing is sent or paced: one call
+                    quiet = ap.quiet_steps()
+                    if end is not None:
+                        quiet = min(quiet, end - world.steps)
+                    if quiet > 0:
+                        self._out += ap.advance(quiet)
         except LinkError:
             log.error("sim vehicle: link failed", exc_info=True)
             raise
