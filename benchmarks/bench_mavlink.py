@@ -50,7 +50,19 @@ burst of load on the shared machine hits them alike. Printed per variant:
 * ``cycles``: control steps in the trajectory phase (expected 100 x sim s);
 * ``RMS x/y/z``: measured position minus reference (``FlightDirector.summary()``, from
   10 s into the trajectory phase), to show every variant flew the same flight;
-* ``log MB`` / ``drops``: size of the MCAP file and messages the log writer dropped.
+* ``log MB`` / ``drops``: size of the MCAP file and messages the log writer dropped;
+* ``gnd path`` / ``veh path``: where a cycle's wall time goes, medians over the trajectory
+  phase of the best flight, in microseconds, timed on the ground's transport
+  (:class:`RelayProbe`): ``gnd`` from the return of the ``recv`` that brought a
+  LOCAL_POSITION_NED to the return of the ``send`` of the SET_ATTITUDE_TARGET answering it
+  (decode, controller, encode; the lockstep's ground half), ``veh`` from there to the return
+  of the next such ``recv`` (the vehicle's half: its decode, 10 physics steps, telemetry,
+  encode, plus both hand-offs through the kernel). ``gnd cpu``: the ground main thread's CPU
+  time over its half (``time.thread_time``), so ``gnd path - gnd cpu`` is time it was ready
+  but not running (another job had the cpu).
+
+Like ``quadii fly``, the ground runs with the objects built before the flight frozen out of
+the garbage collector's way (``gc.collect(); gc.freeze()``); ``quadii sim`` does the same.
 
 When a child-process variant misses 20x (``--profile auto``, the default), one more
 flight of it is profiled: cProfile on the ground (this process, main thread only, enabled
@@ -67,6 +79,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import gc
 import json
 import logging
 import math
@@ -307,6 +320,62 @@ def thread_vehicle(scenario: Path) -> Iterator[Vehicle]:
 
 
 # --------------------------------------------------------------------------------------
+# the lockstep relay, timed on the ground's transport
+# --------------------------------------------------------------------------------------
+MSG_LOCAL_POSITION_NED = 32
+MSG_SET_ATTITUDE_TARGET = 82
+
+
+def frame_ids(data: bytes) -> Iterator[int]:
+    """Message ids of the whole MAVLink 2 frames in one datagram (walked by their lengths, no CRC check)."""
+    pos, n = 0, len(data)
+    while pos + 10 <= n and data[pos] == 0xFD:
+        yield data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16
+        pos += 12 + data[pos + 1] + (13 if data[pos + 2] & 1 else 0)
+
+
+class RelayProbe:
+    """Times the two halves of each lockstep cycle on the ground's transport (see the module docstring).
+
+    Wraps the transport's ``send`` and ``recv`` (instance attributes shadowing the methods): about
+    a microsecond per call, on the ground's own half only. Samples are kept only while ``active``.
+    """
+
+    def __init__(self, transport: Transport) -> None:
+        self.active = False
+        self.ground_us: list[float] = []
+        self.ground_cpu_us: list[float] = []
+        self.vehicle_us: list[float] = []
+        self._position_at: tuple[int, int] | None = None     # (perf ns, thread cpu ns) of its arrival
+        self._answered_at: int | None = None                 # perf ns the answer left
+        self._recv, self._send = transport.recv, transport.send
+        setattr(transport, "recv", self.recv)   # noqa: B010 (an instance attribute, not the class's)
+        setattr(transport, "send", self.send)   # noqa: B010
+
+    def recv(self, timeout: float = 0.0) -> bytes:
+        data = self._recv(timeout)
+        if data and MSG_LOCAL_POSITION_NED in frame_ids(data):
+            now = time.perf_counter_ns()
+            if self.active and self._answered_at is not None:
+                self.vehicle_us.append((now - self._answered_at) / 1e3)
+            self._position_at, self._answered_at = (now, time.thread_time_ns()), None
+        return data
+
+    def send(self, data: bytes) -> None:
+        self._send(data)
+        if self._position_at is not None and MSG_SET_ATTITUDE_TARGET in frame_ids(data):
+            now = time.perf_counter_ns()
+            if self.active:
+                self.ground_us.append((now - self._position_at[0]) / 1e3)
+                self.ground_cpu_us.append((time.thread_time_ns() - self._position_at[1]) / 1e3)
+            self._position_at, self._answered_at = None, now
+
+    @staticmethod
+    def median(values: list[float]) -> float | None:
+        return statistics.median(values) if values else None
+
+
+# --------------------------------------------------------------------------------------
 # one flight
 # --------------------------------------------------------------------------------------
 @dataclass
@@ -329,6 +398,10 @@ class Flight:
     lockstep_timeouts: int | None
     vehicle_report: str
     gcs_lost: int | None
+    #: medians of the relay halves, us (RelayProbe)
+    ground_path_us: float | None = None
+    ground_path_cpu_us: float | None = None
+    vehicle_path_us: float | None = None
 
     @property
     def rtf(self) -> float:
@@ -347,7 +420,9 @@ class Flight:
                 "machine_busy_pct": self.machine_busy_pct,
                 "rms_error_m": self.rms_m, "log_bytes": self.log_bytes, "log_dropped": self.log_dropped,
                 "lockstep_waits": self.lockstep_waits, "lockstep_timeouts": self.lockstep_timeouts,
-                "vehicle_report": self.vehicle_report, "vehicle_gcs_lost_warnings": self.gcs_lost}
+                "vehicle_report": self.vehicle_report, "vehicle_gcs_lost_warnings": self.gcs_lost,
+                "ground_path_us": self.ground_path_us, "ground_path_cpu_us": self.ground_path_cpu_us,
+                "vehicle_path_us": self.vehicle_path_us}
 
 
 def trajectory_span(director: FlightDirector) -> tuple[float, float]:
@@ -382,6 +457,7 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
     director, nominal, controller = make_director(duration)
     snaps: dict[str, Snapshot] = {}
     vehicle_box: list[Vehicle] = []
+    probe_box: list[RelayProbe] = []
 
     def snapshot(name: str) -> None:
         veh = vehicle_box[0].cpu() if vehicle_box else None
@@ -393,11 +469,15 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
         name = ev.text.partition(":")[0]
         if name == "trajectory" and "start" not in snaps:
             snapshot("start")
+            for probe in probe_box:
+                probe.active = True
             if ground_profile is not None:
                 ground_profile.enable()
         elif name == "land" and "start" in snaps and "end" not in snaps:
             if ground_profile is not None:
                 ground_profile.disable()
+            for probe in probe_box:
+                probe.active = False
             snapshot("end")
 
     vehicle_cm = child_vehicle(SCENARIO, lockstep=True, profile_to=child_profile) if in_child \
@@ -407,11 +487,15 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
     with vehicle_cm as vehicle:
         vehicle_box.append(vehicle)
         transport: Transport = open_transport(vehicle.connection)
+        probe_box.append(RelayProbe(transport))
         try:
             if logged:
                 recorder = open_flight_recorder(str(log_path), director, nominal, controller,
                                                 vehicle.connection, argv=sys.argv)
             runner = GroundRunner(transport, director, recorder=recorder, on_event=on_event)
+            # as quadii fly does: what lives for the whole flight out of the collector's way
+            gc.collect()
+            gc.freeze()
             try:
                 outcome = runner.run(max_wall_s=duration + 120.0)
             finally:
@@ -425,6 +509,7 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
             transport.close()
         waits = vehicle.runner.stats.lockstep_waits if vehicle.runner else None
         timeouts = vehicle.runner.stats.lockstep_timeouts if vehicle.runner else None
+    gc.unfreeze()           # the next flight builds its own objects (frozen ones are never collected)
     with contextlib.suppress(OSError):
         log_path.unlink()
     sim_s, wall_s = trajectory_span(director)
@@ -451,7 +536,9 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
                   writer, veh, veh_sys, machine,
                   [float(x) for x in rms] if isinstance(rms, list) else [math.nan] * 3,
                   log_bytes, log_dropped, waits, timeouts, vehicle.report[0] if vehicle.report else "",
-                  vehicle.gcs_lost[0] if vehicle.gcs_lost else None)
+                  vehicle.gcs_lost[0] if vehicle.gcs_lost else None,
+                  RelayProbe.median(probe_box[0].ground_us), RelayProbe.median(probe_box[0].ground_cpu_us),
+                  RelayProbe.median(probe_box[0].vehicle_us))
 
 
 # --------------------------------------------------------------------------------------
@@ -500,12 +587,19 @@ def _pct(v: float | None, sys_part: float | None) -> str:
     return f"{v:.0f}% ({sys_part:.0f})" if sys_part is not None else f"{v:.0f}%"
 
 
+def _us(v: float | None, cpu: float | None) -> str:
+    if v is None:
+        return "n/a"
+    return f"{v:.0f} ({cpu:.0f})" if cpu is not None else f"{v:.0f}"
+
+
 def print_table(rows: list[Row], repeat: int) -> None:
     print(f"lockstep flight over UDP loopback, trajectory phase only; best of {repeat} flights per variant"
           " (shared machine: best-of-N is the speed, the median shows the noise)")
     head = (f"{'variant':<25}{'sim s':>7}{'wall best':>11}{'wall med':>10}{'RTF best':>10}{'RTF med':>9}"
             f"{'target':>8}  {'verdict':<8}{'ms/cycle':>9}{'gnd CPU (sys)':>15}{'writer':>8}{'veh CPU (sys)':>15}"
-            f"{'all cpus':>10}{'cycles':>8}{'RMS(cm) x     y     z':>23}{'log MB':>8}{'drops':>7}")
+            f"{'all cpus':>10}{'cycles':>8}{'RMS(cm) x     y     z':>23}{'log MB':>8}{'drops':>7}"
+            f"{'gnd path (cpu)':>16}{'veh path':>10}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -522,12 +616,14 @@ def print_table(rows: list[Row], repeat: int) -> None:
               f"{r.rtf_median:>8.1f}x{'>=' + f'{TARGET_RTF:.0f}x':>8}  {r.verdict:<8}{b.ms_per_cycle:>9.3f}"
               f"{_pct(b.ground_cpu_pct, b.ground_sys_pct):>15}{_pct(b.writer_cpu_pct, None) if logged else '-':>8}"
               f"{_pct(b.vehicle_cpu_pct, b.vehicle_sys_pct):>15}{_pct(b.machine_busy_pct, None):>10}"
-              f"{b.cycles:>8}{rms:>23}{mb:>8}{drops:>7}")
+              f"{b.cycles:>8}{rms:>23}{mb:>8}{drops:>7}{_us(b.ground_path_us, b.ground_path_cpu_us):>16}"
+              f"{_us(b.vehicle_path_us, None):>10}")
     print(f"(ms/cycle: wall per 10 ms telemetry cycle, budget {BUDGET_MS_PER_CYCLE:.2f} ms at {TARGET_RTF:g}x;"
           " CPU: user+sys in % of one core per wall second of the trajectory phase, the sys part in brackets;"
           " ground incl. the log writer thread, whose own share is 'writer'; all cpus: every process on the machine"
           f" (/proc/stat, of one cpu: {os.cpu_count()} cpus = {100 * (os.cpu_count() or 1)}%), gnd + veh + other"
-          " jobs; columns after 'verdict' are from the best flight)")
+          " jobs; columns after 'verdict' are from the best flight; gnd/veh path: median us of the ground's and the"
+          " vehicle's half of a lockstep cycle, as the ground's transport sees it, the ground's CPU in brackets)")
     for r in rows:
         b = r.best
         if b is None:
