@@ -519,8 +519,7 @@ class SimAutopilot:
             run = min(end - world.steps, every - world.steps % every)
             for _ in range(run):
                 world.step()
-            for _ in range(run):
-                self._battery(dt)       # the setpoint and the arm state are constant meanwhile
+            self._battery(dt, run)      # the setpoint and the arm state are constant meanwhile
         return self._drain_pending()
 
     def tick(self) -> list[Message]:
@@ -596,11 +595,16 @@ class SimAutopilot:
             t=self.t, attitude=quat_from_euler(0.0, 0.0, self._descent_yaw), body_rates=(0.0, 0.0, 0.0),
             thrust=thrust, collective=nominal.normalized_to_collective(thrust)))
 
-    def _battery(self, dt: float) -> None:
-        """Battery drain: about 4 A at full throttle (a 1S micro quad), 0.1 A idle."""
+    def _battery(self, dt: float, steps: int = 1) -> None:
+        """Battery drain over ``steps`` steps of ``dt`` s: about 4 A at full throttle (a 1S micro
+        quad), 0.1 A idle. One addition per step, so a stretch sums exactly as step by step."""
         sp = self.world.onboard.setpoint
         amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
-        self._used_mah += amps * dt / 3.6
+        drain = amps * dt / 3.6
+        used = self._used_mah
+        for _ in range(steps):
+            used += drain
+        self._used_mah = used
 
     def _telemetry(self, k: int) -> tuple[list[Message], list[Message]]:
         """(messages the ground's answer may depend on, deferrable ones) due at step ``k``."""
