@@ -10,6 +10,7 @@ that breaks the 10-step grid, and a status text raised inside a skipped stretch.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable
 from pathlib import Path
@@ -173,6 +174,7 @@ class _Recorder(Transport):
         super().__init__("recorder")
         self.ground = MavlinkCodec(*GROUND)
         self.datagrams: list[list[str]] = []
+        self.messages: list[str] = []
         self._answer = b""
 
     def fileno(self) -> int | None:
@@ -181,6 +183,7 @@ class _Recorder(Transport):
     def _send(self, data: bytes) -> bool:
         rxs = self.ground.feed(data)
         self.datagrams.append([type(rx.message).__name__ for rx in rxs])
+        self.messages += [repr(rx.message) for rx in rxs]
         for rx in rxs:
             if isinstance(rx.message, LocalPosition):
                 self._answer = self.ground.encode(_answer(rx.message).message)
@@ -224,3 +227,47 @@ def _fake_clock() -> Callable[[], float]:
         t[0] += 1e-6
         return t[0]
     return clock
+
+
+def _fly_runner(pipeline: bool) -> tuple[SimVehicleRunner, _Recorder]:
+    """Arm, stream for 1.3 s, OFFBOARD, climb for 1.7 s: the lockstep runner against an instant ground."""
+    transport = _Recorder()
+    ap = _autopilot()
+    runner = SimVehicleRunner(transport, ap, lockstep=True, clock=_fake_clock(), pipeline=pipeline)
+    ap.handle(COMMANDS[50])
+    runner.run(duration_s=1.3)
+    ap.handle(COMMANDS[1300])
+    runner.run(duration_s=1.7)
+    return runner, transport
+
+
+def test_pipeline_sends_the_same_messages_and_flies_the_same_flight() -> None:
+    plain, plain_link = _fly_runner(pipeline=False)
+    piped, piped_link = _fly_runner(pipeline=True)
+    assert piped.autopilot.in_offboard and piped.autopilot.world.state.position[2] > 0.3     # it flew
+    assert plain.stats.frames_ahead == 0
+    assert piped.stats.frames_ahead > 200          # most 100 Hz frames went out ahead
+    assert piped.stats.lockstep_timeouts == plain.stats.lockstep_timeouts == 0
+    # the same messages in the same order (the datagrams are cut differently), the same flight
+    assert piped_link.messages == plain_link.messages
+    assert piped.autopilot.world.state == plain.autopilot.world.state
+    assert piped.autopilot._used_mah == plain.autopilot._used_mah
+
+
+def test_nothing_goes_ahead_without_a_sensor_delay_covering_the_frame_period() -> None:
+    ap = _autopilot()
+    ap.advance(101)                    # after a 100 Hz frame (step 100); the next is step 110
+    ap.telemetry_now()                 # (the first heartbeat: the next one is due at 1.101 s)
+    assert ap.quiet_steps() == 9
+    assert ap.telemetry_ahead(9)       # 20 ms delay: step 110's sample (of 90 ms) is recorded already
+    ap.advance(9)
+    first, _ = ap.telemetry_parts()
+    assert not any(isinstance(m, LocalPosition) for m in first)      # it is not sent twice
+    sc = load_scenario(SCENARIO)
+    short_delay = dataclasses.replace(sc, sensing=dataclasses.replace(sc.sensing, delay_s=0.009))
+    short = SimAutopilot(SimulatedWorld(short_delay))
+    short.advance(101)
+    short.telemetry_now()
+    assert short.quiet_steps() == 9
+    assert short.telemetry_ahead(9) is None      # 9 ms: the sample of step 110 is not recorded yet
+    assert short.telemetry_ahead(0) is None

@@ -202,6 +202,8 @@ class SimAutopilot:
         self._every_gcd = 1
         #: (message id, period in steps) of the streams in sending order (see _send_rank)
         self._streams: list[tuple[int, int]] = []
+        #: the step whose sensor telemetry telemetry_ahead() has produced already
+        self._sent_ahead: int | None = None
         for msg_id, hz in self.config.rates_hz.items():
             self._set_rate(msg_id, hz)
         self._pending: deque[Message] = deque()
@@ -477,6 +479,50 @@ class SimAutopilot:
         LOCAL_POSITION_NED when it is due), then the :data:`DEFERRABLE_STREAMS` (may be sent later)."""
         return self._telemetry(self.world.steps)
 
+    def telemetry_ahead(self, n: int) -> list[Message] | None:
+        """The telemetry of step ``steps + n``, produced now, when it can be known now; else None.
+
+        Possible when every stream due then is sampled from the telemetry sensor (LOCAL_POSITION_NED,
+        ATTITUDE_QUATERNION, ATTITUDE) or deferrable, no HEARTBEAT is due then, and the sensor's
+        delay is at least ``n + 1`` steps: the sample it will report then is recorded already (the
+        sensor reports the newest state at or before ``t - delay_s``), so sampling it now gives the
+        same message. The deferrable streams of that step are not included: :meth:`telemetry_now`
+        at that step gives them (and no sensor message again). Call only with ``n <= quiet_steps()``
+        and the steps in between run by :meth:`advance`, nothing handled meanwhile.
+        """
+        world = self.world
+        k = world.steps + n
+        dt = world.dt
+        hb_due = self._hb_due
+        if n < 1 or k % self._every_gcd or hb_due is None or k * dt >= hb_due:
+            return None
+        if world.sensor.params.delay_s < (n + 1) * dt:
+            return None
+        supervise_every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        if world.steps + (-world.steps % supervise_every) < k:
+            return None          # the monitors run in between: what they raise must go out first
+        disabled = self.config.disabled_streams
+        due = [msg_id for msg_id, every in self._streams if k % every == 0 and msg_id not in disabled]
+        if not due or not all(msg_id in SENSOR_STREAMS or msg_id in DEFERRABLE_STREAMS for msg_id in due):
+            return None
+        if SENSOR_STREAMS.isdisjoint(due):
+            return None
+        meas = world.sensor.sample(k * dt)          # what world.telemetry() gives at step k
+        self._sent_ahead = k
+        out: list[Message] = []
+        if meas is None:
+            return out
+        for msg_id in due:
+            if msg_id == MSG_LOCAL_POSITION_NED:
+                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
+                self.awaiting_answer = True
+            elif msg_id == MSG_ATTITUDE_QUATERNION:
+                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
+            elif msg_id == MSG_ATTITUDE:
+                phi, theta, psi = euler_from_quat(meas.attitude)
+                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
+        return out
+
     def quiet_steps(self) -> int:
         """How many steps from the current one on have no telemetry due (0: some is due now).
 
@@ -624,6 +670,9 @@ class SimAutopilot:
         later: list[Message] = []
         if not due:
             return out, later
+        if self._sent_ahead == k:
+            due = [msg_id for msg_id in due if msg_id not in SENSOR_STREAMS]   # sent already (telemetry_ahead)
+        self._sent_ahead = None
         meas = None
         if not SENSOR_STREAMS.isdisjoint(due):
             meas = self.world.telemetry()

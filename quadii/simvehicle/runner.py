@@ -22,6 +22,17 @@ LOCAL_POSITION_NED), then the deferrable streams (ATTITUDE_TARGET, DEBUG_VECT, .
 see :data:`~quadii.simvehicle.autopilot.DEFERRABLE_STREAMS`), encoded while the ground
 computes its answer and decoded by the ground while the vehicle integrates. The steps
 between two telemetry frames run in one call (:meth:`SimAutopilot.advance`).
+
+Pipeline (``pipeline=True``, the default): the telemetry sensor reports the state of
+``delay_s`` ago, so when that delay covers a telemetry period (20 ms in the realistic
+scenarios, 10 ms between frames) the position frame of step k+10 is known once step k has
+started. The vehicle then sends it right after applying the answer to step k and
+simulates steps k..k+9 while the ground computes the answer to k+10: the two halves of
+the relay overlap instead of adding up. What the ground receives (every message, its
+content, its order) and when each answer is applied (before the step it answers) are the
+same as without it; frames that depend on the current state (HEARTBEAT, SYS_STATUS,
+EXTENDED_SYS_STATE, status texts raised meanwhile) are never sent ahead: a step with any
+of them due waits and sends as usual (:meth:`SimAutopilot.telemetry_ahead`).
 """
 
 from __future__ import annotations
@@ -47,13 +58,15 @@ MAX_LAG_S = 0.05
 
 @dataclass
 class RunnerStats:
-    """Loop counters: frames in and out, lockstep waits and timeouts, time lost when behind."""
+    """Loop counters: frames in and out, lockstep waits and timeouts, time lost when behind, frames sent ahead."""
 
     frames_in: int = 0
     frames_out: int = 0
     lockstep_waits: int = 0
     lockstep_timeouts: int = 0
     behind_s: float = 0.0
+    #: telemetry frames sent before the steps up to them were simulated (``pipeline``)
+    frames_ahead: int = 0
 
 
 class SimVehicleRunner:
@@ -66,11 +79,13 @@ class SimVehicleRunner:
         speed: simulated seconds per wall second in real-time mode.
         lockstep_timeout_s: longest wait for an answer, wall s.
         clock: wall clock, s (injectable for tests).
+        pipeline: in lockstep, send a telemetry frame before simulating the steps up to it when
+            its content is known already (see the module docstring).
     """
 
     def __init__(self, transport: Transport, autopilot: SimAutopilot, *, lockstep: bool = False,
                  speed: float = 1.0, lockstep_timeout_s: float = 0.1,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, pipeline: bool = True) -> None:
         if not speed > 0.0:
             raise ValueError(f"speed = {speed!r}: expected a factor > 0")
         self.transport = transport
@@ -80,6 +95,7 @@ class SimVehicleRunner:
         self.lockstep = lockstep
         self.speed = speed
         self.lockstep_timeout_s = lockstep_timeout_s
+        self.pipeline = pipeline
         self.clock = clock
         self.stats = RunnerStats()
         self._rate = speed / autopilot.world.dt      # physics steps per wall second
@@ -105,6 +121,14 @@ class SimVehicleRunner:
             self._out += ap.handle(rx)
             if waiting and not ap.awaiting_answer and self.lockstep:
                 self._locked = True
+
+    def _send_ahead(self, n: int) -> None:
+        """Send the telemetry of the step ``n`` steps on now if it is known already (the sensor delay)."""
+        ahead = self.autopilot.telemetry_ahead(n)
+        if ahead:
+            self.stats.frames_ahead += len(ahead)
+            self._out += ahead
+            self._flush()
 
     def _await_answer(self) -> None:
         ap = self.autopilot
@@ -158,6 +182,8 @@ class SimVehicleRunner:
                     if end is not None:
                         quiet = min(quiet, end - world.steps)
                     if quiet > 0:
+                        if self.pipeline and (end is None or world.steps + quiet < end):
+                            self._send_ahead(quiet)
                         self._out += ap.advance(quiet)
         except LinkError:
             log.error("sim vehicle: link failed", exc_info=True)
