@@ -9,7 +9,7 @@ Target (from the issue): a lockstep closed-loop flight over UDP loopback runs at
 >= 20x real time (simulated seconds per wall second) with 100 Hz telemetry and
 1 kHz physics. Nothing is asserted: a miss prints ``MISS`` and the exit code is 0.
 The default run takes about 1.5 min on the 2-core machine, the profile (taken when a
-child-process variant misses, i.e. so far always) included.
+child-process variant misses, the logged one so far) included.
 
 What runs is the real code path of ``quadii fly --sim --lockstep``:
 
@@ -23,7 +23,9 @@ What runs is the real code path of ``quadii fly --sim --lockstep``:
 
 For comparison the same flight also runs with the vehicle in a **thread** of this
 process (``SimulatedWorld`` + ``SimAutopilot`` + ``SimVehicleRunner(lockstep=True)``
-behind ``udpin:127.0.0.1:0``, as ``tests/mavlink_harness.py`` does): one process, one GIL.
+behind ``udpin:127.0.0.1:0``, as ``tests/mavlink_harness.py`` does): one process, one GIL,
+so the two halves of a lockstep cycle cannot overlap there (the vehicle's pipeline and its
+deferred second datagram, :mod:`quadii.simvehicle.runner`, only pay off between processes).
 
 Variants run interleaved (round r runs every variant once, in rotating order), so a
 burst of load on the shared machine hits them alike. Printed per variant:
