@@ -107,6 +107,22 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_HOME_POSITION: 0.5,
 }
 
+#: Streams no answer to LOCAL_POSITION_NED depends on: the echo of the ground's own command
+#: (ATTITUDE_TARGET), the onboard loop's internals (DEBUG_VECT) and HOME_POSITION. In lockstep
+#: they leave in a second datagram right after the position frame, so the vehicle encodes them
+#: and the ground decodes them while the other side computes (off the lockstep's critical path).
+DEFERRABLE_STREAMS = frozenset({MSG_ATTITUDE_TARGET, MSG_DEBUG_VECT, MSG_HOME_POSITION})
+#: Streams sampled from the telemetry sensor (one sample per step serves all of them).
+SENSOR_STREAMS = frozenset({MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE})
+
+
+def _send_rank(msg_id: int) -> int:
+    """Where a stream goes in a step's telemetry: LOCAL_POSITION_NED after the other streams the
+    ground's answer may use (the attitude of the same sample must be there when it answers), the
+    deferrable ones after it."""
+    return 2 if msg_id in DEFERRABLE_STREAMS else (1 if msg_id == MSG_LOCAL_POSITION_NED else 0)
+
+
 FORCE_DISARM_MAGIC = 21196.0
 MAV_TYPE_QUADROTOR = 2
 MAV_AUTOPILOT_PX4 = 12
@@ -197,6 +213,10 @@ class SimAutopilot:
         self._hb_due: float | None = None
         self._every: dict[int, int] = {}
         self._every_gcd = 1
+        #: (message id, period in steps) of the streams in sending order (see _send_rank)
+        self._streams: list[tuple[int, int]] = []
+        #: the step whose sensor telemetry telemetry_ahead() has produced already
+        self._sent_ahead: int | None = None
         for msg_id, hz in self.config.rates_hz.items():
             self._set_rate(msg_id, hz)
         self._pending: deque[Message] = deque()
@@ -263,6 +283,7 @@ class SimAutopilot:
             self._every[msg_id] = max(1, round(physics_hz / min(hz, physics_hz)))
         # no stream is due between multiples of the periods' gcd: skip those steps cheaply
         self._every_gcd = math.gcd(*self._every.values()) if self._every else 1
+        self._streams = sorted(self._every.items(), key=lambda item: _send_rank(item[0]))
 
     def _status(self, severity: MavSeverity, text: str) -> None:
         log.info("sim vehicle: %s", text)
@@ -471,15 +492,101 @@ class SimAutopilot:
     # ------------------------------------------------------------------ time
     def telemetry_now(self) -> list[Message]:
         """The telemetry due at the current step (call once per step, before :meth:`step`)."""
+        first, deferrable = self._telemetry(self.world.steps)
+        return first + deferrable if deferrable else first
+
+    def telemetry_parts(self) -> tuple[list[Message], list[Message]]:
+        """:meth:`telemetry_now` in two parts: what the ground's answer may depend on (ending with
+        LOCAL_POSITION_NED when it is due), then the :data:`DEFERRABLE_STREAMS` (may be sent later)."""
         return self._telemetry(self.world.steps)
+
+    def telemetry_ahead(self, n: int) -> list[Message] | None:
+        """The telemetry of step ``steps + n``, produced now, when it can be known now; else None.
+
+        Possible when every stream due then is sampled from the telemetry sensor (LOCAL_POSITION_NED,
+        ATTITUDE_QUATERNION, ATTITUDE) or deferrable, no HEARTBEAT is due then, and the sensor's
+        delay is at least ``n + 1`` steps: the sample it will report then is recorded already (the
+        sensor reports the newest state at or before ``t - delay_s``), so sampling it now gives the
+        same message. The deferrable streams of that step are not included: :meth:`telemetry_now`
+        at that step gives them (and no sensor message again). Call only with ``n <= quiet_steps()``
+        and the steps in between run by :meth:`advance`, nothing handled meanwhile.
+        """
+        world = self.world
+        k = world.steps + n
+        dt = world.dt
+        hb_due = self._hb_due
+        if n < 1 or k % self._every_gcd or hb_due is None or k * dt >= hb_due:
+            return None
+        if world.sensor.params.delay_s < (n + 1) * dt:
+            return None
+        supervise_every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        if world.steps + (-world.steps % supervise_every) < k:
+            return None          # the monitors run in between: what they raise must go out first
+        disabled = self.config.disabled_streams
+        due = [msg_id for msg_id, every in self._streams if k % every == 0 and msg_id not in disabled]
+        if not due or not all(msg_id in SENSOR_STREAMS or msg_id in DEFERRABLE_STREAMS for msg_id in due):
+            return None
+        if SENSOR_STREAMS.isdisjoint(due):
+            return None
+        meas = world.sensor.sample(k * dt)          # what world.telemetry() gives at step k
+        self._sent_ahead = k
+        out: list[Message] = []
+        if meas is None:
+            return out
+        for msg_id in due:
+            if msg_id == MSG_LOCAL_POSITION_NED:
+                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
+                self.awaiting_answer = True
+            elif msg_id == MSG_ATTITUDE_QUATERNION:
+                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
+            elif msg_id == MSG_ATTITUDE:
+                phi, theta, psi = euler_from_quat(meas.attitude)
+                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
+        return out
+
+    def quiet_steps(self) -> int:
+        """How many steps from the current one on have no telemetry due (0: some is due now).
+
+        :meth:`advance` may run that many steps without :meth:`telemetry_now` missing anything.
+        """
+        k = self.world.steps
+        n = -k % self._every_gcd                     # steps to the next multiple of the periods' gcd
+        hb_due = self._hb_due
+        if hb_due is None:
+            return 0
+        if n:
+            dt = self.world.dt
+            # the first step whose time (steps * dt, as SimulatedWorld.t) reaches the heartbeat
+            i = max(k, math.ceil(hb_due / dt) - 1)
+            while i * dt < hb_due:
+                i += 1
+            n = min(n, i - k)
+        return n
 
     def step(self) -> list[Message]:
         """The vehicle's own monitors, then one physics step; returns status texts raised."""
+        return self.advance(1)
+
+    def advance(self, n: int) -> list[Message]:
+        """:meth:`step` ``n`` times, without the telemetry between them; returns the status texts raised.
+
+        Only for steps :meth:`telemetry_now` has nothing for (``n <= quiet_steps()``, or after
+        :meth:`telemetry_now` for the first of them).
+        """
+        if n < 0:
+            raise ValueError(f"advance({n}): expected a number of steps >= 0")
         world = self.world
-        if world.steps % self._every.get(MSG_LOCAL_POSITION_NED, 10) == 0:
-            self._supervise()
-        world.step()
-        self._battery(world.dt)
+        every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        dt = world.dt
+        end = world.steps + n
+        while world.steps < end:
+            if world.steps % every == 0:
+                self._supervise()
+            # up to the next supervision nothing outside the world acts on it: step it in one go
+            run = min(end - world.steps, every - world.steps % every)
+            for _ in range(run):
+                world.step()
+            self._battery(dt, run)      # the setpoint and the arm state are constant meanwhile
         return self._drain_pending()
 
     def tick(self) -> list[Message]:
@@ -487,6 +594,8 @@ class SimAutopilot:
         return self.telemetry_now() + self.step()
 
     def _drain_pending(self) -> list[Message]:
+        if not self._pending:
+            return []
         out = list(self._pending)
         self._pending.clear()
         return out
@@ -567,13 +676,19 @@ class SimAutopilot:
             t=self.t, attitude=quat_from_euler(0.0, 0.0, self._descent_yaw), body_rates=(0.0, 0.0, 0.0),
             thrust=thrust, collective=nominal.normalized_to_collective(thrust)))
 
-    def _battery(self, dt: float) -> None:
-        """Battery drain: about 4 A at full throttle (a 1S micro quad), 0.1 A idle."""
+    def _battery(self, dt: float, steps: int = 1) -> None:
+        """Battery drain over ``steps`` steps of ``dt`` s: about 4 A at full throttle (a 1S micro
+        quad), 0.1 A idle. One addition per step, so a stretch sums exactly as step by step."""
         sp = self.world.onboard.setpoint
         amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
-        self._used_mah += amps * dt / 3.6
+        drain = amps * dt / 3.6
+        used = self._used_mah
+        for _ in range(steps):
+            used += drain
+        self._used_mah = used
 
-    def _telemetry(self, k: int) -> list[Message]:
+    def _telemetry(self, k: int) -> tuple[list[Message], list[Message]]:
+        """(messages the ground's answer may depend on, deferrable ones) due at step ``k``."""
         out: list[Message] = []
         now = self.t
         if self._hb_due is None or now >= self._hb_due:
@@ -584,39 +699,41 @@ class SimAutopilot:
             # lockstep, where vehicle time runs faster); what poll would send is ours, sent above
             self._hb.poll(self._wall() if self._wall else now)
         if k % self._every_gcd:
-            return out
-        every = self._every
-        due = [msg_id for msg_id, n in every.items()
-               if k % n == 0 and msg_id not in self.config.disabled_streams]
+            return out, []
+        disabled = self.config.disabled_streams
+        due = [msg_id for msg_id, n in self._streams if k % n == 0 and msg_id not in disabled]
+        later: list[Message] = []
         if not due:
-            return out
-        # LOCAL_POSITION_NED last: the ground answers it, and the attitude of the same sample
-        # must already be there when it does
-        due.sort(key=lambda msg_id: msg_id == MSG_LOCAL_POSITION_NED)
+            return out, later
+        if self._sent_ahead == k:
+            due = [msg_id for msg_id in due if msg_id not in SENSOR_STREAMS]   # sent already (telemetry_ahead)
+        self._sent_ahead = None
         meas = None
-        if MSG_LOCAL_POSITION_NED in due or MSG_ATTITUDE_QUATERNION in due or MSG_ATTITUDE in due:
+        if not SENSOR_STREAMS.isdisjoint(due):
             meas = self.world.telemetry()
         for msg_id in due:
-            if msg_id in (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE) and meas is None:
+            if msg_id in SENSOR_STREAMS:
+                if meas is None:
+                    continue
+                if msg_id == MSG_LOCAL_POSITION_NED:
+                    out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
+                    self.awaiting_answer = True
+                elif msg_id == MSG_ATTITUDE_QUATERNION:
+                    out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
+                else:
+                    phi, theta, psi = euler_from_quat(meas.attitude)
+                    out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
                 continue
-            if msg_id == MSG_LOCAL_POSITION_NED and meas is not None:
-                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                self.awaiting_answer = True
-            elif msg_id == MSG_ATTITUDE_QUATERNION and meas is not None:
-                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
-            elif msg_id == MSG_ATTITUDE and meas is not None:
-                phi, theta, psi = euler_from_quat(meas.attitude)
-                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
-            else:
-                msg = self._one_message(msg_id)
-                if msg is not None:
-                    out.append(msg)
-                if msg_id == MSG_DEBUG_VECT:
-                    internals = self.world.onboard.controller.internals()
-                    eta = internals.get("eta_hat")
-                    if isinstance(eta, tuple):
-                        out.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
-        return out
+            dst = later if msg_id in DEFERRABLE_STREAMS else out
+            msg = self._one_message(msg_id)
+            if msg is not None:
+                dst.append(msg)
+            if msg_id == MSG_DEBUG_VECT:
+                internals = self.world.onboard.controller.internals()
+                eta = internals.get("eta_hat")
+                if isinstance(eta, tuple):
+                    dst.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
+        return out, later
 
     def _one_message(self, msg_id: int) -> Message | None:
         """One instance of a message (for streams and REQUEST_MESSAGE); None if unknown."""

@@ -14,6 +14,25 @@ Two clocks:
 The answer to the telemetry of step k is applied before step k is integrated,
 exactly as the in-process closed loop does, so a lockstep MAVLink flight and a
 ``quadii simulate`` run see the same timing.
+
+Lockstep is a strict relay: the ground computes while the vehicle waits and the other
+way round, so what is on that path decides the speed. Per telemetry frame the vehicle
+sends two datagrams: first what the ground's answer may depend on (ending with
+LOCAL_POSITION_NED), then the deferrable streams (ATTITUDE_TARGET, DEBUG_VECT, ...,
+see :data:`~quadii.simvehicle.autopilot.DEFERRABLE_STREAMS`), encoded while the ground
+computes its answer and decoded by the ground while the vehicle integrates. The steps
+between two telemetry frames run in one call (:meth:`SimAutopilot.advance`).
+
+Pipeline (``pipeline=True``, the default): the telemetry sensor reports the state of
+``delay_s`` ago, so when that delay covers a telemetry period (20 ms in the realistic
+scenarios, 10 ms between frames) the position frame of step k+10 is known once step k has
+started. The vehicle then sends it right after applying the answer to step k and
+simulates steps k..k+9 while the ground computes the answer to k+10: the two halves of
+the relay overlap instead of adding up. What the ground receives (every message, its
+content, its order) and when each answer is applied (before the step it answers) are the
+same as without it; frames that depend on the current state (HEARTBEAT, SYS_STATUS,
+EXTENDED_SYS_STATE, status texts raised meanwhile) are never sent ahead: a step with any
+of them due waits and sends as usual (:meth:`SimAutopilot.telemetry_ahead`).
 """
 
 from __future__ import annotations
@@ -39,13 +58,15 @@ MAX_LAG_S = 0.05
 
 @dataclass
 class RunnerStats:
-    """Loop counters: frames in and out, lockstep waits and timeouts, time lost when behind."""
+    """Loop counters: frames in and out, lockstep waits and timeouts, time lost when behind, frames sent ahead."""
 
     frames_in: int = 0
     frames_out: int = 0
     lockstep_waits: int = 0
     lockstep_timeouts: int = 0
     behind_s: float = 0.0
+    #: telemetry frames sent before the steps up to them were simulated (``pipeline``)
+    frames_ahead: int = 0
 
 
 class SimVehicleRunner:
@@ -58,11 +79,13 @@ class SimVehicleRunner:
         speed: simulated seconds per wall second in real-time mode.
         lockstep_timeout_s: longest wait for an answer, wall s.
         clock: wall clock, s (injectable for tests).
+        pipeline: in lockstep, send a telemetry frame before simulating the steps up to it when
+            its content is known already (see the module docstring).
     """
 
     def __init__(self, transport: Transport, autopilot: SimAutopilot, *, lockstep: bool = False,
                  speed: float = 1.0, lockstep_timeout_s: float = 0.1,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, pipeline: bool = True) -> None:
         if not speed > 0.0:
             raise ValueError(f"speed = {speed!r}: expected a factor > 0")
         self.transport = transport
@@ -72,6 +95,7 @@ class SimVehicleRunner:
         self.lockstep = lockstep
         self.speed = speed
         self.lockstep_timeout_s = lockstep_timeout_s
+        self.pipeline = pipeline
         self.clock = clock
         self.stats = RunnerStats()
         self._rate = speed / autopilot.world.dt      # physics steps per wall second
@@ -98,6 +122,14 @@ class SimVehicleRunner:
             if waiting and not ap.awaiting_answer and self.lockstep:
                 self._locked = True
 
+    def _send_ahead(self, n: int) -> None:
+        """Send the telemetry of the step ``n`` steps on now if it is known already (the sensor delay)."""
+        ahead = self.autopilot.telemetry_ahead(n)
+        if ahead:
+            self.stats.frames_ahead += len(ahead)
+            self._out += ahead
+            self._flush()
+
     def _await_answer(self) -> None:
         ap = self.autopilot
         self.stats.lockstep_waits += 1
@@ -119,14 +151,18 @@ class SimVehicleRunner:
         wall0, steps0 = self.clock(), world.steps
         try:
             while (stop is None or not stop.is_set()) and (end is None or world.steps < end):
-                self._out += ap.telemetry_now()
+                first, deferrable = ap.telemetry_parts()
+                self._out += first
                 if self._locked and ap.awaiting_answer:
-                    self._flush()
+                    self._flush()                   # the frame the ground answers, alone
+                    self._out += deferrable
+                    self._flush()                   # the rest while the ground computes
                     self._await_answer()
                     wall0, steps0 = self.clock(), world.steps
                 elif self._locked:
-                    pass            # lockstep: no pacing between telemetry frames
+                    self._out += deferrable         # lockstep: no pacing between telemetry frames
                 else:
+                    self._out += deferrable
                     due = wall0 + (world.steps - steps0) / self._rate
                     now = self.clock()
                     if now - due > MAX_LAG_S:
@@ -140,6 +176,15 @@ class SimVehicleRunner:
                     if self._locked and ap.awaiting_answer:
                         continue        # lockstep just engaged: wait for this step's answer first
                 self._out += ap.step()
+                if self._locked:
+                    # up to the next step with telemetry due nothing is sent or paced: one call
+                    quiet = ap.quiet_steps()
+                    if end is not None:
+                        quiet = min(quiet, end - world.steps)
+                    if quiet > 0:
+                        if self.pipeline and (end is None or world.steps + quiet < end):
+                            self._send_ahead(quiet)
+                        self._out += ap.advance(quiet)
         except LinkError:
             log.error("sim vehicle: link failed", exc_info=True)
             raise
