@@ -534,7 +534,7 @@ def fly_once(variant: str, in_child: bool, logged: bool, duration: float, log_di
         machine = got[0] if got else None
     s = director.summary(score_after_s=SCORE_AFTER_S)
     rms = s["rms_error_m"]
-    return Flight(variant, outcome.name.lower(), sim_s, wall_s, len(director.record.references), gnd, gnd_sys,
+    return Flight(variant, outcome.name.lower(), sim_s, wall_s, director.record.trajectory_steps, gnd, gnd_sys,
                   writer, veh, veh_sys, machine,
                   [float(x) for x in rms] if isinstance(rms, list) else [math.nan] * 3,
                   log_bytes, log_dropped, waits, timeouts, vehicle.report[0] if vehicle.report else "",

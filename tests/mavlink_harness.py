@@ -74,10 +74,13 @@ class RecordingWorld(SimulatedWorld):
         super().__init__(scenario)
         self.true_positions: dict[int, tuple[float, float, float]] = {}
 
-    def step(self) -> None:
-        super().step()
-        if self.steps % 10 == 0:
-            self.true_positions[self.steps] = self.state.position
+    def advance(self, n: int) -> None:
+        # step() is advance(1); the vehicle advances whole stretches between telemetry frames
+        end = self.steps + n
+        while self.steps < end:
+            super().advance(min(end - self.steps, 10 - self.steps % 10))
+            if self.steps % 10 == 0:
+                self.true_positions[self.steps] = self.state.position
 
 
 @dataclass

@@ -175,12 +175,10 @@ def test_latency_50ms_each_way_completes_or_lands_on_the_controller_failsafe(
         assert r.ground_code == 7 and kinds in (["controller"], ["controller", "geofence"]), why
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug (quadii/simvehicle/runner.py + autopilot.py): in lockstep the vehicle takes any SET_ATTITUDE_TARGET "
-    "as the answer to its latest telemetry frame; a duplicated setpoint answers the next frame, and every "
-    "duplicate leaves the vehicle one more 10 ms step behind (5 % duplication: +50 ms lag per second), "
-    "until the I&I estimate hits its bound (controller failsafe, RMS ~40-50 cm)"))
 def test_lockstep_duplication_flies_through(matrix: dict[str, FlightResult]) -> None:
+    """A duplicated setpoint must not answer the next telemetry frame in lockstep (the vehicle
+    matches answers by their time stamp): otherwise each duplicate leaves it one more step behind
+    the ground (5 % duplication: +50 ms of lag per second) until the I&I law fails safe."""
     r = matrix[LOCKSTEP_DUPLICATE]
     base = _baseline(matrix, r.case)
     assert not r.ground_traceback and not r.vehicle_traceback and r.vehicle_code == 0, _describe(r)

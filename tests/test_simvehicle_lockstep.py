@@ -271,3 +271,48 @@ def test_nothing_goes_ahead_without_a_sensor_delay_covering_the_frame_period() -
     assert short.quiet_steps() == 9
     assert short.telemetry_ahead(9) is None      # 9 ms: the sample of step 110 is not recorded yet
     assert short.telemetry_ahead(0) is None
+
+
+def _position_frame(ap: SimAutopilot) -> LocalPosition:
+    """Step the vehicle to its next LOCAL_POSITION_NED frame (it then awaits the answer)."""
+    while True:
+        frame = next((m for m in ap.telemetry_now() if isinstance(m, LocalPosition)), None)
+        if frame is not None:
+            return frame
+        ap.step()
+
+
+def _setpoint_stamped(t: float) -> Received:
+    return _rx(SetAttitudeTarget(t=t, target_system=1, target_component=1, attitude=(1.0, 0.0, 0.0, 0.0),
+                                 body_rates=(0.0, 0.0, 0.0), thrust=0.5, type_mask=0), 82)
+
+
+def test_a_duplicate_or_late_setpoint_does_not_answer_the_next_frame() -> None:
+    """A ground that stamps setpoints with the telemetry time: only the setpoint of that time answers."""
+    ap = _autopilot()
+    first = _position_frame(ap)
+    assert ap.awaiting_answer
+    ap.handle(_setpoint_stamped(first.t))
+    assert not ap.awaiting_answer                 # the answer (and the vehicle learns the stamps match)
+    ap.step()
+    second = _position_frame(ap)
+    assert second.t > first.t and ap.awaiting_answer
+    ap.handle(_setpoint_stamped(first.t))         # the first answer again (duplicated by the link)
+    assert ap.awaiting_answer
+    ap.handle(_setpoint_stamped(second.t - 0.0005))   # time_boot_ms rounding: still this frame's answer
+    assert not ap.awaiting_answer
+    ap.step()
+    third = _position_frame(ap)
+    ap.handle(_setpoint_stamped(third.t + 0.05))  # stamped later than the frame: answers it
+    assert not ap.awaiting_answer
+
+
+def test_a_ground_on_its_own_clock_still_answers_every_frame() -> None:
+    """MAVSDK/QGroundControl stamp setpoints with their own clock: any setpoint answers."""
+    ap = _autopilot()
+    for _ in range(3):
+        frame = _position_frame(ap)
+        assert ap.awaiting_answer
+        ap.handle(_setpoint_stamped(frame.t - 0.5))      # a clock half a second behind the vehicle's
+        assert not ap.awaiting_answer
+        ap.step()

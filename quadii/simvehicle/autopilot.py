@@ -96,6 +96,9 @@ MSG_DEBUG_VECT = 250
 MSG_HOME_POSITION = 242
 MSG_EXTENDED_SYS_STATE = 245
 
+#: time_boot_ms carries ms: a setpoint stamped within this of a position frame's time answers it, s
+ANSWER_STAMP_TOLERANCE_S = 0.0015
+
 DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_LOCAL_POSITION_NED: 100.0,
     MSG_ATTITUDE_QUATERNION: 100.0,
@@ -224,6 +227,10 @@ class SimAutopilot:
         self.last_setpoint_t: float | None = None
         self._stream_start: float | None = None
         self.awaiting_answer = False
+        #: the time of the position frame awaiting its answer, s (lockstep)
+        self._awaited_t = -math.inf
+        #: the ground stamps its setpoints with our telemetry's time (seen once): match answers by time
+        self._answers_stamped = False
         self._ground_since: float | None = 0.0 if world.state.on_ground else None
         self._armed_at: float = 0.0
         self._took_off = not world.state.on_ground
@@ -329,9 +336,28 @@ class SimAutopilot:
             self._stream_start = now          # a new stream (>= 2 Hz means gaps of at most 0.5 s)
         self._setpoint_times.append(now)
         self.last_setpoint_t = now
-        self.awaiting_answer = False
+        if self.awaiting_answer and self._answers(m.t):
+            self.awaiting_answer = False
         if self.in_offboard and self.armed and not self.failsafe:
             self._apply(m)
+
+    def _await_answer_to(self, t: float) -> None:
+        """A position frame stamped ``t`` (s) is sent: lockstep waits for the setpoint answering it."""
+        self.awaiting_answer = True
+        self._awaited_t = t
+
+    def _answers(self, t: float) -> bool:
+        """Whether a setpoint stamped ``t`` (s) answers the awaited position frame.
+
+        quadii's ground stamps each setpoint with the time of the sample it answers; a setpoint
+        stamped earlier is a duplicate or a late answer to an older frame (after a lockstep
+        timeout), and taking it as the answer would leave the vehicle one frame behind the
+        ground for the rest of the flight (each one more). A ground that stamps with its own
+        clock (MAVSDK, QGroundControl) is never seen matching, and any setpoint answers it.
+        """
+        if abs(t - self._awaited_t) <= ANSWER_STAMP_TOLERANCE_S:
+            self._answers_stamped = True
+        return not self._answers_stamped or t >= self._awaited_t - ANSWER_STAMP_TOLERANCE_S
 
     def _setpoint_problem(self, m: SetAttitudeTarget) -> str:
         """Why a SET_ATTITUDE_TARGET must not be applied ('' if it may)."""
@@ -536,7 +562,7 @@ class SimAutopilot:
         for msg_id in due:
             if msg_id == MSG_LOCAL_POSITION_NED:
                 out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                self.awaiting_answer = True
+                self._await_answer_to(meas.t)
             elif msg_id == MSG_ATTITUDE_QUATERNION:
                 out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
             elif msg_id == MSG_ATTITUDE:
@@ -584,8 +610,7 @@ class SimAutopilot:
                 self._supervise()
             # up to the next supervision nothing outside the world acts on it: step it in one go
             run = min(end - world.steps, every - world.steps % every)
-            for _ in range(run):
-                world.step()
+            world.advance(run)
             self._battery(dt, run)      # the setpoint and the arm state are constant meanwhile
         return self._drain_pending()
 
@@ -717,7 +742,7 @@ class SimAutopilot:
                     continue
                 if msg_id == MSG_LOCAL_POSITION_NED:
                     out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                    self.awaiting_answer = True
+                    self._await_answer_to(meas.t)
                 elif msg_id == MSG_ATTITUDE_QUATERNION:
                     out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
                 else:
