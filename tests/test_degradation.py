@@ -43,7 +43,9 @@ from .degradation_harness import FaultCase, FlightResult, fly_all
 
 CUT_AT_S = 2.0                 # s after the fault onset
 STALE_S = (0.3, 0.45)          # ground telemetry_stale_s = 0.3 s wall, + poll and scheduling slack
-VEHICLE_LOSS_S = (0.5, 0.6)    # vehicle COM_OF_LOSS_T = 0.5 simulated s, checked at 100 Hz
+#: vehicle COM_OF_LOSS_T = 0.5 simulated s after the last setpoint, checked at 100 Hz; the last
+#: setpoint before the cut may be up to one 100 Hz period older than the cut itself
+VEHICLE_LOSS_S = (0.49, 0.6)
 SMALL_EXTRA_CM = 1.0
 LOSS50_EXTRA_CM = 5.0
 
@@ -146,7 +148,7 @@ def _check_cut(r: FlightResult, kinds: list[str]) -> None:
     else:
         assert stale == [], why                                 # telemetry kept coming
     if side in ("both", "vehicle"):
-        # setpoints stopped: the vehicle's own offboard-loss failsafe, COM_OF_LOSS_T after the cut
+        # setpoints stopped: the vehicle's own offboard-loss failsafe, COM_OF_LOSS_T after the last one
         assert len(r.vehicle_failsafes) == 1, why
         delay = r.vehicle_failsafes[0][0] - cut
         assert VEHICLE_LOSS_S[0] <= delay <= VEHICLE_LOSS_S[1], why
