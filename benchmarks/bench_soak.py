@@ -3,7 +3,7 @@
 Command (from the repository root)::
 
     python benchmarks/bench_soak.py [--minutes 30] [--fault loss=0.002 --fault corrupt_per_byte=1e-5]
-        [--window 5] [--sample-every 5] [--keep DIR] [--json out.json]
+        [--window 5] [--sample-every 5] [--no-fence-check] [--keep DIR] [--json out.json]
 
 What flies: ``quadii fly --connect udpout:127.0.0.1:PORT --json --log FILE --trajectory paper-case1
 --duration MINUTES*60`` (the CLI) against the simulated vehicle of ``quadii sim --lockstep`` in
@@ -12,12 +12,11 @@ its own process (``tests/fault_vehicle.py``, engine ``tests/degradation_harness.
 an endless path that repeats every 2 pi / 0.1 = 62.8 s, so 30 minutes fly it 28.6 times; no new
 trajectory option was needed (``--duration`` sets the length of the trajectory phase).
 
-Faults (both directions, from 4 simulated s after arming): by default 0.2 % independent loss and
-1e-5 corruption per byte. Lockstep rules out the rest of the "mild" set: latency, jitter and
-reordering hold packets on the simulated clock, which lockstep stops while it waits (every such
-packet would cost a 0.1 s wall timeout), and duplication in lockstep is a known bug (a duplicated
-setpoint answers the next telemetry frame and the lag accumulates: ``tests/test_degradation.py``,
-strict xfail). Each lost exchange still costs one 0.1 s lockstep timeout, which is why the loss is low.
+Faults (both directions, from 4 simulated s after arming): by default 0.2 % independent loss,
+0.5 % duplication and 1e-5 corruption per byte. Lockstep rules out the rest of the "mild" set:
+latency, jitter and reordering hold packets on the simulated clock, which lockstep stops while it
+waits (every such packet would cost a 0.1 s wall timeout). Each lost exchange still costs one
+0.1 s lockstep timeout, which is why the loss is low.
 
 Printed:
 
@@ -33,13 +32,12 @@ Printed:
   ``quadii log info`` on the file (its exit code and output);
 * the flight: outcome, exit codes, tracebacks, RMS, failsafes, lockstep timeouts, the faults' counters.
 
-Ground settings: ``configs/ground.yaml`` with ``check_plan_in_fence: false`` (``--fence-check`` keeps it
-on). Reason, a bug found by this benchmark: the preflight samples the whole 30-minute plan (18,000
-points) in one call, the ground loop stops answering meanwhile, the lockstep vehicle falls back to
-real time and queues telemetry, the ground then answers the backlog, and since the lockstep vehicle
-takes any setpoint as the answer to its latest frame it stays that many 10 ms steps behind for the
-rest of the flight: the I&I estimate hits its bound 0.6 s into the trajectory (controller, then
-geofence failsafe). ``quadii fly --sim --lockstep --duration 1800`` shows it without any fault.
+Ground settings: ``configs/ground.yaml`` as shipped (``--no-fence-check`` turns the preflight
+plan-in-fence check off). The check samples the whole 30-minute plan (18,000 points) before arming;
+the lockstep vehicle falls back to real time meanwhile and queues telemetry. Before the vehicle
+matched setpoints to frames by their time stamps it took the backlog's answers as answers to its
+latest frames and stayed that many 10 ms steps behind for the rest of the flight (the I&I estimate
+hit its bound 0.6 s into the trajectory); this benchmark found it.
 
 Nothing is asserted. A 30-minute run takes about 4-6 min wall on the shared 2-core machine.
 """
@@ -162,15 +160,15 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--minutes", type=float, default=30.0, help="trajectory phase, simulated minutes (default 30)")
     p.add_argument("--fault", action="append", metavar="KEY=VALUE",
-                   help="link faults (default loss=0.002, corrupt_per_byte=1e-5)")
+                   help="link faults (default loss=0.002, duplicate=0.005, corrupt_per_byte=1e-5)")
     p.add_argument("--window", type=float, default=5.0, help="latency window, simulated minutes (default 5)")
     p.add_argument("--sample-every", type=float, default=5.0, help="memory sample period, wall s (default 5)")
-    p.add_argument("--fence-check", action="store_true",
-                   help="keep the preflight plan-in-fence check (see the docstring: it desynchronizes lockstep)")
+    p.add_argument("--no-fence-check", action="store_true",
+                   help="turn the preflight plan-in-fence check off (configs/ground.yaml has it on)")
     p.add_argument("--keep", help="keep the log and stderr in this directory")
     p.add_argument("--json", help="write the figures here")
     args = p.parse_args()
-    faults = tuple(args.fault or ["loss=0.002", "corrupt_per_byte=1e-5"])
+    faults = tuple(args.fault or ["loss=0.002", "duplicate=0.005", "corrupt_per_byte=1e-5"])
     case = FaultCase("soak", f"{args.minutes:g} min", faults, lockstep=True)
     print(f"bench_soak: {args.minutes:g} simulated min lockstep, faults {' '.join(faults)} (both directions)",
           flush=True)
@@ -180,7 +178,7 @@ def main() -> int:
         workdir.mkdir(parents=True, exist_ok=True)
         ground_cfg = workdir / "ground.yaml"
         text = (ROOT / "configs" / "ground.yaml").read_text()
-        if not args.fence_check:
+        if args.no_fence_check:
             text = text.replace("check_plan_in_fence: true", "check_plan_in_fence: false")
         ground_cfg.write_text(text)
         r = fly(case, workdir, duration_s=60.0 * args.minutes, score_after_s=10.0, trajectory="paper-case1",
