@@ -31,6 +31,7 @@ from link.transport import Transport
 from quadii.sim.scenario import load_scenario
 from quadii.sim.world import SimulatedWorld
 from quadii.simvehicle.autopilot import (
+    ANSWER_STAMP_MATCHES,
     DEFERRABLE_STREAMS,
     MSG_ATTITUDE_TARGET,
     OFFBOARD,
@@ -287,17 +288,23 @@ def _setpoint_stamped(t: float) -> Received:
                                  body_rates=(0.0, 0.0, 0.0), thrust=0.5, type_mask=0), 82)
 
 
+def _answer_frames(ap: SimAutopilot, n: int) -> LocalPosition:
+    """Answer ``n`` position frames with setpoints stamped with their times; the last frame."""
+    for _ in range(n):
+        frame = _position_frame(ap)
+        ap.handle(_setpoint_stamped(frame.t))
+        assert not ap.awaiting_answer
+        ap.step()
+    return frame
+
+
 def test_a_duplicate_or_late_setpoint_does_not_answer_the_next_frame() -> None:
     """A ground that stamps setpoints with the telemetry time: only the setpoint of that time answers."""
     ap = _autopilot()
-    first = _position_frame(ap)
-    assert ap.awaiting_answer
-    ap.handle(_setpoint_stamped(first.t))
-    assert not ap.awaiting_answer                 # the answer (and the vehicle learns the stamps match)
-    ap.step()
+    first = _answer_frames(ap, ANSWER_STAMP_MATCHES)      # the vehicle learns that the stamps match
     second = _position_frame(ap)
     assert second.t > first.t and ap.awaiting_answer
-    ap.handle(_setpoint_stamped(first.t))         # the first answer again (duplicated by the link)
+    ap.handle(_setpoint_stamped(first.t))         # the previous answer again (duplicated by the link)
     assert ap.awaiting_answer
     ap.handle(_setpoint_stamped(second.t - 0.0005))   # time_boot_ms rounding: still this frame's answer
     assert not ap.awaiting_answer
@@ -307,12 +314,38 @@ def test_a_duplicate_or_late_setpoint_does_not_answer_the_next_frame() -> None:
     assert not ap.awaiting_answer
 
 
+def test_a_backlog_before_the_stamps_are_learned_is_worked_off() -> None:
+    """The ground stalls before its first setpoint (a long preflight check) while the vehicle,
+    timed out, sends frame after frame; then it answers its receive queue in order, one answer
+    per frame, as the lockstep runner sees it: each answer taken lets the vehicle step on and
+    send its next frame to the back of the queue. Were every answer taken, the queue would stay
+    40 frames (0.4 s) deep for the rest of the flight; the answers carry the times of frames
+    the vehicle sent, it learns the stamping from them and the ground catches up."""
+    ap = _autopilot()
+    queue: list[LocalPosition] = []
+    for _ in range(40):                        # 0.4 s of unanswered frames
+        queue.append(_position_frame(ap))
+        ap.step()
+    sent = len(queue)
+    while queue:
+        ap.handle(_setpoint_stamped(queue.pop(0).t))
+        if not ap.awaiting_answer and not queue:
+            break                              # the newest frame is answered: caught up
+        if not ap.awaiting_answer:             # answered: the vehicle steps on to its next frame
+            ap.step()
+            queue.append(_position_frame(ap))
+            sent += 1
+            assert sent < 200, "the ground never catches up with the vehicle"
+    # each answer taken before the stamps were learned (at the ANSWER_STAMP_MATCHES-th) cost a frame
+    assert sent == 40 + ANSWER_STAMP_MATCHES - 1
+
+
 def test_a_ground_on_its_own_clock_still_answers_every_frame() -> None:
     """MAVSDK/QGroundControl stamp setpoints with their own clock: any setpoint answers."""
     ap = _autopilot()
-    for _ in range(3):
+    for _ in range(100):                  # 1 s of frames
         frame = _position_frame(ap)
         assert ap.awaiting_answer
-        ap.handle(_setpoint_stamped(frame.t - 0.5))      # a clock half a second behind the vehicle's
+        ap.handle(_setpoint_stamped(frame.t - 0.5034))   # a clock half a second behind the vehicle's
         assert not ap.awaiting_answer
         ap.step()

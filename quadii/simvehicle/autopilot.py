@@ -98,6 +98,11 @@ MSG_EXTENDED_SYS_STATE = 245
 
 #: time_boot_ms carries ms: a setpoint stamped within this of a position frame's time answers it, s
 ANSWER_STAMP_TOLERANCE_S = 0.0015
+#: position frames remembered for learning how the ground stamps its setpoints (5 s at 100 Hz)
+ANSWER_HISTORY_FRAMES = 500
+#: setpoints in a row stamped with the time of a frame we sent before we trust the stamps (a
+#: ground on its own clock matches one by chance, ten in a row only if it copies ours)
+ANSWER_STAMP_MATCHES = 10
 
 DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_LOCAL_POSITION_NED: 100.0,
@@ -229,8 +234,12 @@ class SimAutopilot:
         self.awaiting_answer = False
         #: the time of the position frame awaiting its answer, s (lockstep)
         self._awaited_t = -math.inf
-        #: the ground stamps its setpoints with our telemetry's time (seen once): match answers by time
+        #: the ground stamps its setpoints with our telemetry's time (learned): match answers by time
         self._answers_stamped = False
+        #: until then: the sent position frames' times (ms, newest last) and the matches in a row
+        self._sent_frame_ms: deque[int] = deque()
+        self._sent_frame_ms_set: set[int] = set()
+        self._stamp_matches = 0
         self._ground_since: float | None = 0.0 if world.state.on_ground else None
         self._armed_at: float = 0.0
         self._took_off = not world.state.on_ground
@@ -336,7 +345,7 @@ class SimAutopilot:
             self._stream_start = now          # a new stream (>= 2 Hz means gaps of at most 0.5 s)
         self._setpoint_times.append(now)
         self.last_setpoint_t = now
-        if self.awaiting_answer and self._answers(m.t):
+        if self._answers(m.t):      # (called for every setpoint: it learns the ground's stamps)
             self.awaiting_answer = False
         if self.in_offboard and self.armed and not self.failsafe:
             self._apply(m)
@@ -345,19 +354,40 @@ class SimAutopilot:
         """A position frame stamped ``t`` (s) is sent: lockstep waits for the setpoint answering it."""
         self.awaiting_answer = True
         self._awaited_t = t
+        if not self._answers_stamped:
+            ms = round(t * 1000.0)
+            self._sent_frame_ms.append(ms)
+            self._sent_frame_ms_set.add(ms)
+            if len(self._sent_frame_ms) > ANSWER_HISTORY_FRAMES:
+                self._sent_frame_ms_set.discard(self._sent_frame_ms.popleft())
 
     def _answers(self, t: float) -> bool:
         """Whether a setpoint stamped ``t`` (s) answers the awaited position frame.
 
         quadii's ground stamps each setpoint with the time of the sample it answers; a setpoint
-        stamped earlier is a duplicate or a late answer to an older frame (after a lockstep
-        timeout), and taking it as the answer would leave the vehicle one frame behind the
-        ground for the rest of the flight (each one more). A ground that stamps with its own
-        clock (MAVSDK, QGroundControl) is never seen matching, and any setpoint answers it.
+        stamped earlier is a duplicate or a late answer to an older frame (a backlog the ground
+        works through after it stalled, or an answer after a lockstep timeout), and taking it
+        as the answer would leave the vehicle one frame behind the ground for the rest of the
+        flight (each one more). Once ``ANSWER_STAMP_MATCHES`` setpoints in a row carried the
+        time of a frame sent in the last ``ANSWER_HISTORY_FRAMES``, only a setpoint stamped at
+        or after the awaited frame answers it. A ground that stamps with its own clock
+        (MAVSDK, QGroundControl) is never learned, and any setpoint answers it.
         """
-        if abs(t - self._awaited_t) <= ANSWER_STAMP_TOLERANCE_S:
-            self._answers_stamped = True
-        return not self._answers_stamped or t >= self._awaited_t - ANSWER_STAMP_TOLERANCE_S
+        tol = ANSWER_STAMP_TOLERANCE_S
+        if not self._answers_stamped:
+            ms = round(t * 1000.0)
+            sent = self._sent_frame_ms_set
+            if ms in sent or ms - 1 in sent or ms + 1 in sent:
+                self._stamp_matches += 1
+                if self._stamp_matches >= ANSWER_STAMP_MATCHES:
+                    self._answers_stamped = True
+                    self._sent_frame_ms.clear()
+                    self._sent_frame_ms_set.clear()
+            else:
+                self._stamp_matches = 0
+            if not self._answers_stamped:
+                return True
+        return t >= self._awaited_t - tol
 
     def _setpoint_problem(self, m: SetAttitudeTarget) -> str:
         """Why a SET_ATTITUDE_TARGET must not be applied ('' if it may)."""
