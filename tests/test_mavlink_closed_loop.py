@@ -59,6 +59,10 @@ def test_lockstep_flight_over_udp(in_process_rms: np.ndarray) -> None:
                                    config=GroundConfig(trajectory_duration_s=TRAJECTORY_S))
     _check_flight(outcome, director, handle, in_process_rms)
     assert math.isfinite(float(director.summary()["mb_estimate"]))  # type: ignore[arg-type]
+    # nothing kept per sample after the preflight's rate window (the soak benchmark found the
+    # arrival times kept for the whole flight: +5 MB per 30 min of lockstep flight)
+    cfg = director.config
+    assert 0 < len(director._rate_window) <= 1.5 * cfg.telemetry_hz * cfg.preflight_window_s
 
 
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")

@@ -242,7 +242,7 @@ class FlightDirector:
         self.last_telemetry_wall: float | None = None
         self.battery_v: float | None = None
         self.landed_state: int | None = None
-        self._rate_window: list[float] = []
+        self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
         # flight state
         self._phase_since = 0.0
         self._plan: Trajectory | None = None
@@ -379,7 +379,8 @@ class FlightDirector:
         self.last_state = state
         self.stats.telemetry_samples += 1
         self.last_telemetry_wall = now
-        self._rate_window.append(now)
+        if self.phase is Phase.PREFLIGHT:
+            self._rate_window.append(now)       # only the preflight rate check reads it
         if self._stale:
             self._stale = False
             self._event(now, "info", "telemetry back")
