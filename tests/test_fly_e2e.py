@@ -156,6 +156,10 @@ def test_sigkill_loses_at_most_the_last_flush(tmp_path: Path) -> None:
     (["--trajectory", "no-such-path"], "--trajectory"),
     (["--vehicle", "/nonexistent.yaml"], "file not found"),
     (["--duration", "-3"], "--duration"),
+    # checked before the simulated vehicle starts (it used to fail in the child: "no HEARTBEAT")
+    (["--sim-fault", "seed=3"], "--sim-fault: unknown key seed"),
+    (["--sim-fault", "loss=2"], "--sim-fault"),
+    (["--sim-scenario", "/nonexistent.yaml"], "file not found"),
 ])
 def test_bad_input_is_one_line_exit_2(args: list[str], message: str) -> None:
     out = subprocess.run([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--no-log", *args],

@@ -66,6 +66,25 @@ def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Pat
     assert r.mismatches == 0 and r.frames > 500
 
 
+def test_duplicated_telemetry_logs_each_control_step_once_and_replays(tmp_path: Path) -> None:
+    """The link duplicates 5 % of the frames: the ground rejects a repeated position sample (no
+    control step), and the log must not hold its step twice (the 30-minute soak showed more
+    setpoints logged than sent)."""
+    from quadii.flightlog import read_log
+    log = tmp_path / "dup.mcap"
+    out = _quadii("fly", "--sim", "--lockstep", "--duration", "4", "--log", str(log), "--quiet",
+                  "--sim-fault", "duplicate=0.05")
+    assert out.returncode == 0, out.stderr
+    data = read_log(log)
+    positions = [m["t_s"] for m in data.payloads("/vehicle/local_position")]
+    assert len(positions) > len(set(positions))             # the link did duplicate samples
+    for topic in ("/ground/setpoint", "/ground/reference", "/ground/controller"):
+        stamps = [m["t_s"] for m in data.payloads(topic)]
+        assert len(stamps) == len(set(stamps)) > 300, topic
+    r = replay(log, check_internals=True)
+    assert r.mismatches == 0 and r.max_abs_diff == 0.0 and r.compared > 300
+
+
 def test_bad_inputs_are_one_line_errors(tmp_path: Path, flight_log: Path) -> None:
     text = tmp_path / "notes.txt"
     text.write_text("not a flight log\n")

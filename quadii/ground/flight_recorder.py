@@ -65,6 +65,8 @@ class FlightRecorder:
         self._eta_hat: tuple[float, float, float] | None = None
         self._next_link_ns = 0
         self._last_phase = ""
+        #: vehicle time of the last control step logged, s (a duplicated sample runs none)
+        self._last_step_t = -float("inf")
         #: extra numeric counters for /ground/link (signing rejections, foreign frames), or None
         self.link_counters: Callable[[], Mapping[str, int]] | None = None
         #: set from the writer thread (FlightLogWriter's on_error), shown once from the runner's
@@ -146,8 +148,12 @@ class FlightRecorder:
             director.report(wall_s, "error", f"{self.write_error}: the flight continues without a log; "
                             "further log messages are dropped and counted (see the summary)")
         w = self.writer
-        if isinstance(rx.message, LocalPosition):
+        if isinstance(rx.message, LocalPosition) and rx.message.t != self._last_step_t:
+            # a duplicated or old sample is rejected by the director: the step of its time is
+            # logged already, and logging it again would count one control step twice
             ref, sp = director.last_reference, director.last_setpoint
+            if (ref is not None and ref.t == rx.message.t) or (sp is not None and sp.t == rx.message.t):
+                self._last_step_t = rx.message.t
             if ref is not None and ref.t == rx.message.t:
                 w.write("/ground/reference", pl.reference(ref))
                 w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))

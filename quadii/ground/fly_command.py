@@ -48,7 +48,7 @@ from quadii.ground.flight_recorder import FlightRecorder, check_log_path, resolv
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
-from quadii.sim.scenario import CONFIG_DIR
+from quadii.sim.scenario import CONFIG_DIR, load_scenario
 from quadii.trajectory import NAMED_TRAJECTORIES, Trajectory, load_trajectory, named_trajectory
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
@@ -145,7 +145,14 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
             raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
         yield f"udpout:127.0.0.1:{port}"
     finally:
-        if child.poll() is None:
+        code = child.poll()
+        if code is not None and code != 0:
+            # it died on its own: say why (its stderr), or the flight's own error is all one sees
+            err.seek(0)
+            text = err.read().decode(errors="replace").strip()
+            print(f"quadii fly: the simulated vehicle exited with code {code}" + (f": {text}" if text else ""),
+                  file=sys.stderr)
+        if code is None:
             child.send_signal(signal.SIGINT)
             try:
                 child.wait(timeout=3)
@@ -176,6 +183,13 @@ def run_fly(args: argparse.Namespace) -> int:
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    if args.sim:
+        # the child vehicle would refuse them too, but only after the ground gave up on its
+        # HEARTBEAT: check its scenario and faults here, with their names in the error
+        from link.faults import parse_fault_overrides
+        parse_fault_overrides(args.sim_fault, load_scenario(args.sim_scenario).link_faults, source="--sim-fault")
+    elif args.sim_fault:
+        raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log = resolve_log_path(args.log, nominal.name) if not args.no_log else (None, False)
     if log_path is not None:
@@ -198,7 +212,6 @@ def run_fly(args: argparse.Namespace) -> int:
                                   baud=baud if isinstance(baud, int) else None, signed=signing is not None)
         director.flight_duration_s = args.duration
         if args.sim:
-            from quadii.sim.scenario import load_scenario
             director.mb_true = load_scenario(args.sim_scenario).true.mass_over_thrust
         recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn)
         live = sys.stderr.isatty() and not args.quiet and not args.json
