@@ -64,26 +64,12 @@ def _check_svg(path: Path) -> None:
     assert path.stat().st_size > 20_000, path.name
 
 
-def _cli_has_plot() -> bool:
-    from quadii.cli import build_parser
-
-    try:
-        build_parser().parse_args(["plot", "x.mcap"])
-    except SystemExit:
-        return False
-    return True
-
-
 # ------------------------------------------------------------------------------ real flights
 
 
-@pytest.mark.parametrize("entry", ["tools", "cli"])
-def test_command_line_plots_one_log_as_png(flight_logs: dict[str, Path], tmp_path: Path, entry: str) -> None:
-    if entry == "cli" and not _cli_has_plot():
-        pytest.skip("quadii.cli does not register the plot command yet")
-    module = ["quadii.tools.plot_command"] if entry == "tools" else ["quadii.cli", "plot"]
+def test_command_line_plots_one_log_as_png(flight_logs: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "figs"
-    res = subprocess.run([sys.executable, "-m", *module, str(flight_logs["ii"]), "-o", str(out)],
+    res = subprocess.run([sys.executable, "-m", "quadii.cli", "plot", str(flight_logs["ii"]), "-o", str(out)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     printed = [Path(line) for line in res.stdout.splitlines()]
