@@ -39,7 +39,8 @@ matched setpoints to frames by their time stamps it took the backlog's answers a
 latest frames and stayed that many 10 ms steps behind for the rest of the flight (the I&I estimate
 hit its bound 0.6 s into the trajectory); this benchmark found it.
 
-Nothing is asserted. A 30-minute run takes about 4-6 min wall on the shared 2-core machine.
+Nothing is asserted. A 30-minute run takes about 6.5 min of flight plus about 4 min reading the
+265 MB log on the shared 2-core machine (2026-12-17).
 """
 
 from __future__ import annotations
