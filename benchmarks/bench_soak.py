@@ -37,7 +37,7 @@ plan-in-fence check off). The check samples the whole 30-minute plan (18,000 poi
 the lockstep vehicle falls back to real time meanwhile and queues telemetry. Before the vehicle
 matched setpoints to frames by their time stamps it took the backlog's answers as answers to its
 latest frames and stayed that many 10 ms steps behind for the rest of the flight (the I&I estimate
-hit its bound 0.6 s into the trajectory); this benchmark found it.
+hit its bound 0.6-3.2 s into the trajectory); this benchmark found it.
 
 Nothing is asserted. A 30-minute run takes about 6.5 min of flight plus about 4 min reading the
 265 MB log on the shared 2-core machine (2026-12-17).
@@ -191,6 +191,27 @@ def main() -> int:
     return 0
 
 
+def chunk_index_memory(log: Path) -> tuple[int, float]:
+    """The number of chunks in ``log`` and the MB its summary (mostly ChunkIndex records) takes in memory.
+
+    mcap's writer keeps one ChunkIndex per chunk written (for the summary at close); reading the
+    summary builds the same records, so tracemalloc around it measures what the writer holds.
+    """
+    import tracemalloc
+
+    from mcap.reader import make_reader
+
+    with log.open("rb") as f:
+        tracemalloc.start()
+        try:
+            before = tracemalloc.get_traced_memory()[0]
+            summary = make_reader(f).get_summary()
+            held = tracemalloc.get_traced_memory()[0] - before
+        finally:
+            tracemalloc.stop()
+    return (len(summary.chunk_indexes) if summary is not None else 0), held / 1e6
+
+
 def analyse(r: FlightResult, sampler: Sampler, window_s: float) -> dict[str, Any]:
     s = r.summary
     runner = r.vehicle.get("runner", {})
@@ -221,6 +242,12 @@ def analyse(r: FlightResult, sampler: Sampler, window_s: float) -> dict[str, Any
         print(f"trajectory phase, {ta:.0f} s -> {tb:.0f} s wall: ground {ga:.1f} -> {gb:.1f} MB "
               f"({gb - ga:+.1f} MB, {(gb - ga) / hours:+.1f} MB/h), vehicle {va:.1f} -> {vb:.1f} MB "
               f"({vb - va:+.1f} MB, {(vb - va) / hours:+.1f} MB/h)")
+    if r.log_path is not None:
+        chunks, index_mb = chunk_index_memory(r.log_path)
+        mem.update(chunks=chunks, chunk_index_mb=index_mb)
+        print(f"the log's {chunks} chunks: their index records (with the schemas, channels and statistics) "
+              f"take {index_mb:.2f} MB in memory, {1e3 * index_mb / max(chunks, 1):.2f} kB per chunk; mcap's "
+              "writer holds them until close")
     # -- latency
     report: dict[str, Any] = {"memory": mem}
     if r.log_path is not None and r.trajectory_t0 is not None:

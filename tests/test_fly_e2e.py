@@ -167,3 +167,12 @@ def test_bad_input_is_one_line_exit_2(args: list[str], message: str) -> None:
     assert out.returncode == 2
     assert message in out.stderr and "Traceback" not in out.stderr
     assert out.stderr.strip().count("\n") == 0
+
+
+def test_sim_fault_without_sim_is_one_line_exit_2() -> None:
+    """--sim-fault degrades the simulated vehicle's link: with a real vehicle it is a mistake."""
+    out = subprocess.run([sys.executable, "-m", "quadii.cli", "fly", "--connect", "udpout:127.0.0.1:9", "--no-log",
+                          "--sim-fault", "loss=0.1"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "--sim-fault: only with --sim" in out.stderr and "Traceback" not in out.stderr
+    assert out.stderr.strip().count("\n") == 0

@@ -148,19 +148,20 @@ class FlightRecorder:
             director.report(wall_s, "error", f"{self.write_error}: the flight continues without a log; "
                             "further log messages are dropped and counted (see the summary)")
         w = self.writer
-        if isinstance(rx.message, LocalPosition) and rx.message.t != self._last_step_t:
-            # a duplicated or old sample is rejected by the director: the step of its time is
-            # logged already, and logging it again would count one control step twice
+        m = rx.message
+        if isinstance(m, LocalPosition) and m.t != self._last_step_t:
+            # a duplicated sample is rejected by the director (no control step): the step of its
+            # time is logged already, and logging it again would count one control step twice
             ref, sp = director.last_reference, director.last_setpoint
-            if (ref is not None and ref.t == rx.message.t) or (sp is not None and sp.t == rx.message.t):
-                self._last_step_t = rx.message.t
-            if ref is not None and ref.t == rx.message.t:
+            if ref is not None and ref.t == m.t:
+                self._last_step_t = m.t
                 w.write("/ground/reference", pl.reference(ref))
                 w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
                 internals = director.position_controller.internals()
                 if internals:
                     w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
-            if sp is not None and sp.t == rx.message.t:
+            if sp is not None and sp.t == m.t:
+                self._last_step_t = m.t
                 w.write("/ground/setpoint", pl.setpoint(sp))
         now = _ns()
         if now >= self._next_link_ns:

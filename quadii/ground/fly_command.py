@@ -29,6 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 from types import FrameType
 
+from link.faults import parse_fault_overrides
 from link.signing import (
     GROUND_UNSIGNED_OK,
     SignedPeerCheck,
@@ -183,11 +184,11 @@ def run_fly(args: argparse.Namespace) -> int:
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
-    if args.sim:
+    sim_scenario = load_scenario(args.sim_scenario) if args.sim else None
+    if sim_scenario is not None:
         # the child vehicle would refuse them too, but only after the ground gave up on its
         # HEARTBEAT: check its scenario and faults here, with their names in the error
-        from link.faults import parse_fault_overrides
-        parse_fault_overrides(args.sim_fault, load_scenario(args.sim_scenario).link_faults, source="--sim-fault")
+        parse_fault_overrides(args.sim_fault, sim_scenario.link_faults, source="--sim-fault")
     elif args.sim_fault:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
@@ -211,8 +212,8 @@ def run_fly(args: argparse.Namespace) -> int:
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
                                   baud=baud if isinstance(baud, int) else None, signed=signing is not None)
         director.flight_duration_s = args.duration
-        if args.sim:
-            director.mb_true = load_scenario(args.sim_scenario).true.mass_over_thrust
+        if sim_scenario is not None:
+            director.mb_true = sim_scenario.true.mass_over_thrust
         recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn)
         live = sys.stderr.isatty() and not args.quiet and not args.json
 

@@ -98,6 +98,7 @@ MSG_EXTENDED_SYS_STATE = 245
 
 #: time_boot_ms carries ms: a setpoint stamped within this of a position frame's time answers it, s
 ANSWER_STAMP_TOLERANCE_S = 0.0015
+_ANSWER_STAMP_TOLERANCE_MS = int(ANSWER_STAMP_TOLERANCE_S * 1000.0)     # the same, on whole ms
 #: position frames remembered for learning how the ground stamps its setpoints (5 s at 100 Hz)
 ANSWER_HISTORY_FRAMES = 500
 #: setpoints in a row stamped with the time of a frame we sent before we trust the stamps (a
@@ -377,7 +378,7 @@ class SimAutopilot:
         if not self._answers_stamped:
             ms = round(t * 1000.0)
             sent = self._sent_frame_ms_set
-            if ms in sent or ms - 1 in sent or ms + 1 in sent:
+            if any(ms + d in sent for d in range(-_ANSWER_STAMP_TOLERANCE_MS, _ANSWER_STAMP_TOLERANCE_MS + 1)):
                 self._stamp_matches += 1
                 if self._stamp_matches >= ANSWER_STAMP_MATCHES:
                     self._answers_stamped = True
