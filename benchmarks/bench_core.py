@@ -12,7 +12,12 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
 [1] Real-time factor of ``quadii simulate`` on paper case 1 (``paper-case1.yaml``
     and ``paper-case1-realistic.yaml``: 1 kHz physics and attitude loop, 100 Hz
     position loop), through the real code path ``load_scenario`` +
-    ``ClosedLoopSim(scenario).run()``.
+    ``ClosedLoopSim(scenario).run()``: the world's loop compiled by numba
+    (:mod:`quadii.sim.kernel`, what runs when numba is installed: it is a dependency).
+    A second row per scenario runs the same simulation on the plain-Python loop (the
+    reference the compiled loop is tested against bit for bit, and what runs without
+    numba or with ``QUADII_JIT=0``); the RMS columns of the two rows are identical.
+    - ``loop``: ``compiled`` or ``python``;
     - ``sim s``: simulated seconds (``--duration``);
     - ``wall best`` / ``wall med``: wall-clock seconds of ``ClosedLoopSim(...).run()``
       (construction, loop and scoring; the scenario is loaded outside the timer),
@@ -23,7 +28,7 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
     - ``RMS x/y/z``: ``SimResult.rms_error_m`` in cm (true position minus
       reference, scored after the scenario's ``score_after_s``).
 
-[2] Cost of one call of each hot-path piece, measured with ``time.perf_counter_ns``
+[2] (plain-Python loop) Cost of one call of each hot-path piece, measured with ``time.perf_counter_ns``
     around every single call, on inputs recorded from a short simulation of the
     same scenario (so the code paths are the real ones; ``t`` advances every call
     so the integrators run; the recorded window is replayed in a loop with ``t``
@@ -39,7 +44,9 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
       (``DOAttitudeController.tau_bar``, the plain-value form of ``update`` that the loop
       calls), so only the loop-level rows are added up.
 
-[2b] The same pieces timed inside a real ``ClosedLoopSim.run`` (each call of the
+[2b] The same pieces timed inside a real ``ClosedLoopSim.run`` on the plain-Python loop,
+    then the pieces of the compiled run (the compiled world loop called once per ground tick
+    for its 10 physics steps) (each call of the
     instance's method wrapped in a ``perf_counter_ns`` timer; the parts are found
     by type, so the table follows refactors of the loop), fastest of ``--repeat``
     runs of min(``--duration``, 30) s: median and mean microseconds per call, next
@@ -120,6 +127,7 @@ Rotor4 = tuple[float, float, float, float]
 @dataclass
 class RtfResult:
     scenario: str
+    compiled: bool
     sim_seconds: float
     walls: list[float]
     inner_walls: list[float]
@@ -144,12 +152,18 @@ class RtfResult:
         return self.sim_seconds / self.wall_median
 
     @property
+    def loop(self) -> str:
+        return "compiled" if self.compiled else "python"
+
+    @property
     def verdict(self) -> str:
+        if not self.compiled:
+            return "(ref)"
         return "PASS" if self.rtf_best >= TARGET_RTF else "MISS"
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "scenario": self.scenario, "sim_seconds": self.sim_seconds, "walls_s": self.walls,
+            "scenario": self.scenario, "loop": self.loop, "sim_seconds": self.sim_seconds, "walls_s": self.walls,
             "loop_walls_s": self.inner_walls, "wall_best_s": self.wall_best,
             "wall_median_s": self.wall_median, "rtf_best": self.rtf_best,
             "rtf_median": self.rtf_median, "target_rtf": TARGET_RTF, "verdict": self.verdict,
@@ -158,8 +172,16 @@ class RtfResult:
         }
 
 
-def bench_rtf(path: Path, duration: float, repeat: int) -> RtfResult:
-    ClosedLoopSim(load_scenario(path, duration_s=2.0)).run()  # warm-up, not timed
+def make_sim(scenario: Scenario, compiled: bool = True) -> ClosedLoopSim:
+    """ClosedLoopSim of the scenario; ``compiled=False``: on the plain-Python world loop."""
+    sim = ClosedLoopSim(scenario)
+    if not compiled:
+        sim.world._kernel = None
+    return sim
+
+
+def bench_rtf(path: Path, duration: float, repeat: int, compiled: bool = True) -> RtfResult:
+    make_sim(load_scenario(path, duration_s=2.0), compiled).run()  # warm-up (and compile), not timed
     walls: list[float] = []
     inner: list[float] = []
     results: list[SimResult] = []
@@ -168,13 +190,13 @@ def bench_rtf(path: Path, duration: float, repeat: int) -> RtfResult:
         scenario = load_scenario(path, duration_s=duration)
         name = scenario.name
         t0 = time.perf_counter()
-        result = ClosedLoopSim(scenario).run()
+        result = make_sim(scenario, compiled).run()
         walls.append(time.perf_counter() - t0)
         inner.append(result.wall_seconds)
         results.append(result)
     last = results[-1]
     same = all(r.rms_error_m == last.rms_error_m for r in results)
-    return RtfResult(name, last.sim_seconds, walls, inner, last.rms_error_m,
+    return RtfResult(name, compiled, last.sim_seconds, walls, inner, last.rms_error_m,
                      last.diverged_reason if last.diverged else "", same)
 
 
@@ -226,8 +248,11 @@ def patch(owner: object, method: str, fn: Callable[..., Any]) -> None:
 
 
 def record_inputs(scenario: Scenario) -> Recording:
-    """Run the real closed loop to RECORD_TO_S with every hot call wrapped to log its inputs."""
-    sim = ClosedLoopSim(scenario)
+    """Run the real closed loop to RECORD_TO_S with every hot call wrapped to log its inputs.
+
+    On the plain-Python world loop: the compiled one does not call the Python pieces.
+    """
+    sim = make_sim(scenario, compiled=False)
     rec = Recording()
     lo, hi = RECORD_FROM_S, RECORD_TO_S
     now = [0.0]  # the physics time, for calls that carry no time of their own
@@ -625,21 +650,31 @@ IN_SITU_PIECES: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...
 )
 
 
-def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int) -> InSitu:
+#: the pieces of a run on the compiled world loop (SimulatedWorld.advance calls the kernel)
+IN_SITU_COMPILED: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...] = (
+    ("SimulatedWorld.advance (compiled, 10 steps)", lambda sim: sim.world, "advance", False),
+    ("  of which the compiled loop itself", lambda sim: sim.world, "_kernel", True),
+    *IN_SITU_PIECES[3:],
+)
+
+
+def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int,
+                  compiled: bool = False) -> InSitu:
     """Wrap each piece of a real ClosedLoopSim in a timer; keep the fastest of ``repeat`` runs."""
     best: InSitu | None = None
+    pieces = IN_SITU_COMPILED if compiled else IN_SITU_PIECES
     for _ in range(repeat):
         scenario = load_scenario(path, duration_s=duration)
-        sim = ClosedLoopSim(scenario)
+        sim = make_sim(scenario, compiled)
         acc: dict[str, list[int]] = {}
-        for label, part_of, method, _nested in IN_SITU_PIECES:
+        for label, part_of, method, _nested in pieces:
             owner = part_of(sim)
             patch(owner, method, _timed(acc, label, getattr(owner, method)))
         t0 = time.perf_counter()
         result = sim.run()
         wall = time.perf_counter() - t0
         rows = []
-        for label, _, _, nested in IN_SITU_PIECES:
+        for label, _, _, nested in pieces:
             samples = acc.get(label, [])
             n = len(samples)
             med = (statistics.median(samples) - overhead_ns) / 1000.0 if n else 0.0
@@ -799,13 +834,14 @@ def _cm(v: tuple[float, float, float]) -> str:
 def print_rtf(rows: list[RtfResult], repeat: int) -> None:
     print(f"[1] real-time factor of quadii simulate (ClosedLoopSim.run), best of {repeat} runs"
           f" (shared machine: best-of-N is the speed, the median shows the noise)")
-    head = (f"{'scenario':<24}{'sim s':>7}{'wall best':>11}{'wall med':>10}{'RTF best':>10}"
+    head = (f"{'scenario':<24}{'loop':>9}{'sim s':>7}{'wall best':>11}{'wall med':>10}{'RTF best':>10}"
             f"{'RTF med':>9}{'target':>8}  {'verdict':<8}{'RMS(cm)  x      y      z':>24}")
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r.scenario:<24}{r.sim_seconds:>7.1f}{r.wall_best:>10.3f}s{r.wall_median:>9.3f}s"
-              f"{r.rtf_best:>9.1f}x{r.rtf_median:>8.1f}x{'>=' + f'{TARGET_RTF:.0f}x':>8}  "
+        target = '>=' + f'{TARGET_RTF:.0f}x' if r.compiled else '-'
+        print(f"{r.scenario:<24}{r.loop:>9}{r.sim_seconds:>7.1f}{r.wall_best:>10.3f}s{r.wall_median:>9.3f}s"
+              f"{r.rtf_best:>9.1f}x{r.rtf_median:>8.1f}x{target:>8}  "
               f"{r.verdict:<8}{_cm(r.rms_m):>24}")
         if r.diverged:
             print(f"    DIVERGED: {r.diverged}")
@@ -813,6 +849,8 @@ def print_rtf(rows: list[RtfResult], repeat: int) -> None:
             print("    note: RMS errors differed between repeats (the loop is meant to be"
                   " deterministic)")
     for r in rows:
+        if not r.compiled:
+            continue
         need = 1000.0 * r.wall_best / r.sim_seconds - BUDGET_MS_PER_SIM_S
         if r.verdict == "MISS":
             print(f"{r.scenario}: MISS, {r.rtf_best:.1f}x best; reaching {TARGET_RTF:g}x needs"
@@ -828,7 +866,7 @@ def print_rtf(rows: list[RtfResult], repeat: int) -> None:
 
 def print_micro(name: str, rows: list[MicroRow], calls: int, repeat: int, overhead_ns: int,
                 wall_per_sim_s_ms: float | None) -> None:
-    print(f"[2] one call, inputs recorded from {name} ({RECORD_FROM_S:g}-{RECORD_TO_S:g} s), "
+    print(f"[2] plain-Python loop: one call, inputs recorded from {name} ({RECORD_FROM_S:g}-{RECORD_TO_S:g} s), "
           f"best of {repeat} rounds x {calls} calls, {overhead_ns} ns timer overhead subtracted")
     head = (f"{'component':<42}{'median us':>10}{'p90 us':>9}{'calls/sim-s':>13}"
             f"{'ms/sim-s':>10}{'% budget':>10}")
@@ -937,13 +975,16 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{os.cpu_count()} cpus, load average {load0[0]:.2f} at start")
     print()
 
-    rtf = [bench_rtf(p, args.duration, args.repeat) for p in SCENARIOS]
+    rtf = [bench_rtf(p, args.duration, args.repeat, compiled) for p in SCENARIOS
+           for compiled in (True, False)]
     print_rtf(rtf, args.repeat)
+    compiled_rtf = [r for r in rtf if r.compiled]
+    python_rtf = [r for r in rtf if not r.compiled]
 
     overhead = timer_overhead_ns()
     micro: dict[str, list[MicroRow]] = {}
     in_situ: dict[str, InSitu] = {}
-    for path, r in zip(SCENARIOS, rtf, strict=True):
+    for path, r, rc in zip(SCENARIOS, python_rtf, compiled_rtf, strict=True):
         sc = load_scenario(path)
         rows = bench_micro(sc, args.calls, args.repeat, overhead)
         micro[sc.name] = rows
@@ -952,6 +993,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ins = bench_in_situ(path, min(args.duration, 30.0), args.repeat, overhead)
         in_situ[sc.name] = ins
         print_in_situ(sc.name, ins, rows, args.repeat, plain)
+        ins_c = bench_in_situ(path, min(args.duration, 30.0), args.repeat, overhead, compiled=True)
+        in_situ[sc.name + " (compiled)"] = ins_c
+        print_in_situ(sc.name + ", compiled loop", ins_c, rows, args.repeat,
+                      1000.0 * rc.wall_best / rc.sim_seconds)
 
     path_error = check_path_matches(load_scenario(SCENARIOS[0]))
     if path_error > 1e-9:
@@ -961,7 +1006,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rp = RotorpyResult(False, "skipped (--no-rotorpy)")
     else:
         rp = bench_rotorpy(args.duration, args.rotorpy_repeat, args.rotorpy_control_hz)
-    print_comparison(rtf, rp, args.duration, args.repeat, args.rotorpy_repeat)
+    print_comparison(compiled_rtf, rp, args.duration, args.repeat, args.rotorpy_repeat)
 
     load1 = os.getloadavg()
     total = time.perf_counter() - started

@@ -44,8 +44,9 @@ from .degradation_harness import FaultCase, FlightResult, fly_all
 CUT_AT_S = 2.0                 # s after the fault onset
 STALE_S = (0.3, 0.45)          # ground telemetry_stale_s = 0.3 s wall, + poll and scheduling slack
 #: vehicle COM_OF_LOSS_T = 0.5 simulated s after the last setpoint, checked at 100 Hz; the last
-#: setpoint before the cut may be up to one 100 Hz period older than the cut itself
-VEHICLE_LOSS_S = (0.49, 0.6)
+#: setpoint before the cut may be older than the cut itself: one 100 Hz period, and in real time
+#: on a loaded machine a ground tick or two more (seen: 0.483 s with three jobs on the 2 cpus)
+VEHICLE_LOSS_S = (0.45, 0.6)
 SMALL_EXTRA_CM = 1.0
 LOSS50_EXTRA_CM = 5.0
 

@@ -9,7 +9,6 @@ timestamped true states, so a sample is what the vehicle measured at
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,20 +67,39 @@ class GaussianNoise:
 
     Drawing 1024 samples at once from the injected generator is ~50x cheaper per
     sample than one ``rng.normal(size=3)`` call at 1 kHz, and just as reproducible.
+    The block is kept twice, as a list (what :meth:`draw` reads) and as an array (what the
+    compiled world loop of :mod:`quadii.sim.kernel` reads, advancing ``index`` itself).
     """
 
-    __slots__ = ("_block", "_i", "_rng", "sigma")
+    __slots__ = ("_block", "_i", "_rng", "array", "sigma")
+
+    BLOCK = 1024
 
     def __init__(self, sigma: float, rng: np.random.Generator) -> None:
         self.sigma = sigma
         self._rng = rng
         self._block: list[list[float]] = []
+        self.array = np.zeros((0, 3))
+        self._i = 0
+
+    @property
+    def index(self) -> int:
+        """Samples of the current block used so far."""
+        return self._i
+
+    @index.setter
+    def index(self, i: int) -> None:
+        self._i = i
+
+    def refill(self) -> None:
+        """A new block from the generator (what :meth:`draw` does when the block is used up)."""
+        self.array = self._rng.normal(0.0, self.sigma, (self.BLOCK, 3))
+        self._block = self.array.tolist()
         self._i = 0
 
     def draw(self) -> tuple[float, float, float]:
         if self._i >= len(self._block):
-            self._block = self._rng.normal(0.0, self.sigma, (1024, 3)).tolist()
-            self._i = 0
+            self.refill()
         v = self._block[self._i]
         self._i += 1
         return (v[0], v[1], v[2])
@@ -97,40 +115,52 @@ def noisy_attitude(q: tuple[float, float, float, float],
 
 
 class TelemetrySensor:
-    """Produces delayed, noisy :class:`VehicleState` samples from the true state history."""
+    """Produces delayed, noisy :class:`VehicleState` samples from the true state history.
 
-    def __init__(self, params: SensingParams, rng: np.random.Generator) -> None:
+    The history is a ring of the last ``capacity`` recorded states (rows of :data:`ring`:
+    t, position, velocity, attitude, body rates), enough to cover the delay at the physics
+    rate the caller records at; the compiled world loop (:mod:`quadii.sim.kernel`) writes it
+    directly. ``capacity`` must exceed ``delay_s`` times the recording rate plus one.
+    """
+
+    def __init__(self, params: SensingParams, rng: np.random.Generator, capacity: int = 4096) -> None:
+        if capacity < 2:
+            raise ValueError(f"sensor history capacity {capacity}: expected at least 2 states")
         self.params = params
         self._pos_noise = GaussianNoise(params.position_noise_m, rng)
         self._vel_noise = GaussianNoise(params.velocity_noise_mps, rng)
         self._att_noise = GaussianNoise(params.attitude_noise_rad, rng)
         self._rate_noise = GaussianNoise(params.rate_noise_radps, rng)
-        self._history: deque[tuple[float, RigidBodyState]] = deque()
+        #: the ring: one row per recorded state, (t, position, velocity, attitude, body rates)
+        self.ring = np.zeros((capacity, 14))
+        #: states recorded so far (one float64, so that the compiled loop can advance it)
+        self.count = np.zeros(1)
 
     def record(self, t: float, state: RigidBodyState) -> None:
         """Store the true state at time t (s); call every physics step."""
-        history = self._history
-        history.append((t, state))
-        if len(history) & 63 == 0:           # prune now and then: the window only has to cover the delay
-            horizon = t - self.params.delay_s - 0.05
-            while len(history) > 2 and history[1][0] <= horizon:
-                history.popleft()
+        count = int(self.count[0])
+        self.ring[count % len(self.ring)] = (t, *state.position, *state.velocity, *state.attitude,
+                                             *state.body_rates)
+        self.count[0] = count + 1
 
     def sample(self, t: float) -> VehicleState | None:
         """The measurement available at time t: the newest state at or before t - delay_s."""
         target = t - self.params.delay_s + 1e-9
-        chosen: tuple[float, RigidBodyState] | None = None
-        for entry in reversed(self._history):   # the wanted sample is near the newest end
-            if entry[0] <= target:
-                chosen = entry
+        ring = self.ring
+        cap = len(ring)
+        count = int(self.count[0])
+        row = -1
+        for j in range(count - 1, max(count - cap, 0) - 1, -1):   # the wanted one is near the newest
+            if ring.item(j % cap, 0) <= target:
+                row = j % cap
                 break
-        if chosen is None:
+        if row < 0:
             return None
-        ts, s = chosen
-        return VehicleState(t=ts, position=_add(s.position, self._pos_noise),
-                            velocity=_add(s.velocity, self._vel_noise),
-                            attitude=noisy_attitude(s.attitude, self._att_noise),
-                            body_rates=_add(s.body_rates, self._rate_noise))
+        ts, px, py, pz, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz = ring[row].tolist()
+        return VehicleState(t=ts, position=_add((px, py, pz), self._pos_noise),
+                            velocity=_add((vx, vy, vz), self._vel_noise),
+                            attitude=noisy_attitude((qw, qx, qy, qz), self._att_noise),
+                            body_rates=_add((ox, oy, oz), self._rate_noise))
 
 
 def _add(v: tuple[float, float, float], noise: GaussianNoise) -> tuple[float, float, float]:
