@@ -180,3 +180,21 @@ def test_noise_blocks_refill_in_the_same_order(tmp_path: Path) -> None:
 def test_quadii_jit_0_turns_the_compiled_loop_off(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("QUADII_JIT", "0")
     assert kn._compile() is None
+
+
+def test_a_loop_that_fails_to_build_falls_back_to_python_with_a_warning(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
+    def broken(*_: object) -> tuple[int, int]:
+        raise RuntimeError("no LLVM for this CPU")
+
+    monkeypatch.setattr(kn, "_KERNEL_TRIED", False)
+    monkeypatch.setattr(kn, "_KERNEL", None)
+    monkeypatch.setattr(kn, "_compile", lambda: broken)
+    with caplog.at_level("WARNING", logger="quadii.sim.kernel"):
+        assert kn.kernel() is None
+        world = SimulatedWorld(everything(tmp_path))
+    assert world._kernel is None
+    assert "failed to build (RuntimeError: no LLVM for this CPU)" in caplog.text
+    assert "plain-Python loop" in caplog.text
+    world.advance(20)                                   # and the world still runs
+    assert world.steps == 20

@@ -33,6 +33,7 @@ units as in the Python classes: world ENU, body FLU, SI units, quaternions (w, x
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections.abc import Callable
@@ -42,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 F64 = npt.NDArray[np.float64]
+log = logging.getLogger(__name__)
 
 # body: the rigid-body state (RigidBodyState flattened)
 B_POS, B_VEL, B_Q, B_RATES, B_ROTORS, B_ON_GROUND, B_SIZE = 0, 3, 6, 10, 13, 17, 18
@@ -580,13 +582,15 @@ def _compile() -> KernelFn | None:
     Compiled once per machine (``cache=True`` keeps the machine code beside this file) with
     numba's defaults: no fastmath, so the arithmetic is IEEE double as in Python;
     ``error_model="numpy"`` so that a division the checks above let through gives inf/NaN as
-    the Python code would compute it, never an exception from inside the loop.
+    the Python code would compute it, never an exception from inside the loop. The helpers
+    are compiled too (the module's names are rebound to them: the compiled loop calls them).
     """
     if os.environ.get("QUADII_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
         return None
     try:
         import numba
     except ImportError:
+        log.warning("numba is not installed: the simulated world runs its plain-Python loop (about 4x slower)")
         return None
     jit = numba.njit(cache=True, error_model="numpy")
     g = globals()
@@ -597,14 +601,33 @@ def _compile() -> KernelFn | None:
     return cast(KernelFn, jit(advance_steps))
 
 
+def _warm_up(fn: KernelFn) -> None:
+    """Compile (first run on a machine) or load the cached code now: a zero-step call with
+    arrays of the types the world passes, so no simulated vehicle stalls at its first step."""
+    fn(0, 0, 1, 0.001, False, False, np.zeros(S_SIZE), np.zeros(C_DIST + 9), np.zeros((0, 3)),
+       np.zeros((0, 3)), np.zeros((2, R_SIZE)), np.zeros(1))
+
+
 _KERNEL: KernelFn | None = None
 _KERNEL_TRIED = False
 
 
 def kernel() -> KernelFn | None:
-    """The compiled world loop (compiled on first use), or None when it is not available."""
+    """The compiled world loop (compiled or loaded on first use), or None when it is not there.
+
+    A compilation that fails (a numba that cannot build it on this platform) is logged as a
+    warning and the plain-Python loop is used: slower, the same results.
+    """
     global _KERNEL, _KERNEL_TRIED
     if not _KERNEL_TRIED:
         _KERNEL_TRIED = True
-        _KERNEL = _compile()
+        fn = _compile()
+        if fn is not None:
+            try:
+                _warm_up(fn)
+            except Exception as err:       # numba's errors have no common base class worth naming
+                log.warning("the compiled world loop failed to build (%s: %s): running the "
+                            "plain-Python loop (about 4x slower)", type(err).__name__, err)
+                fn = None
+        _KERNEL = fn
     return _KERNEL

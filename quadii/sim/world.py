@@ -75,12 +75,6 @@ class SimulatedWorld:
         self._kernel = kn.kernel()
         if self._kernel is not None:
             self._fast = _KernelArrays(self)
-            # compile (first run) or load the cached machine code now, not at the first step: a
-            # vehicle that answers its first HEARTBEAT and then stalls for seconds would look lost
-            self._fast.load(self)
-            self._kernel(0, 0, self.attitude_every, self.dt, False, self._disturbed, self._fast.st,
-                         self._fast.consts, self._att_noise.array, self._rate_noise.array,
-                         self.sensor.ring, self.sensor.count)
 
     @property
     def t(self) -> float:
