@@ -38,7 +38,15 @@ from quadii.flightlog import (
     with_topics,
 )
 from quadii.flightlog import payloads as pl
-from quadii.flightlog.topics import JSON_SCHEMA_DIALECT, LOG_STATS_TOPIC, LOG_TOPIC, message_schema, number
+from quadii.flightlog.float32 import as_float32
+from quadii.flightlog.topics import (
+    FULL_PRECISION_KEY,
+    JSON_SCHEMA_DIALECT,
+    LOG_STATS_TOPIC,
+    LOG_TOPIC,
+    message_schema,
+    number,
+)
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -223,6 +231,15 @@ def test_with_topics_adds_topics_and_refuses_duplicates(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------------- writer
 
 
+def as_written(topic: str, payload: dict[str, Any]) -> dict[str, Any]:
+    """The payload as the file holds it: marked full precision if a float32 field is not a float32."""
+    fields = TOPICS[topic].float32_fields
+    values = [x for k in fields for x in np.atleast_1d(np.asarray(payload.get(k, []), dtype=float))]
+    if fields and any(as_float32(float(x)) != x for x in values):
+        return {**payload, FULL_PRECISION_KEY: True}
+    return payload
+
+
 def test_round_trip_with_plain_mcap_reader_and_ours(tmp_path: Path) -> None:
     path = tmp_path / "flight.mcap"
     meta = flight_metadata(vehicle_name="sim", controller_law="ii+do",
@@ -237,7 +254,7 @@ def test_round_trip_with_plain_mcap_reader_and_ours(tmp_path: Path) -> None:
                 payload = {**SAMPLES[topic], "i": i} if topic == "/ground/controller" else SAMPLES[topic]
                 t = T0_NS + 10_000_000 * i
                 assert w.write(topic, payload, log_time_ns=t)
-                expected.setdefault(topic, []).append((t, jsonish(payload)))
+                expected.setdefault(topic, []).append((t, jsonish(as_written(topic, payload))))
             wall = 1_750_000_000.0 + 0.01 * i
             assert w.write_raw_frame("rx", FRAME, wall, msg_id=0, msg_name="HEARTBEAT", sysid=1, compid=1,
                                      seq=i % 256, vehicle_time_s=0.01 * i)
@@ -266,7 +283,7 @@ def test_round_trip_with_plain_mcap_reader_and_ours(tmp_path: Path) -> None:
     assert metadata["quadii"]["controller_law"] == "ii+do"
     assert metadata["quadii"]["command_line"] == "quadii fly 'my scenario.yaml'"
     assert metadata["quadii"]["software_version"]
-    assert metadata["quadii"]["format"] == "quadii-flightlog/1"
+    assert metadata["quadii"]["format"] == "quadii-flightlog/2"
     assert metadata["config"] == {"vehicle": "mass_kg: 0.0337\n", "trajectory": "kind: hover\n"}
     assert metadata["site"] == {"room": "3"}
 
@@ -283,6 +300,9 @@ def test_round_trip_with_plain_mcap_reader_and_ours(tmp_path: Path) -> None:
     assert [f.data for f in frames] == [FRAME] * 500
     assert frames[3].seq == 3 and frames[3].vehicle_time_s == pytest.approx(0.03)
     assert frames[3].log_time_ns == round((1_750_000_000.0 + 0.03) * 1e9)
+    # format 2: the name, the receive time and the length are not in the payload, the reader says them
+    assert "msg_name" not in got["/mavlink/rx"][3][1] and "wall_time_s" not in got["/mavlink/rx"][3][1]
+    assert frames[3].msg_name == "HEARTBEAT" and frames[3].wall_time_s == pytest.approx(1_750_000_000.03, abs=1e-6)
     # events mirrored to the Log panel topic
     logs = data.payloads(LOG_TOPIC)
     assert [entry["name"] for entry in logs] == ["/vehicle/statustext", "/ground/phase", "/ground/failsafe"]
@@ -604,7 +624,12 @@ def test_truncated_files_read_without_raising(tmp_path: Path, chunked: bool) -> 
     bad[len(bad) // 2] ^= 0xFF
     (tmp_path / "bad.mcap").write_bytes(bytes(bad))
     damaged = read_log(tmp_path / "bad.mcap")
-    assert damaged.payloads("/ground/reference") == payloads[: len(damaged.payloads("/ground/reference"))]
+    got = damaged.payloads("/ground/reference")
+    if chunked:     # the chunk's CRC fails: read up to the chunk before it
+        assert got == payloads[: len(got)]
+    else:           # no CRC: a message whose JSON the flip broke is skipped; nothing invented, order kept
+        where = [payloads.index(p) for p in got]
+        assert where == sorted(where) and len(got) >= len(payloads) // 3
 
 
 def test_recover_a_truncated_log(tmp_path: Path) -> None:

@@ -37,7 +37,9 @@ from operator import itemgetter
 from typing import Any
 
 from quadii.flightlog.errors import LogError
+from quadii.flightlog.float32 import restore_float32
 from quadii.flightlog.reader import FlightLogData, TopicInfo
+from quadii.flightlog.topics import FLOAT32_FIELDS_KEY
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER = 0x02
@@ -116,6 +118,29 @@ def _read(path: str | os.PathLike[str]) -> bytes:
     return data
 
 
+def _string_map(buf: bytes, p: int) -> dict[str, str]:
+    (map_len,) = _U32(buf, p)
+    p += 4
+    stop = p + map_len
+    out: dict[str, str] = {}
+    while p < stop:
+        key, p = _string(buf, p)
+        value, p = _string(buf, p)
+        out[key] = value
+    return out
+
+
+def _channel(buf: bytes, body: int, float32: dict[str, tuple[str, ...]]) -> tuple[int, str]:
+    """(id, topic) of the Channel record at ``body``; its float32 fields (metadata) go into ``float32``."""
+    (cid,) = _U16(buf, body)
+    topic, p = _string(buf, body + 4)
+    _encoding, p = _string(buf, p)
+    fields = _string_map(buf, p).get(FLOAT32_FIELDS_KEY, "")
+    if fields:
+        float32[topic] = tuple(name for name in fields.split(",") if name)
+    return cid, topic
+
+
 def _metadata(data: bytes, body: int, metadata: dict[str, dict[str, str]]) -> None:
     name, p = _string(data, body)
     (map_len,) = _U32(data, p)
@@ -140,6 +165,7 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
     """
     wanted = set(topics)
     channel_topic: dict[int, str] = {}
+    float32: dict[str, tuple[str, ...]] = {}
     data = _read(path)
     end = len(data)
     o = len(MAGIC)
@@ -152,14 +178,20 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
             return                      # truncated: the last record is incomplete
         if op == _OP_CHUNK:
             if wanted:
-                yield from _walk(_chunk_records(data, body), wanted, channel_topic)
+                for name, t, payload in _walk(_chunk_records(data, body), wanted, channel_topic, float32):
+                    if name in float32:
+                        restore_float32((payload,), float32[name])
+                    yield name, t, payload
         elif op == _OP_CHANNEL:
-            (cid,) = _U16(data, body)
-            channel_topic[cid] = _string(data, body + 4)[0]
+            cid, name = _channel(data, body, float32)
+            channel_topic[cid] = name
         elif op == _OP_MESSAGE:
             topic = channel_topic.get(_U16(data, body)[0])
-            if topic in wanted:
-                yield topic, _U64(data, body + 6)[0], _DECODE(data[body + 22:nxt].decode())
+            if topic is not None and topic in wanted:
+                payload = _DECODE(data[body + 22:nxt].decode())
+                if topic in float32:
+                    restore_float32((payload,), float32[topic])
+                yield topic, _U64(data, body + 6)[0], payload
         elif op == _OP_METADATA and metadata is not None:
             _metadata(data, body, metadata)
         elif op == _OP_FOOTER:
@@ -175,7 +207,8 @@ def _chunk_records(data: bytes, body: int) -> bytes:
     return _decompress(compression, data[p + 8:p + 8 + rec_len], size)
 
 
-def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Iterator[tuple[str, int, dict[str, Any]]]:
+def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str], float32: dict[str, tuple[str, ...]]
+          ) -> Iterator[tuple[str, int, dict[str, Any]]]:
     end = len(data)
     o = 0
     u64, u16 = _U64, _U16
@@ -190,13 +223,17 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
             if topic in wanted:
                 yield topic, u64(data, body + 6)[0], decode(data[body + 22:o].decode())
         elif op == _OP_CHANNEL:
-            channel_topic[u16(data, body)[0]] = _string(data, body + 4)[0]
+            cid, topic = _channel(data, body, float32)
+            channel_topic[cid] = topic
 
 
 # -- per-topic bulk reading --------------------------------------------------------------
 
-def _summary_channels(data: bytes) -> dict[int, str] | None:
-    """channel id -> topic from the summary of a cleanly closed file (None: no summary or no channels)."""
+def _summary_channels(data: bytes, float32: dict[str, tuple[str, ...]] | None = None) -> dict[int, str] | None:
+    """channel id -> topic from the summary of a cleanly closed file (None: no summary or no channels).
+
+    The channels' float32 fields go into ``float32`` (topic -> fields).
+    """
     end = len(data)
     foot = end - len(MAGIC) - _FOOTER_LEN
     if foot < len(MAGIC) or data[end - len(MAGIC):] != MAGIC or data[foot] != _OP_FOOTER:
@@ -205,6 +242,7 @@ def _summary_channels(data: bytes) -> dict[int, str] | None:
     if not len(MAGIC) <= summary_start < foot:
         return None
     channels: dict[int, str] = {}
+    float32 = {} if float32 is None else float32
     o = summary_start
     while o + 9 <= foot:
         op = data[o]
@@ -213,7 +251,8 @@ def _summary_channels(data: bytes) -> dict[int, str] | None:
         if body + length > foot:
             return None
         if op == _OP_CHANNEL:
-            channels[_U16(data, body)[0]] = _string(data, body + 4)[0]
+            cid, topic = _channel(data, body, float32)
+            channels[cid] = topic
         o = body + length
     return channels or None
 
@@ -231,7 +270,8 @@ def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> N
     out.setdefault(topic, []).extend(zip(times, payloads, strict=True))
 
 
-def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics) -> None:
+def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics,
+                float32: dict[str, tuple[str, ...]]) -> None:
     """Every record of a chunk: register its channels, collect the wanted messages per topic."""
     end = len(records)
     o = 0
@@ -249,7 +289,8 @@ def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str],
                 times.append(u64(records, body + 6)[0])
                 raw.append(records[body + 22:o])
         elif op == _OP_CHANNEL:
-            channel_topic[u16(records, body)[0]] = _string(records, body + 4)[0]
+            cid, topic = _channel(records, body, float32)
+            channel_topic[cid] = topic
     for topic, (times, raw) in batch.items():
         _add_batch(out, topic, times, raw)
 
@@ -278,7 +319,8 @@ def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: di
 def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None,
                  use_index: bool) -> Topics:
     out: Topics = {}
-    summary = _summary_channels(data) if use_index else None
+    float32: dict[str, tuple[str, ...]] = {}
+    summary = _summary_channels(data, float32) if use_index else None
     channel_topic: dict[int, str] = dict(summary) if summary else {}
     wanted_ids = {cid: t for cid, t in channel_topic.items() if t in wanted}
     end = len(data)
@@ -294,7 +336,7 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
                                                                                for cid in offsets):
             _indexed_chunk(records, offsets, wanted_ids, out)
         else:
-            _walk_chunk(records, wanted, channel_topic, out)
+            _walk_chunk(records, wanted, channel_topic, out, float32)
 
     while o + 9 <= end:
         op = data[o]
@@ -319,7 +361,8 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
             if wanted:
                 pending = body
         elif op == _OP_CHANNEL:
-            channel_topic.setdefault(_U16(data, body)[0], _string(data, body + 4)[0])
+            cid, name = _channel(data, body, float32)
+            channel_topic.setdefault(cid, name)
         elif op == _OP_MESSAGE:
             topic = channel_topic.get(_U16(data, body)[0])
             if topic in wanted:
@@ -331,6 +374,9 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
         o = nxt
     if pending is not None:             # the file ends after the chunk (or inside its indexes)
         finish_chunk(False)
+    for topic, fields in float32.items():   # the values as flown (module quadii.flightlog.float32)
+        if topic in out:
+            restore_float32((payload for _, payload in out[topic]), fields)
     return out
 
 

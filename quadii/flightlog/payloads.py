@@ -41,8 +41,13 @@ def local_position(t_s: float | None, position: Vec3, velocity: Vec3) -> Payload
     return {"t_s": t_s, "position_m": position, "velocity_mps": velocity}
 
 
-def attitude(t_s: float | None, q_wxyz: Quat, body_rates: Vec3) -> Payload:
-    """``/vehicle/attitude``: quaternion (body FLU -> ENU), its Z-Y-X Euler angles (rad), rates (rad/s)."""
+def attitude(t_s: float | None, q_wxyz: Quat, body_rates: Vec3, *, euler: bool = True) -> Payload:
+    """``/vehicle/attitude``: quaternion (body FLU -> ENU), its Z-Y-X Euler angles (rad), rates (rad/s).
+
+    ``euler=False``: without ``euler_rad`` (a compact log; readers derive it from ``q_wxyz``).
+    """
+    if not euler:
+        return {"t_s": t_s, "q_wxyz": q_wxyz, "body_rates_radps": body_rates}
     return {"t_s": t_s, "q_wxyz": q_wxyz, "euler_rad": euler_from_quat(q_wxyz),
             "body_rates_radps": body_rates}
 
@@ -77,11 +82,15 @@ def reference_pose(ref: ReferenceSample, stamp_ns: int) -> Payload:
     return pose_in_frame(stamp_ns, ref.position, quat_from_euler(0.0, 0.0, ref.yaw))
 
 
-def setpoint(sp: AttitudeThrustSetpoint, type_mask: int | None = None) -> Payload:
-    """``/ground/setpoint``: attitude (FLU -> ENU), Euler (rad), Omega_d (rad/s), thrust 0..1, f_bar."""
-    out: Payload = {"t_s": sp.t, "q_wxyz": sp.attitude, "euler_rad": euler_from_quat(sp.attitude),
-                    "body_rates_radps": sp.body_rates, "thrust": sp.thrust,
-                    "collective_rad2ps2": sp.collective}
+def setpoint(sp: AttitudeThrustSetpoint, type_mask: int | None = None, *, euler: bool = True) -> Payload:
+    """``/ground/setpoint``: attitude (FLU -> ENU), Euler (rad), Omega_d (rad/s), thrust 0..1, f_bar.
+
+    ``euler=False``: without ``euler_rad`` (a compact log; readers derive it from ``q_wxyz``).
+    """
+    out: Payload = {"t_s": sp.t, "q_wxyz": sp.attitude}
+    if euler:
+        out["euler_rad"] = euler_from_quat(sp.attitude)
+    out.update(body_rates_radps=sp.body_rates, thrust=sp.thrust, collective_rad2ps2=sp.collective)
     if type_mask is not None:
         out["type_mask"] = type_mask
     return out

@@ -32,6 +32,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import Writer as McapWriter
 
 from quadii.flightlog.errors import LogError
+from quadii.flightlog.float32 import channel_float32_fields, restore_float32
 
 __all__ = [
     "FlightLogData",
@@ -143,13 +144,27 @@ class FlightLogData:
         return max((t for msgs in self.messages.values() for t, _ in msgs), default=None)
 
     def frames(self, direction: str) -> list[RawFrame]:
-        """The raw MAVLink frames of ``/mavlink/rx`` (``"rx"``) or ``/mavlink/tx`` (``"tx"``)."""
+        """The raw MAVLink frames of ``/mavlink/rx`` (``"rx"``) or ``/mavlink/tx`` (``"tx"``).
+
+        Log format 2 writes neither the time (it is the log time) nor the name (it follows from
+        ``msg_id``) into each frame: they are filled in here (``wall_time_s`` = log time, s).
+        """
+        from link.codec import message_name  # (link is quadii's MAVLink layer; imported when needed)
+
+        names: dict[int, str] = {}
         out = []
         for t, p in self.messages.get(f"/mavlink/{direction}", []):
+            msg_id = int(p["msg_id"])
+            name = p.get("msg_name")
+            if name is None:
+                name = names.get(msg_id)
+                if name is None:
+                    name = names[msg_id] = message_name(msg_id)
+            wall = p["wall_time_s"] if "wall_time_s" in p else t / 1e9
             out.append(RawFrame(
-                log_time_ns=t, wall_time_s=math.nan if p.get("wall_time_s") is None else float(p["wall_time_s"]),
+                log_time_ns=t, wall_time_s=math.nan if wall is None else float(wall),
                 vehicle_time_s=p.get("vehicle_time_s"),
-                msg_id=int(p["msg_id"]), msg_name=str(p.get("msg_name", "")), sysid=int(p["sysid"]),
+                msg_id=msg_id, msg_name=str(name), sysid=int(p["sysid"]),
                 compid=int(p["compid"]), seq=int(p["seq"]), data=base64.b64decode(p["data_b64"])))
         return out
 
@@ -263,6 +278,11 @@ def _scan(path: str | os.PathLike[str], *, decode: bool, topics: Iterable[str] |
                 state.statistics_message_count = record.message_count
             elif isinstance(record, Footer):
                 state.has_summary = state.has_summary or record.summary_start != 0
+    # float32 fields back to the values as flown (quadii.flightlog.float32; log format 2)
+    float32 = {ch.topic: channel_float32_fields(ch.metadata) for ch in channels.values()}
+    for topic, msgs in state.messages.items():
+        if float32.get(topic):
+            restore_float32((payload for _, payload in msgs), float32[topic])
     state.truncated = not state.clean
     if state.clean:
         state.error = None

@@ -45,9 +45,13 @@ from types import MappingProxyType
 from typing import Any
 
 __all__ = [
+    "DERIVED_FIELDS",
+    "DERIVED_TOPICS",
+    "FLOAT32_FIELDS_KEY",
     "FOXGLOVE_LEVEL_ERROR",
     "FOXGLOVE_LEVEL_INFO",
     "FOXGLOVE_LEVEL_WARNING",
+    "FULL_PRECISION_KEY",
     "JSON_SCHEMA_DIALECT",
     "LOG_STATS_TOPIC",
     "LOG_TOPIC",
@@ -75,6 +79,17 @@ SCHEMA_ENCODING = "jsonschema"
 LOG_TOPIC = "/log"
 #: The topic the writer reports its own counters on, once a second.
 LOG_STATS_TOPIC = "/ground/log_stats"
+#: A message of a topic with ``float32_fields`` has this key (``true``) when one of those fields
+#: held a value that is not a float32 (e.g. an imported log's float64): its numbers are then
+#: written with float64's digits and must not be rounded to float32 when read.
+FULL_PRECISION_KEY = "full_precision"
+#: The MCAP channel metadata key listing a channel's float32 fields (comma-separated).
+FLOAT32_FIELDS_KEY = "float32_fields"
+#: Topics derived from other topics (for Foxglove's 3D panel), left out of a compact log.
+DERIVED_TOPICS = ("/vehicle/pose", "/ground/reference_pose")
+#: Fields derived from other fields of the same message (Euler angles of ``q_wxyz``), left out
+#: of a compact log.
+DERIVED_FIELDS = ("euler_rad",)
 
 # foxglove.LogLevel values
 FOXGLOVE_LEVEL_DEBUG = 1
@@ -186,6 +201,10 @@ class TopicSpec:
         log_line: optional ``payload -> (foxglove level, text)``; when set, the writer
             mirrors each message as a ``foxglove.Log`` on :data:`LOG_TOPIC` (``None``
             result: not mirrored).
+        float32_fields: fields (numbers or arrays of numbers) whose values are float32 on the
+            wire (MAVLink): the writer writes them with float32's shortest digits, which the
+            readers round back through float32, so that they read back bit for bit (see
+            :data:`FULL_PRECISION_KEY` for a value that is not a float32).
     """
 
     name: str
@@ -195,6 +214,7 @@ class TopicSpec:
     summary: str
     units: str = ""
     log_line: LogLine | None = field(default=None, repr=False)
+    float32_fields: tuple[str, ...] = ()
 
     @property
     def schema_name(self) -> str:
@@ -223,6 +243,8 @@ _Q = vector(4, "attitude quaternion [w, x, y, z], body FLU -> world ENU")
 _EULER = vector(3, "Z-Y-X Euler angles [phi roll, theta pitch, psi yaw] of q_wxyz, rad "
                    "(R = Rz(psi) Ry(theta) Rx(phi); yaw counter-clockwise from east)")
 _RATES = vector(3, "body angular velocity [p, q, r] about body FLU x, y, z, rad/s")
+_FULL_PRECISION = boolean("present (true) only when a float32 field held a value that is not a float32: "
+                          "its numbers are float64 as written (otherwise they are float32's shortest digits)")
 
 _TIME = obj("time", "ground wall clock (Unix epoch) of the sample",
             {"sec": integer("whole seconds since the Unix epoch, s", minimum=0),
@@ -263,15 +285,14 @@ _MAVLINK_FRAME = message_schema(
     "quadii.MavlinkFrame",
     "One raw MAVLink frame exactly as received or sent, with its ground time.",
     {
-        "wall_time_s": number("ground wall clock (Unix epoch) when the frame was received or sent, s"),
+        # the receive/send time is the message's log_time; the name follows from msg_id and the
+        # length from the bytes (log format 1 also wrote wall_time_s, msg_name and len)
         "vehicle_time_s": number("vehicle time the frame carries or refers to, s; null if none"),
         "msg_id": integer("MAVLink message id", minimum=0),
-        "msg_name": string("MAVLink message name, e.g. SET_ATTITUDE_TARGET"),
         "sysid": integer("sender's system id", minimum=0, maximum=255),
         "compid": integer("sender's component id", minimum=0, maximum=255),
         "seq": integer("the frame's sequence number", minimum=0, maximum=255),
-        "len": integer("frame length, bytes (header, payload, CRC, signature)", minimum=0),
-        "data_b64": string("the frame's bytes, base64", base64=True),
+        "data_b64": string("the frame's bytes (header to CRC/signature), base64", base64=True),
     },
 )
 
@@ -308,19 +329,23 @@ _SPECS: tuple[TopicSpec, ...] = (
             "t_s": _T_S,
             "position_m": vector(3, "position [x east, y north, z up], world ENU, m"),
             "velocity_mps": vector(3, "velocity [x east, y north, z up], world ENU, m/s"),
-        }),
+            FULL_PRECISION_KEY: _FULL_PRECISION,
+        }, required=["t_s", "position_m", "velocity_mps"]),
         _TELEMETRY, 100.0,
         "decoded LOCAL_POSITION_NED: position and velocity",
         "world ENU; m, m/s; t_s vehicle time, s",
+        float32_fields=("position_m", "velocity_mps"),
     ),
     TopicSpec(
         "/vehicle/attitude",
         message_schema("quadii.Attitude", "Vehicle attitude and body rates (ATTITUDE_QUATERNION/ATTITUDE).", {
             "t_s": _T_S, "q_wxyz": _Q, "euler_rad": _EULER, "body_rates_radps": _RATES,
-        }),
+            FULL_PRECISION_KEY: _FULL_PRECISION,
+        }, required=["t_s", "q_wxyz", "body_rates_radps"]),   # euler_rad: not in a compact log
         _TELEMETRY, 100.0,
         "decoded ATTITUDE_QUATERNION (or ATTITUDE): quaternion, Euler angles, body rates",
         "q body FLU -> world ENU; Z-Y-X Euler rad; body FLU rad/s",
+        float32_fields=("body_rates_radps",),
     ),
     TopicSpec(
         "/vehicle/pose",
@@ -384,10 +409,12 @@ _SPECS: tuple[TopicSpec, ...] = (
             "thrust": number("normalized collective thrust, 0..1"),
             "type_mask": integer("ATTITUDE_TARGET_TYPEMASK bits (1/2/4 ignore rates, 64 thrust, "
                                  "128 attitude)", minimum=0),
+            FULL_PRECISION_KEY: _FULL_PRECISION,
         }, required=["t_s", "q_wxyz", "body_rates_radps", "thrust"]),
         "as the vehicle streams it (10-50 Hz)", 50.0,
         "decoded ATTITUDE_TARGET: the vehicle's echo of the setpoint",
         "q body FLU -> world ENU; body FLU rad/s; thrust 0..1",
+        float32_fields=("body_rates_radps", "thrust"),
     ),
     TopicSpec(
         "/vehicle/onboard_estimates",
@@ -397,10 +424,12 @@ _SPECS: tuple[TopicSpec, ...] = (
                            "t_s": _T_S,
                            "d_hat": vector(3, "disturbance-observer estimate D_hat, body FLU, rad/s^2"),
                            "eta_hat": vector(3, "adaptive bound estimate eta_hat, body FLU axes, rad/s^2"),
+                           FULL_PRECISION_KEY: _FULL_PRECISION,
                        }, required=["t_s"]),
         "when published (typically 10-50 Hz)", 20.0,
         "onboard disturbance-observer estimates D_hat and eta_hat",
         "body FLU, rad/s^2",
+        float32_fields=("d_hat", "eta_hat"),
     ),
     TopicSpec(
         "/vehicle/statustext",
@@ -450,7 +479,7 @@ _SPECS: tuple[TopicSpec, ...] = (
             "collective_rad2ps2": number("collective f_bar = sum of omega_i^2, rad^2/s^2"),
             "type_mask": integer("SET_ATTITUDE_TARGET type_mask (0: rates used, 7: rates ignored)",
                                  minimum=0),
-        }, required=["t_s", "q_wxyz", "euler_rad", "body_rates_radps", "thrust", "collective_rad2ps2"]),
+        }, required=["t_s", "q_wxyz", "body_rates_radps", "thrust", "collective_rad2ps2"]),  # euler: not compact
         _LOOP, 100.0,
         "the setpoint sent: attitude, body-rate feed-forward, thrust, collective",
         "q body FLU -> world ENU; rad/s; thrust 0..1; rad^2/s^2",
@@ -547,15 +576,15 @@ _SPECS: tuple[TopicSpec, ...] = (
         "/mavlink/rx",
         _MAVLINK_FRAME,
         "every frame received (200-600 Hz)", 400.0,
-        "every raw MAVLink frame received, with its receive time",
-        "wall_time_s ground Unix time, s; bytes as base64",
+        "every raw MAVLink frame received (its receive time is the log time)",
+        "log time = ground receive time; bytes as base64",
     ),
     TopicSpec(
         "/mavlink/tx",
         _MAVLINK_FRAME,
         "every frame sent (100-200 Hz)", 100.0,
-        "every raw MAVLink frame sent, with its send time",
-        "wall_time_s ground Unix time, s; bytes as base64",
+        "every raw MAVLink frame sent (its send time is the log time)",
+        "log time = ground send time; bytes as base64",
     ),
     TopicSpec(
         LOG_TOPIC,

@@ -52,13 +52,16 @@ from types import TracebackType
 from typing import IO, Any, Literal, Protocol, cast
 
 import mcap
-from mcap.writer import CompressionType
+from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
 from quadii import __version__ as quadii_version
 from quadii.flightlog.errors import LogError
+from quadii.flightlog.float32 import float32_text
 from quadii.flightlog.topics import (
+    FLOAT32_FIELDS_KEY,
     FOXGLOVE_LEVEL_WARNING,
+    FULL_PRECISION_KEY,
     LOG_STATS_TOPIC,
     LOG_TOPIC,
     MESSAGE_ENCODING,
@@ -71,8 +74,11 @@ __all__ = ["LOG_FORMAT", "BinarySink", "FlightLogWriter", "LogStats", "Opener", 
 
 logger = logging.getLogger(__name__)
 
-#: Value of the ``format`` key of the ``quadii`` metadata record.
-LOG_FORMAT = "quadii-flightlog/1"
+#: Value of the ``format`` key of the ``quadii`` metadata record. Format 2 (quadii 0.1.0 after
+#: format 1): float32 fields with float32's digits (:mod:`quadii.flightlog.float32`), raw frames
+#: without ``wall_time_s``, ``msg_name`` and ``len`` (the log time, ``msg_id`` and the bytes say
+#: them); the readers read both.
+LOG_FORMAT = "quadii-flightlog/2"
 
 
 
@@ -169,6 +175,29 @@ def _default(o: object) -> Any:
     if callable(tolist):
         return tolist()
     raise TypeError(f"{type(o).__name__} is not JSON serializable")
+
+
+def _float32_json(value: Any, nonfinite: list[int]) -> str | None:
+    """JSON of a float32 field's value (a float or a list/tuple of floats); None if not all float32."""
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist) and not isinstance(value, (float, list, tuple)):
+        value = tolist()                # numpy arrays and scalars, as the plain encoder takes them
+    if value is None:
+        return "null"
+    if type(value) is float:
+        if not math.isfinite(value):
+            nonfinite[0] += 1
+            return "null"
+        return float32_text(value)
+    if isinstance(value, (list, tuple)):
+        items = []
+        for x in value:
+            text = _float32_json(x, nonfinite) if x is None or type(x) is float else None
+            if text is None:
+                return None
+            items.append(text)
+        return "[" + ",".join(items) + "]"
+    return None
 
 
 def _sanitize(o: Any, counter: list[int], depth: int = 0) -> Any:
@@ -288,6 +317,11 @@ class FlightLogWriter:
             tells the user (``quadii fly`` shows one line on its console), so the writer logs the
             error and the drop count at close at INFO level instead of ERROR / WARNING; without
             it they are logged at ERROR / WARNING.
+        message_indexes: write MCAP Message Index records after each chunk (16 bytes per
+            message, uncompressed; readers use them to find one topic's messages without
+            walking the chunk). ``False`` for a compact log: every reader still reads it (they
+            are optional in MCAP; quadii's readers walk the chunks, Foxglove seeks by the chunk
+            indexes, which are kept).
 
     Raises:
         LogError: the directory cannot be created, the file cannot be created or the
@@ -312,6 +346,7 @@ class FlightLogWriter:
         opener: Opener | None = None,
         chunked: bool | None = None,
         on_error: Callable[[str], None] | None = None,
+        message_indexes: bool = True,
     ) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size = {queue_size}: expected >= 1")
@@ -369,6 +404,7 @@ class FlightLogWriter:
                 compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                              "none": CompressionType.NONE}[compression],
                 use_chunking=self._chunked,
+                index_types=IndexType.ALL if message_indexes else IndexType.ALL & ~IndexType.MESSAGE,
             )
             self._mcap_flush: Callable[[], object] = getattr(self._mcap, "flush", self._stream.flush)
             self._mcap.start(profile="", library=f"quadii/{quadii_version} mcap-python/{_mcap_version()}")
@@ -434,7 +470,9 @@ class FlightLogWriter:
             frame: the frame's exact bytes (header to CRC/signature).
             wall_time_s: ground wall clock (Unix epoch) when it was received or sent, s; also
                 the message's ``log_time``.
-            msg_id, msg_name, sysid, compid, seq: the frame's header fields.
+            msg_id, sysid, compid, seq: the frame's header fields.
+            msg_name: the message's name; not written (it follows from ``msg_id``; readers
+                name it again), kept in the signature for callers that have it.
             vehicle_time_s: the vehicle time it carries, s, if any.
 
         Returns:
@@ -448,7 +486,7 @@ class FlightLogWriter:
             raise ValueError(f"direction = {direction!r}: expected 'rx' or 'tx'")
         log_time = round(wall_time_s * 1e9) if math.isfinite(wall_time_s) else int(self._clock())
         return self._put((_FRAME, topic, log_time, next(self._seq),
-                          (bytes(frame), wall_time_s, vehicle_time_s, msg_id, msg_name, sysid, compid, seq)))
+                          (bytes(frame), vehicle_time_s, msg_id, sysid, compid, seq)))
 
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> bool:
         """Queue a further metadata record (e.g. a flight summary at the end); never blocks."""
@@ -601,6 +639,10 @@ class FlightLogWriter:
             "log_time_clock": "ground wall clock, ns since the Unix epoch (log_time = publish_time)",
             "payload_time": "t_s: vehicle time, s (telemetry timestamps)",
             "frames": "world ENU, body FLU, quaternions [w,x,y,z] body->world, Euler Z-Y-X, SI units",
+            "float32_fields": "numbers of a channel's float32_fields (channel metadata) are float32's "
+                              "shortest digits: round them through float32 to get the values as flown, "
+                              f"unless the message has {FULL_PRECISION_KEY}",
+            "raw_frames": "receive/send time = log_time; msg_name from msg_id; length from data_b64",
             "flush_interval_s": repr(self._flush_interval),
             "python": sys.version.split()[0],
             "mcap_python": _mcap_version(),
@@ -646,10 +688,12 @@ class FlightLogWriter:
         if kind == _MSG:
             self._write_message(topic, log_time, seq, payload)
         elif kind == _FRAME:
-            frame, wall, vtime, msg_id, msg_name, sysid, compid, fseq = payload
+            # the time is the message's log_time, the name follows from msg_id, the length from
+            # the bytes: not repeated in every frame (a flight log is mostly raw frames)
+            frame, vtime, msg_id, sysid, compid, fseq = payload
             self._write_message(topic, log_time, seq, {
-                "wall_time_s": wall, "vehicle_time_s": vtime, "msg_id": msg_id, "msg_name": msg_name,
-                "sysid": sysid, "compid": compid, "seq": fseq, "len": len(frame), "data_b64": frame})
+                "vehicle_time_s": vtime, "msg_id": msg_id, "sysid": sysid, "compid": compid, "seq": fseq,
+                "data_b64": frame})
         elif kind == _META:
             self._mcap.add_metadata(topic, payload)
 
@@ -657,12 +701,16 @@ class FlightLogWriter:
         if not 0 <= log_time <= _U64_MAX:  # would corrupt the chunk half-way through the record
             self._invalid(topic, ValueError(f"log time {log_time} ns out of range"))
             return
+        spec = self._topics[topic]
         try:
-            data = self._encode(payload).encode("utf-8", "replace")
+            text = self._encode_float32(payload, spec.float32_fields) if spec.float32_fields else None
+            data = (text if text is not None else self._encode(payload)).encode("utf-8", "replace")
         except ValueError:  # NaN or inf (or a circular payload)
             counter = [0]
+            # written with float64 digits: a float32 topic's message must then say so
+            plain = {**payload, FULL_PRECISION_KEY: True} if spec.float32_fields else payload
             try:
-                data = self._encode(_sanitize(payload, counter)).encode("utf-8", "replace")
+                data = self._encode(_sanitize(plain, counter)).encode("utf-8", "replace")
             except (TypeError, ValueError) as err:
                 self._invalid(topic, err)
                 return
@@ -675,9 +723,42 @@ class FlightLogWriter:
             channel = self._register(topic)
         self._mcap.add_message(channel, log_time, data, log_time, seq & _SEQ_MASK)
         self._pending += 1
-        spec = self._topics[topic]
         if spec.log_line is not None:
             self._mirror(spec, topic, log_time, payload)
+
+    def _encode_float32(self, payload: Mapping[str, Any], fields: tuple[str, ...]) -> str | None:
+        """JSON of a payload with its float32 fields in float32's digits (:mod:`~quadii.flightlog.float32`).
+
+        None when a float32 field holds anything but floats that are float32 (and ``None``):
+        the caller then writes the payload as usual, marked with ``FULL_PRECISION_KEY`` so that
+        no reader rounds it. Non-finite numbers become ``null`` and are counted.
+        """
+        encode = self._encode
+        parts = []
+        nonfinite = [0]
+        for key, value in payload.items():
+            if key in fields:
+                text = _float32_json(value, nonfinite)
+                if text is None:
+                    return self._encode_full_precision(payload)
+            else:
+                try:
+                    text = encode(value)
+                except ValueError:          # NaN or inf: null, counted
+                    text = encode(_sanitize(value, nonfinite))
+            parts.append(f"{encode(str(key))}:{text}")
+        self._nonfinite += nonfinite[0]
+        return "{" + ",".join(parts) + "}"
+
+    def _encode_full_precision(self, payload: Mapping[str, Any]) -> str:
+        marked = {**payload, FULL_PRECISION_KEY: True}
+        try:
+            return self._encode(marked)
+        except ValueError:
+            counter = [0]
+            text = self._encode(_sanitize(marked, counter))
+            self._nonfinite += counter[0]
+            return text
 
     def _mirror(self, spec: TopicSpec, topic: str, log_time: int, payload: Mapping[str, Any]) -> None:
         try:
@@ -704,7 +785,9 @@ class FlightLogWriter:
         if schema_id is None:
             schema_id = self._mcap.register_schema(spec.schema_name, SCHEMA_ENCODING, data)
             self._schemas[key] = schema_id
-        channel: int = self._mcap.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        # the float32 fields in the channel's metadata: a reader needs nothing else to read them back
+        meta = {FLOAT32_FIELDS_KEY: ",".join(spec.float32_fields)} if spec.float32_fields else {}
+        channel: int = self._mcap.register_channel(topic, MESSAGE_ENCODING, schema_id, meta)
         self._channels[topic] = channel
         return channel
 
