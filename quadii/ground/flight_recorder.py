@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from link.codec import message_id_of, message_name
+from link.codec import message_id_of
 from link.messages import (
     AdaptiveBoundEstimate,
     AttitudeQuaternion,
@@ -42,6 +42,7 @@ from link.messages import (
 from quadii.control.gains import ControllerConfig, dump_controller_config
 from quadii.flightlog import FlightLogWriter, LogError, default_log_path, flight_metadata
 from quadii.flightlog import payloads as pl
+from quadii.flightlog.topics import DERIVED_FIELDS, DERIVED_TOPICS
 from quadii.flightlog.writer import Opener
 from quadii.ground.flight import FlightDirector, FlightEvent
 from quadii.model.params import VehicleParams, dump_vehicle
@@ -50,17 +51,43 @@ from quadii.rotation import euler_from_quat
 #: Flight logs go to ./logs (relative to where quadii runs) unless --log says otherwise.
 LOG_DIR = Path("logs")
 
+#: What a flight log holds (``quadii fly --log-content``), and what each choice leaves out:
+#:
+#: * ``full``: every topic of the catalogue (the default);
+#: * ``compact``: without what can be derived again or is only the ground's own traffic: the
+#:   Foxglove pose topics (``/vehicle/pose``, ``/ground/reference_pose``), the ``euler_rad``
+#:   fields (Euler angles of ``q_wxyz``; ``quadii plot`` computes them), the frames the ground
+#:   sent (``/mavlink/tx``; ``/ground/setpoint`` holds what they carried) and the MCAP message
+#:   indexes; ``quadii replay`` and ``replay --serve`` work as on a full log;
+#: * ``minimal``: ``compact`` without the frames received (``/mavlink/rx``) too: ``replay
+#:   --serve`` cannot play it (it says so), everything else works.
+LOG_CONTENTS: dict[str, tuple[str, ...]] = {
+    "full": (),
+    "compact": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "message indexes"),
+    "minimal": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "/mavlink/rx", "message indexes"),
+}
+
 
 def _ns() -> int:
     return time.time_ns()
 
 
 class FlightRecorder:
-    """Writes one flight's log (see the module docstring)."""
+    """Writes one flight's log (see the module docstring); ``content``: one of :data:`LOG_CONTENTS`."""
 
-    def __init__(self, writer: FlightLogWriter, director: FlightDirector) -> None:
+    def __init__(self, writer: FlightLogWriter, director: FlightDirector, content: str = "full") -> None:
+        if content not in LOG_CONTENTS:
+            raise ValueError(f"log content {content!r}: expected one of {', '.join(LOG_CONTENTS)}")
         self.writer = writer
         self.director = director
+        self.content = content
+        left_out = set(LOG_CONTENTS[content])
+        # what this log holds, decided once (the hooks run for every frame)
+        self._pose = "/vehicle/pose" not in left_out
+        self._reference_pose = "/ground/reference_pose" not in left_out
+        self._euler = "euler_rad" not in left_out
+        self._rx = "/mavlink/rx" not in left_out
+        self._tx = "/mavlink/tx" not in left_out
         self._d_hat: tuple[float, float, float] | None = None
         self._eta_hat: tuple[float, float, float] | None = None
         self._next_link_ns = 0
@@ -87,17 +114,19 @@ class FlightRecorder:
     # ------------------------------------------------------------------ Recorder
     def frame_in(self, rx: Received, wall_s: float) -> None:
         w = self.writer
-        vt = getattr(rx.message, "t", None)
-        w.write_raw_frame("rx", rx.raw, time.time(), msg_id=rx.msg_id, msg_name=message_name(rx.msg_id),
-                          sysid=rx.sysid, compid=rx.compid, seq=rx.seq,
-                          vehicle_time_s=vt if isinstance(vt, float) else None)
+        if self._rx:
+            vt = getattr(rx.message, "t", None)
+            w.write_raw_frame("rx", rx.raw, time.time(), msg_id=rx.msg_id, msg_name="",
+                              sysid=rx.sysid, compid=rx.compid, seq=rx.seq,
+                              vehicle_time_s=vt if isinstance(vt, float) else None)
         m = rx.message
         if isinstance(m, LocalPosition):
             w.write("/vehicle/local_position", pl.local_position(m.t, m.position, m.velocity))
-            att = self.director.last_attitude or (1.0, 0.0, 0.0, 0.0)
-            w.write("/vehicle/pose", pl.pose_in_frame(_ns(), m.position, att))
+            if self._pose:
+                att = self.director.last_attitude or (1.0, 0.0, 0.0, 0.0)
+                w.write("/vehicle/pose", pl.pose_in_frame(_ns(), m.position, att))
         elif isinstance(m, AttitudeQuaternion):
-            w.write("/vehicle/attitude", pl.attitude(m.t, m.attitude, m.body_rates))
+            w.write("/vehicle/attitude", pl.attitude(m.t, m.attitude, m.body_rates, euler=self._euler))
         elif isinstance(m, Heartbeat):
             w.write("/vehicle/heartbeat", {
                 "sysid": rx.sysid, "compid": rx.compid, "type": m.type, "autopilot": m.autopilot,
@@ -119,9 +148,11 @@ class FlightRecorder:
             w.write("/vehicle/extended_sys_state", {"landed_state": m.landed_state, "landed_state_name": name,
                                                     "vtol_state": m.vtol_state})
         elif isinstance(m, AttitudeTarget):
-            w.write("/vehicle/attitude_target", {
-                "t_s": m.t, "q_wxyz": m.attitude, "euler_rad": euler_from_quat(m.attitude),
-                "body_rates_radps": m.body_rates, "thrust": m.thrust, "type_mask": m.type_mask})
+            target: dict[str, object] = {"t_s": m.t, "q_wxyz": m.attitude}
+            if self._euler:
+                target["euler_rad"] = euler_from_quat(m.attitude)
+            target.update(body_rates_radps=m.body_rates, thrust=m.thrust, type_mask=m.type_mask)
+            w.write("/vehicle/attitude_target", target)
         elif isinstance(m, (DisturbanceEstimate, AdaptiveBoundEstimate)):
             if isinstance(m, DisturbanceEstimate):
                 self._d_hat = m.d_hat
@@ -133,10 +164,12 @@ class FlightRecorder:
                                             "severity_name": m.severity_name, "text": m.text})
 
     def frame_out(self, frame: bytes, message: Message, wall_s: float) -> None:
+        if not self._tx:
+            return
         msg_id = message_id_of(message)
         vt = getattr(message, "t", None)
         seq = frame[4] if len(frame) > 4 and frame[0] == 0xFD else 0
-        self.writer.write_raw_frame("tx", frame, time.time(), msg_id=msg_id, msg_name=message_name(msg_id),
+        self.writer.write_raw_frame("tx", frame, time.time(), msg_id=msg_id, msg_name="",
                                     sysid=self.director.config.system_id,
                                     compid=self.director.config.component_id, seq=seq,
                                     vehicle_time_s=vt if isinstance(vt, float) else None)
@@ -156,13 +189,14 @@ class FlightRecorder:
             if ref is not None and ref.t == m.t:
                 self._last_step_t = m.t
                 w.write("/ground/reference", pl.reference(ref))
-                w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
+                if self._reference_pose:
+                    w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
                 internals = director.position_controller.internals()
                 if internals:
                     w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
             if sp is not None and sp.t == m.t:
                 self._last_step_t = m.t
-                w.write("/ground/setpoint", pl.setpoint(sp))
+                w.write("/ground/setpoint", pl.setpoint(sp, euler=self._euler))
         now = _ns()
         if now >= self._next_link_ns:
             self._next_link_ns = now + 1_000_000_000
@@ -268,11 +302,13 @@ def check_log_path(path: Path, *, create_dirs: bool, min_free_mb: float) -> None
 def open_flight_recorder(path: str | Path | None, director: FlightDirector, nominal: VehicleParams,
                          controller: ControllerConfig, connection: str,
                          argv: list[str] | None = None, sim_scenario: str | None = None, *,
-                         create_dirs: bool = True, opener: Opener | None = None) -> FlightRecorder:
+                         create_dirs: bool = True, opener: Opener | None = None,
+                         content: str = "full") -> FlightRecorder:
     """Open the log (``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap`` unless ``path``); LogError if it cannot.
 
     ``create_dirs``: create a missing log directory; ``opener``: the writer's file opener
-    (tests inject a failing file).
+    (tests inject a failing file); ``content``: what the log holds, one of :data:`LOG_CONTENTS`
+    (recorded as ``log_content`` and ``log_left_out`` in the ``quadii`` metadata record).
 
     With ``sim_scenario`` (``fly --sim``) the simulated world is recorded too: its scenario
     text, the true m/b and the fan windows, so plots can show the truth and shade the wind.
@@ -296,13 +332,18 @@ def open_flight_recorder(path: str | Path | None, director: FlightDirector, nomi
             "fan_windows_s": repr(sc.disturbance.fan_windows),
             "note": "fan windows are in the simulator's time, which is the vehicle time of the telemetry",
         }
+    if content not in LOG_CONTENTS:
+        raise LogError(f"log content {content!r}: expected one of {', '.join(LOG_CONTENTS)}")
+    left_out = LOG_CONTENTS[content]
     metadata = flight_metadata(vehicle_name=nominal.name, controller_law=f"{controller.position_law}",
                                config=config, command_line=argv, connection=connection,
-                               attitude_law=controller.attitude_law, extra=extra)
+                               attitude_law=controller.attitude_law, extra=extra, log_content=content,
+                               log_left_out=",".join(left_out))
     holder: list[FlightRecorder] = []
     writer = FlightLogWriter(log_path, metadata=metadata, create_dirs=create_dirs, opener=opener,
-                             on_error=lambda text: holder[0].on_write_error(text) if holder else None)
-    recorder = FlightRecorder(writer, director)
+                             on_error=lambda text: holder[0].on_write_error(text) if holder else None,
+                             message_indexes="message indexes" not in left_out)
+    recorder = FlightRecorder(writer, director, content)
     holder.append(recorder)
     return recorder
 

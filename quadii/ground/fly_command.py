@@ -45,7 +45,7 @@ from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.flight import FlightDirector, Outcome
-from quadii.ground.flight_recorder import FlightRecorder, check_log_path, resolve_log_path
+from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
@@ -81,6 +81,12 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     fly.add_argument("--baud", type=int, help="baud rate for the link budget when not in the connection string")
     fly.add_argument("--log", help="MCAP log path (default logs/YYYYMMDD-HHMMSS-<vehicle>.mcap)")
     fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
+    fly.add_argument("--log-content", choices=list(LOG_CONTENTS), default="full",
+                     help="what the log holds: full (every topic, the default); compact (without the Foxglove "
+                          "pose topics, the euler_rad fields, the frames sent (/mavlink/tx) and the MCAP message "
+                          "indexes: about a third smaller; replay, --serve, plot and log work as on a full log); "
+                          "minimal (compact without the frames received (/mavlink/rx) too: replay --serve "
+                          "cannot play it)")
     fly.add_argument("--json", action="store_true", help="print one JSON summary at the end")
     fly.add_argument("--quiet", action="store_true", help="only failsafes and errors on the screen")
     fly.add_argument("--sim-scenario", default=str(DEFAULT_SIM_SCENARIO),
@@ -317,7 +323,7 @@ def _open_log(args: argparse.Namespace, log_path: Path | None, create_dirs: bool
 
     recorder = open_flight_recorder(log_path, director, nominal, controller, conn, argv=redacted_argv(sys.argv),
                                     sim_scenario=args.sim_scenario if args.sim else None,
-                                    create_dirs=create_dirs)
+                                    create_dirs=create_dirs, content=args.log_content)
     stack.callback(recorder.close)
     return recorder
 
