@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import math
 import os
 import shutil
 import time
@@ -58,14 +59,23 @@ LOG_DIR = Path("logs")
 #:   Foxglove pose topics (``/vehicle/pose``, ``/ground/reference_pose``), the ``euler_rad``
 #:   fields (Euler angles of ``q_wxyz``; ``quadii plot`` computes them), the frames the ground
 #:   sent (``/mavlink/tx``; ``/ground/setpoint`` holds what they carried) and the MCAP message
-#:   indexes; ``quadii replay`` and ``replay --serve`` work as on a full log;
+#:   indexes, and the diagnostic topics (:data:`DIAGNOSTIC_TOPICS`) at most at
+#:   :data:`DIAGNOSTIC_HZ`; ``quadii replay`` (it needs none of these) and ``replay --serve``
+#:   work as on a full log, ``quadii plot`` draws every figure;
 #: * ``minimal``: ``compact`` without the frames received (``/mavlink/rx``) too: ``replay
 #:   --serve`` cannot play it (it says so), everything else works.
 LOG_CONTENTS: dict[str, tuple[str, ...]] = {
     "full": (),
-    "compact": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "message indexes"),
-    "minimal": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "/mavlink/rx", "message indexes"),
+    "compact": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "message indexes", "diagnostics above 10 Hz"),
+    "minimal": (*DERIVED_TOPICS, *DERIVED_FIELDS, "/mavlink/tx", "/mavlink/rx", "message indexes",
+                "diagnostics above 10 Hz"),
 }
+#: Topics a compact log keeps at a lower rate: the law's internals (the m/b estimate, u; written
+#: at every law change too) and the vehicle's echo of the setpoint and onboard estimates. Replay
+#: does not read them (``replay --check-internals`` compares the steps that are logged).
+DIAGNOSTIC_TOPICS = ("/ground/controller", "/vehicle/attitude_target", "/vehicle/onboard_estimates")
+#: Their rate in a compact log, Hz of vehicle time.
+DIAGNOSTIC_HZ = 10.0
 
 
 def _ns() -> int:
@@ -88,6 +98,11 @@ class FlightRecorder:
         self._euler = "euler_rad" not in left_out
         self._rx = "/mavlink/rx" not in left_out
         self._tx = "/mavlink/tx" not in left_out
+        #: vehicle time between two messages of a diagnostic topic, s (0: every one)
+        self._diag_period = 1.0 / DIAGNOSTIC_HZ if "diagnostics above 10 Hz" in left_out else 0.0
+        #: diagnostic topic -> vehicle time of its next message, s
+        self._diag_next: dict[str, float] = {}
+        self._logged_law = ""
         self._d_hat: tuple[float, float, float] | None = None
         self._eta_hat: tuple[float, float, float] | None = None
         self._next_link_ns = 0
@@ -148,6 +163,8 @@ class FlightRecorder:
             w.write("/vehicle/extended_sys_state", {"landed_state": m.landed_state, "landed_state_name": name,
                                                     "vtol_state": m.vtol_state})
         elif isinstance(m, AttitudeTarget):
+            if not self._diagnostic_due("/vehicle/attitude_target", m.t):
+                return
             target: dict[str, object] = {"t_s": m.t, "q_wxyz": m.attitude}
             if self._euler:
                 target["euler_rad"] = euler_from_quat(m.attitude)
@@ -158,10 +175,24 @@ class FlightRecorder:
                 self._d_hat = m.d_hat
             else:
                 self._eta_hat = m.eta_hat
+            if not self._diagnostic_due("/vehicle/onboard_estimates", m.t):
+                return
             w.write("/vehicle/onboard_estimates", {"t_s": m.t, "d_hat": self._d_hat, "eta_hat": self._eta_hat})
         elif isinstance(m, StatusText):
             w.write("/vehicle/statustext", {"sysid": rx.sysid, "compid": rx.compid, "severity": m.severity,
                                             "severity_name": m.severity_name, "text": m.text})
+
+    def _diagnostic_due(self, topic: str, t: float | None) -> bool:
+        """Whether a diagnostic topic's message at vehicle time ``t`` (s) goes into the log."""
+        if self._diag_period <= 0.0 or t is None:
+            return True
+        due = self._diag_next.get(topic, -math.inf)
+        if t < due:
+            return False
+        # the next slot from the previous one (not from t), so the rate holds on jittery samples;
+        # after a gap (or the first message) from t
+        self._diag_next[topic] = max(due + self._diag_period, t + 0.5 * self._diag_period)
+        return True
 
     def frame_out(self, frame: bytes, message: Message, wall_s: float) -> None:
         if not self._tx:
@@ -191,9 +222,12 @@ class FlightRecorder:
                 w.write("/ground/reference", pl.reference(ref))
                 if self._reference_pose:
                     w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
-                internals = director.position_controller.internals()
-                if internals:
-                    w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
+                law_changed = director.law != self._logged_law
+                if law_changed or self._diagnostic_due("/ground/controller", ref.t):
+                    internals = director.position_controller.internals()
+                    if internals:
+                        self._logged_law = director.law
+                        w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
             if sp is not None and sp.t == m.t:
                 self._last_step_t = m.t
                 w.write("/ground/setpoint", pl.setpoint(sp, euler=self._euler))

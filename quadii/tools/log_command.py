@@ -148,6 +148,9 @@ class LogInfo:
         decode_errors: messages whose JSON could not be read.
         metadata: record names.
         unmapped: for an imported log, what could not be mapped (name -> count).
+        log_format: the ``format`` of the ``quadii`` metadata record, e.g. ``quadii-flightlog/2``.
+        content: ``quadii fly --log-content`` (``full``, ``compact``, ``minimal``; "" if not recorded).
+        left_out: what that content left out of the log (topics, fields, rates), as recorded.
     """
 
     path: str
@@ -173,6 +176,9 @@ class LogInfo:
     sequence_gaps: int = 0
     decode_errors: int = 0
     metadata: list[str] = field(default_factory=list)
+    log_format: str = ""
+    content: str = ""
+    left_out: list[str] = field(default_factory=list)
     unmapped: dict[str, int] = field(default_factory=dict)
 
 
@@ -299,6 +305,8 @@ def log_info(path: str | os.PathLike[str]) -> LogInfo:
         sequence_gaps=_sequence_gaps(p, data.file_size, md.get("format", "").startswith("quadii-flightlog")),
         decode_errors=data.decode_errors,
         metadata=sorted(data.metadata), unmapped=unmapped,
+        log_format=md.get("format", ""), content=md.get("log_content", ""),
+        left_out=[x for x in md.get("log_left_out", "").split(",") if x],
     )
 
 
@@ -336,6 +344,9 @@ def format_info(info: LogInfo) -> str:
     lines.append(f"start: {info.start_utc or '-'}   duration: {info.duration_s:.2f} s wall clock{vd}")
     if info.command_line:
         lines.append(f"recorded by: {info.command_line}")
+    if info.content:
+        what = f" (left out: {', '.join(info.left_out)})" if info.left_out else " (every topic)"
+        lines.append(f"log content: {info.content}{what}; format {info.log_format}")
     gaps = f"{info.sequence_gaps} missing sequence number(s)"
     writer = "no /ground/log_stats" if info.dropped_by_writer is None else f"{info.dropped_by_writer} by the writer"
     lines.append(f"dropped log messages: {writer}, {gaps}"

@@ -24,6 +24,7 @@ import yaml
 
 from quadii.flightlog import LogError
 from quadii.flightlog.fastread import fast_read_log
+from quadii.rotation import euler_from_quat
 
 __all__ = [
     "PLOT_TOPICS",
@@ -192,6 +193,20 @@ def _column(vals: list[Any], k: int) -> FloatArray:
     return arr.reshape(n, k)
 
 
+def _with_euler(payloads: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The payloads with ``euler_rad`` where a compact log left it out (derived from ``q_wxyz``).
+
+    The same function the recorder uses (:func:`quadii.rotation.euler_from_quat`), so the angles
+    are those a full log holds. Payloads are changed in place (they are this reader's copies).
+    """
+    for p in payloads:
+        if "euler_rad" not in p:
+            q = p.get("q_wxyz")
+            if isinstance(q, list) and len(q) == 4 and all(isinstance(x, (int, float)) for x in q):
+                p["euler_rad"] = list(euler_from_quat((float(q[0]), float(q[1]), float(q[2]), float(q[3]))))
+    return payloads
+
+
 def _series(payloads: Sequence[dict[str, Any]], keys: Sequence[tuple[str, int]]) -> Series:
     """``t_s`` and the columns ``keys`` (field, width) of ``payloads``, sorted by time.
 
@@ -358,7 +373,8 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
     if log.decode_errors:
         notes.append(f"{log.decode_errors} messages could not be decoded")
 
-    setpoint = _series(log.payloads(SETPOINT), [("euler_rad", 3), ("thrust", 1), ("collective_rad2ps2", 1)])
+    setpoint = _series(_with_euler(log.payloads(SETPOINT)),
+                       [("euler_rad", 3), ("thrust", 1), ("collective_rad2ps2", 1)])
     controller = _series(controller_payloads, [("mb_estimate", 1), ("u", 3)])
     estimates = _series(log.payloads(ESTIMATES), [("d_hat", 3), ("eta_hat", 3)])
     data = FlightData(
@@ -372,7 +388,7 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
         position=Series(position_all.t, position_all.v[:, :3]),
         velocity=Series(position_all.t, position_all.v[:, 3:]),
         reference=_series(log.payloads(REFERENCE), [("position_m", 3)]),
-        attitude=_series(log.payloads(ATTITUDE), [("euler_rad", 3)]),
+        attitude=_series(_with_euler(log.payloads(ATTITUDE)), [("euler_rad", 3)]),
         desired=Series(setpoint.t, setpoint.v[:, :3]),
         thrust=Series(setpoint.t, setpoint.v[:, 3:5]),
         mb=Series(controller.t, controller.v[:, :1]),

@@ -253,6 +253,12 @@ def load_serve_records(
     data = read_log(path, topics=[RX_TOPIC])
     frames = data.frames("rx")
     if not frames:
+        content = data.metadata.get("quadii", {}).get("log_content", "")
+        if RX_TOPIC in data.metadata.get("quadii", {}).get("log_left_out", "").split(","):
+            # recorded without the raw frames on purpose: say so, and how to get a log that has them
+            raise LogError(f"{path}: recorded with --log-content {content}, which leaves out the raw MAVLink "
+                           f"frames ({RX_TOPIC}) that --serve sends; fly with --log-content compact or full "
+                           "to serve a flight")
         raise LogError(f"{path}: no vehicle-side MAVLink frames ({RX_TOPIC}) to serve; expected a quadii "
                        "flight log recorded by quadii fly or made by quadii log import")
     wall = [f.wall_time_s if math.isfinite(f.wall_time_s) else f.log_time_ns / 1e9 for f in frames]
