@@ -31,8 +31,10 @@ import contextlib
 import gc
 import json
 import os
+import re
 import struct
-from collections.abc import Iterable, Iterator
+import threading
+from collections.abc import Iterable, Iterator, Mapping
 from operator import itemgetter
 from typing import Any
 
@@ -87,18 +89,27 @@ def gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
+#: one zstd decompressor per thread (not shareable between threads), made on first use: a new
+#: context per chunk costs its allocation, 575 times for a 10-minute log
+_ZSTD = threading.local()
 
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+
+def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        decompressor = getattr(_ZSTD, "d", None)
+        if decompressor is None:
+            import zstandard
+
+            decompressor = _ZSTD.d = zstandard.ZstdDecompressor()
+        out: bytes = decompressor.decompress(data, max_output_size=size)
+        return out
     if compression == "lz4":
         import lz4.frame
 
-        out: bytes = lz4.frame.decompress(data)
-        return out
+        lz4_out: bytes = lz4.frame.decompress(data)
+        return lz4_out
     raise LogError(f"chunk compression {compression!r}: expected zstd, lz4 or none")
 
 
@@ -204,7 +215,8 @@ def _chunk_records(data: bytes, body: int) -> bytes:
     (size,) = _U64(data, body + 16)
     compression, p = _string(data, body + 28)
     (rec_len,) = _U64(data, p)
-    return _decompress(compression, data[p + 8:p + 8 + rec_len], size)
+    # a view, not a copy of the compressed bytes
+    return _decompress(compression, memoryview(data)[p + 8:p + 8 + rec_len], size)
 
 
 def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str], float32: dict[str, tuple[str, ...]]
@@ -257,12 +269,30 @@ def _summary_channels(data: bytes, float32: dict[str, tuple[str, ...]] | None = 
     return channels or None
 
 
-def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> None:
-    """Decode one chunk's messages of one topic with a single json call (a JSON array of them)."""
+Skip = dict[str, "re.Pattern[bytes]"]
+
+
+def _skip_pattern(fields: Iterable[str]) -> re.Pattern[bytes]:
+    """Matches ``,"name":[numbers]`` of the fields (an array of numbers or nulls: no brackets,
+    braces or quotes inside, so the match cannot run into a string or the next member)."""
+    names = b"|".join(re.escape(json.dumps(f).encode()) for f in fields)
+    return re.compile(rb",(?:" + names + rb"):\[[^\]\[{}\"]*\]")
+
+
+def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes], skip: Skip | None = None) -> None:
+    """Decode one chunk's messages of one topic with a single json call (a JSON array of them).
+
+    ``skip``: topic -> fields to cut out of the text before decoding (parsing a float64's 17
+    digits is the cost of reading a log; the replay does not need the Euler angles).
+    """
     if not raw:
         return
+    blob = b"[" + b",".join(raw) + b"]"
+    pattern = skip.get(topic) if skip else None
+    if pattern is not None:
+        blob = pattern.sub(b"", blob)
     try:
-        payloads = _DECODE((b"[" + b",".join(raw) + b"]").decode())
+        payloads = _DECODE(blob.decode())
     except ValueError:
         payloads = None
     if not isinstance(payloads, list) or len(payloads) != len(raw):
@@ -271,7 +301,7 @@ def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> N
 
 
 def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics,
-                float32: dict[str, tuple[str, ...]]) -> None:
+                float32: dict[str, tuple[str, ...]], skip: Skip | None = None) -> None:
     """Every record of a chunk: register its channels, collect the wanted messages per topic."""
     end = len(records)
     o = 0
@@ -292,11 +322,11 @@ def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str],
             cid, topic = _channel(records, body, float32)
             channel_topic[cid] = topic
     for topic, (times, raw) in batch.items():
-        _add_batch(out, topic, times, raw)
+        _add_batch(out, topic, times, raw, skip)
 
 
 def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: dict[int, str],
-                   out: Topics) -> None:
+                   out: Topics, skip: Skip | None = None) -> None:
     """The wanted messages of a chunk, straight from its message indexes (channel -> offsets)."""
     head = _MESSAGE_HEAD
     n = len(records)
@@ -313,11 +343,11 @@ def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: di
         if set(map(_OP_AND_CHANNEL, heads)) != {(_OP_MESSAGE, cid)} or offs[-1] + 9 + heads[-1][1] > n:
             raise _IndexMismatchError
         _add_batch(out, topic, list(map(_LOG_TIME, heads)),
-                   [records[o + _MESSAGE_DATA:o + 9 + h[1]] for o, h in zip(offs, heads, strict=True)])
+                   [records[o + _MESSAGE_DATA:o + 9 + h[1]] for o, h in zip(offs, heads, strict=True)], skip)
 
 
 def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None,
-                 use_index: bool) -> Topics:
+                 use_index: bool, skip: Skip | None = None) -> Topics:
     out: Topics = {}
     float32: dict[str, tuple[str, ...]] = {}
     summary = _summary_channels(data, float32) if use_index else None
@@ -334,9 +364,9 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
         records = _chunk_records(data, pending)
         if summary is not None and complete and index_ok and offsets and all(cid in channel_topic
                                                                                for cid in offsets):
-            _indexed_chunk(records, offsets, wanted_ids, out)
+            _indexed_chunk(records, offsets, wanted_ids, out, skip)
         else:
-            _walk_chunk(records, wanted, channel_topic, out, float32)
+            _walk_chunk(records, wanted, channel_topic, out, float32, skip)
 
     while o + 9 <= end:
         op = data[o]
@@ -381,23 +411,27 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
 
 
 def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
-                metadata: dict[str, dict[str, str]] | None = None) -> Topics:
+                metadata: dict[str, dict[str, str]] | None = None, *,
+                skip_fields: Mapping[str, Iterable[str]] | None = None) -> Topics:
     """topic -> [(log_time_ns, payload), ...] of the wanted topics, each in file order.
 
     The same messages as :func:`iter_topic_messages` (and :func:`quadii.flightlog.read_log`),
     grouped by topic; on a cleanly closed file through the message indexes (module docstring).
     ``metadata``, if given, is filled with the metadata records (name -> map).
+    ``skip_fields``: topic -> fields the caller does not need; where such a field is an array of
+    numbers it is cut out of the message before decoding (faster), so payloads may lack it.
     Raises LogError if the file cannot be read or is not MCAP.
     """
     wanted = set(topics)
+    skip = {topic: _skip_pattern(fields) for topic, fields in (skip_fields or {}).items() if fields}
     data = _read(path)
     meta: dict[str, dict[str, str]] = {}
     with gc_paused():
         try:
-            out = _read_topics(data, wanted, meta, use_index=True)
+            out = _read_topics(data, wanted, meta, use_index=True, skip=skip)
         except _IndexMismatchError:
             meta = {}
-            out = _read_topics(data, wanted, meta, use_index=False)
+            out = _read_topics(data, wanted, meta, use_index=False, skip=skip)
     if metadata is not None:
         for name, record in meta.items():
             metadata.setdefault(name, {}).update(record)

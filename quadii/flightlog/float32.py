@@ -77,19 +77,34 @@ def restore_float32(payloads: Iterable[dict[str, Any]], fields: Sequence[str]) -
     """
     if not fields:
         return
-    pack, unpack = _F32x3.pack, _F32x3.unpack
-    for p in payloads:
-        if FULL_PRECISION_KEY in p:
+    todo = [p for p in payloads if FULL_PRECISION_KEY not in p]
+    for k in fields:
+        values = [p.get(k) for p in todo]
+        try:
+            # one numpy conversion for the whole topic (a replay reads 60,000 positions): float64 ->
+            # float32 -> float64 rounds to nearest even, as struct's "f" (and C's cast) does
+            array = np.asarray(values, dtype=np.float64)
+            ok = bool(np.isfinite(array).all())     # numpy makes a null (None) NaN
+        except (TypeError, ValueError):             # a ragged array or a string
+            ok = False
+        if not ok:                                  # a null, a missing field, ...: one by one
+            for p in todo:
+                _restore_one(p, k)
             continue
-        for k in fields:
-            v = p.get(k)
-            if type(v) is list:
-                if len(v) == 3:
-                    try:        # the common case, one struct call for a 3-vector
-                        p[k] = list(unpack(pack(*v)))
-                        continue
-                    except (struct.error, TypeError, OverflowError):
-                        pass    # a null (not finite) in it: element by element
-                p[k] = _round_list(v)
-            elif type(v) is float and math.isfinite(v):
-                p[k] = as_float32(v)
+        rounded = array.astype(np.float32).astype(np.float64).tolist()
+        for p, v in zip(todo, rounded, strict=True):
+            p[k] = v
+
+
+def _restore_one(p: dict[str, Any], k: str) -> None:
+    v = p.get(k)
+    if type(v) is list:
+        if len(v) == 3:
+            try:        # the common case, one struct call for a 3-vector
+                p[k] = list(_F32x3.unpack(_F32x3.pack(*v)))
+                return
+            except (struct.error, TypeError, OverflowError):
+                pass    # a null (not finite) in it: element by element
+        p[k] = _round_list(v)
+    elif type(v) is float and math.isfinite(v):
+        p[k] = as_float32(v)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,15 +125,68 @@ def apply_sets(mapping: dict[str, Any], sets: Sequence[str]) -> dict[str, Any]:
     return out
 
 
+def _slot_builder(cls: type, names: tuple[str, ...]) -> Callable[..., Any] | None:
+    """``cls(*values)`` for a frozen slots dataclass whose fields are exactly ``names``, or None.
+
+    A frozen dataclass's ``__init__`` sets every field through ``object.__setattr__``; setting the
+    slots through their descriptors gives the same object (equal, every field set) in about half
+    the time, which counts twice per replayed step (the state and the reference). None (use the
+    class) when the class is not such a dataclass any more, or validates in ``__post_init__``.
+    """
+    import dataclasses
+
+    if (not dataclasses.is_dataclass(cls) or "__slots__" not in cls.__dict__ or hasattr(cls, "__post_init__")
+            or tuple(f.name for f in dataclasses.fields(cls)) != names):
+        return None
+    setters = tuple(getattr(cls, name).__set__ for name in names)
+    new = object.__new__
+    if len(names) == 5:
+        s0, s1, s2, s3, s4 = setters
+
+        def build5(a: Any, b: Any, c: Any, d: Any, e: Any) -> Any:
+            o = new(cls)
+            s0(o, a), s1(o, b), s2(o, c), s3(o, d), s4(o, e)
+            return o
+        return build5
+    if len(names) == 8:
+        r0, r1, r2, r3, r4, r5, r6, r7 = setters
+
+        def build8(a: Any, b: Any, c: Any, d: Any, e: Any, f: Any, g: Any, h: Any) -> Any:
+            o = new(cls)
+            r0(o, a), r1(o, b), r2(o, c), r3(o, d), r4(o, e), r5(o, f), r6(o, g), r7(o, h)
+            return o
+        return build8
+    return None
+
+
+_STATE_FIELDS = ("t", "position", "velocity", "attitude", "body_rates")
+_REFERENCE_FIELDS = ("t", "position", "velocity", "acceleration", "jerk", "yaw", "yaw_rate", "yaw_accel")
+_new_state = _slot_builder(VehicleState, _STATE_FIELDS)
+_new_reference = _slot_builder(ReferenceSample, _REFERENCE_FIELDS)
+#: the defaults of the fields the log does not hold (the director leaves them at their defaults too)
+_STATE_ATTITUDE: Any = VehicleState.__dataclass_fields__["attitude"].default
+_STATE_RATES: Any = VehicleState.__dataclass_fields__["body_rates"].default
+_REFERENCE_YAW_ACCEL: Any = ReferenceSample.__dataclass_fields__["yaw_accel"].default
+
+
 def _state(p: Mapping[str, Any]) -> VehicleState:
-    """A /vehicle/local_position payload as the director's VehicleState (positional: faster)."""
-    return VehicleState(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]))
+    """A /vehicle/local_position payload as the director's VehicleState (the director's defaults)."""
+    t, position, velocity = float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"])
+    if _new_state is not None:
+        state: VehicleState = _new_state(t, position, velocity, _STATE_ATTITUDE, _STATE_RATES)
+        return state
+    return VehicleState(t, position, velocity)
 
 
 def _reference(p: Mapping[str, Any]) -> ReferenceSample:
-    return ReferenceSample(float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"]),
-                           tuple(p["acceleration_mps2"]), tuple(p["jerk_mps3"]),
-                           float(p["yaw_rad"]), float(p["yaw_rate_radps"]))
+    """A /ground/reference payload as the director's ReferenceSample (yaw acceleration 0, not logged)."""
+    t, pos, vel = float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"])
+    acc, jerk = tuple(p["acceleration_mps2"]), tuple(p["jerk_mps3"])
+    yaw, yaw_rate = float(p["yaw_rad"]), float(p["yaw_rate_radps"])
+    if _new_reference is not None:
+        ref: ReferenceSample = _new_reference(t, pos, vel, acc, jerk, yaw, yaw_rate, _REFERENCE_YAW_ACCEL)
+        return ref
+    return ReferenceSample(t, pos, vel, acc, jerk, yaw, yaw_rate)
 
 
 def _diff(a: Sequence[float], b: Sequence[Any]) -> float:
@@ -170,7 +223,8 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     meta: dict[str, dict[str, str]] = {}
     wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
               "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
-    topics = read_topics(p, wanted, metadata=meta)
+    # the Euler angles of the logged setpoints are not compared (they follow from q_wxyz): not decoded
+    topics = read_topics(p, wanted, metadata=meta, skip_fields={"/ground/setpoint": ("euler_rad",)})
     # keyed by the sample's vehicle time, as the director logged them (the last one of a t wins)
     positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
     setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
