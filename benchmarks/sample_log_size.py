@@ -10,7 +10,8 @@ messages alone (level 3, the writer's, and level 19). Then it re-encodes the sam
 mcap's writer (same topics, times and sequence numbers; the chunks cut after the same number of
 messages as the file's) with other settings: zstd level, one chunk instead of many, no message
 indexes, without the derived topics (``/vehicle/pose``, ``/ground/reference_pose``) or the raw
-MAVLink frames, and prints the sizes. Nothing is written to disk.
+MAVLink frames, and prints the sizes ("as written": with the file's own choice of message
+indexes). Nothing is written to disk.
 """
 
 from __future__ import annotations
@@ -108,8 +109,11 @@ def main(argv: Sequence[str]) -> int:
         print(f"  {topic:<30}{len(items):>9,}{len(raw):>12,}{z3:>10,}{z19:>10,}")
     per_chunk = len(messages) // max(1, len(chunks)) + 1
     print(f"\nthe same messages written again ({per_chunk} messages per chunk unless one chunk):")
+    indexed = sizes["message index"] > 0      # a compact log (quadii fly --log-content compact) has none
     variants: list[tuple[str, dict[str, Any]]] = [
-        ("zstd 3 (as written)", {}),
+        ("zstd 3 (as written)", {"message_indexes": indexed}),
+        ("zstd 3, with message indexes" if not indexed else "zstd 3, no message indexes",
+         {"message_indexes": not indexed}),
         ("zstd 19", {"level": 19}),
         ("zstd 19, one chunk", {"level": 19, "per_chunk": len(messages) + 1}),
         ("zstd 19, no message indexes", {"level": 19, "message_indexes": False}),

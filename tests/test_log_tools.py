@@ -65,7 +65,7 @@ def _close(a: Sequence[float], b: Sequence[float], tol: float = 1e-6) -> bool:
 
 def test_sample_log_is_shipped_small_and_clean() -> None:
     assert SAMPLE.is_file(), "logs/samples/paper-case1-sim.mcap is the sample users try first"
-    assert SAMPLE.stat().st_size < 2_500_000
+    assert SAMPLE.stat().st_size <= 400_000, "issue 5: a few hundred kB at most (logs/samples/README.md)"
     out = subprocess.run(["git", "check-ignore", "-q", str(SAMPLE.relative_to(ROOT))], cwd=ROOT,
                          capture_output=True, timeout=30)
     assert out.returncode == 1, "the sample flight log must not be git-ignored"
@@ -77,7 +77,8 @@ def test_info_of_the_sample_flight(capsys: pytest.CaptureFixture[str]) -> None:
     assert info.vehicle == "paper-table1" and info.controller == "ii" and info.attitude_law == "do"
     topics = {t.topic: t for t in info.topics}
     lp = topics["/vehicle/local_position"]
-    assert lp.count > 1000 and lp.vehicle_rate_hz is not None and abs(lp.vehicle_rate_hz - 100.0) < 2.0
+    # logs/samples/sample-ground.yaml: 40 Hz telemetry
+    assert lp.count > 400 and lp.vehicle_rate_hz is not None and abs(lp.vehicle_rate_hz - 40.0) < 2.0
     # a lockstep flight runs faster than the wall clock: the wall rate is higher than the vehicle rate
     assert lp.rate_hz is not None and lp.rate_hz > 2 * lp.vehicle_rate_hz
     hb = topics["/vehicle/heartbeat"]
@@ -85,13 +86,18 @@ def test_info_of_the_sample_flight(capsys: pytest.CaptureFixture[str]) -> None:
     phases = [p["phase"] for p in info.phases]
     assert phases[0] == "connect" and "trajectory" in phases and phases[-1] == "done"
     traj = next(p for p in info.phases if p["phase"] == "trajectory")
-    assert abs(traj["duration_s"] - 5.0) < 0.05
+    assert abs(traj["duration_s"] - 3.0) < 0.05
+    # recorded with --log-content compact: it says what it left out, the frames received are in
+    assert info.content == "compact" and info.log_format == "quadii-flightlog/2"
+    assert "/vehicle/pose" in info.left_out and "/mavlink/tx" in info.left_out and "/mavlink/rx" not in info.left_out
+    assert "/mavlink/rx" in topics and "/vehicle/pose" not in topics and "/mavlink/tx" not in topics
     assert info.failsafes == []
     assert info.dropped_by_writer == 0 and info.sequence_gaps == 0
     assert info.vehicle_duration_s is not None and info.vehicle_duration_s > info.duration_s
     assert _cli("info", str(SAMPLE)) == 0
     text = capsys.readouterr().out
     assert "closed cleanly: yes" in text and "/vehicle/local_position" in text and "trajectory" in text
+    assert "log content: compact (left out: /vehicle/pose" in text
     assert _cli("info", str(SAMPLE), "--json") == 0
     js = json.loads(capsys.readouterr().out)
     assert js["clean"] is True and js["vehicle"] == "paper-table1"
@@ -129,11 +135,9 @@ def test_export_csv_one_file_per_topic(tmp_path: Path, capsys: pytest.CaptureFix
     assert int(rows[1][0]) == first[0] and _close([float(x) for x in rows[1][3:6]], first[1]["position_m"], 0.0)
     with open(out / "vehicle_attitude.csv", newline="") as f:
         header = next(csv.reader(f))
-    assert header[3:10] == ["q_wxyz.w", "q_wxyz.x", "q_wxyz.y", "q_wxyz.z", "euler_rad.phi", "euler_rad.theta",
-                            "euler_rad.psi"]
-    with open(out / "vehicle_pose.csv", newline="") as f:
-        header = next(csv.reader(f))
-    assert "pose.position.x" in header and "pose.orientation.w" in header and "timestamp.sec" in header
+    # a compact log has no euler_rad (derived from q_wxyz)
+    assert header[3:10] == ["q_wxyz.w", "q_wxyz.x", "q_wxyz.y", "q_wxyz.z", "body_rates_radps.x",
+                            "body_rates_radps.y", "body_rates_radps.z"]
     with open(out / "mavlink_rx.csv", newline="") as f:
         rx = list(csv.DictReader(f))
     assert bytes.fromhex(rx[0]["data_hex"]) == data.frames("rx")[0].data and "data_b64" not in rx[0]
@@ -142,11 +146,11 @@ def test_export_csv_one_file_per_topic(tmp_path: Path, capsys: pytest.CaptureFix
     assert phases[0]["phase"] == "connect" and phases[0]["t_s"] == ""   # null -> empty cell
     # base64 and a topic filter
     out2 = tmp_path / "b64"
-    written = export_csv(SAMPLE, out2, topics=["/mavlink/tx"], binary="base64")
-    assert list(written) == ["/mavlink/tx"]
-    with open(out2 / "mavlink_tx.csv", newline="") as f:
-        tx = next(csv.DictReader(f))
-    assert base64.b64decode(tx["data_b64"]) == data.frames("tx")[0].data
+    written = export_csv(SAMPLE, out2, topics=["/mavlink/rx"], binary="base64")
+    assert list(written) == ["/mavlink/rx"]
+    with open(out2 / "mavlink_rx.csv", newline="") as f:
+        rx_b64 = next(csv.DictReader(f))
+    assert base64.b64decode(rx_b64["data_b64"]) == data.frames("rx")[0].data
     with pytest.raises(LogError, match="no messages on /no/such"):
         export_csv(SAMPLE, out2, topics=["/no/such"])
 

@@ -120,7 +120,7 @@ def test_pacer_refuses_a_bad_speed(speed: float) -> None:
 def slice_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[float, bytes]]]:
     """2 s of the sample flight's vehicle-side frames (trajectory phase), re-recorded as if received
     in real time (wall_time_s = vehicle time), so ``auto`` timing paces them by the wall clock."""
-    recs = load_serve_records(SAMPLE, timing="vehicle", start_s=9.0, duration_s=2.0).records
+    recs = load_serve_records(SAMPLE, timing="vehicle", start_s=5.5, duration_s=2.0).records
     path = tmp_path_factory.mktemp("serve") / "slice.mcap"
     t0 = recs[0][0]
     base = 1_700_000_000.0
@@ -137,14 +137,14 @@ def test_serve_records_of_a_lockstep_log_are_paced_by_vehicle_time(
     recs = load_serve_records(SAMPLE)
     assert recs.timing == "vehicle" and "lockstep" in recs.reason
     span = recs.records[-1][0] - recs.records[0][0]
-    assert 14.0 < span < 17.0            # the flight's vehicle time, not its 3 s of wall clock
+    assert 10.5 < span < 12.5            # the flight's vehicle time, not its 1.6 s of wall clock
     assert recs.sysids == {1: len(recs.records)}
     wall = load_serve_records(SAMPLE, timing="wall")
     assert wall.records[-1][0] - wall.records[0][0] < span / 2
     path, expected = slice_log
     sliced = load_serve_records(path)
     assert sliced.timing == "wall" and [d for _, d in sliced.records] == [d for _, d in expected]
-    assert 650 < len(expected) < 750
+    assert 430 < len(expected) < 570     # 2 s of trajectory at 40 Hz telemetry (about 250 frames/s)
 
 
 def test_serve_refuses_a_log_without_frames(tmp_path: Path) -> None:
