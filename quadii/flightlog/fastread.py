@@ -347,9 +347,10 @@ def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: di
 
 
 def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None,
-                 use_index: bool, skip: Skip | None = None) -> Topics:
+                 use_index: bool, skip: Skip | None = None, raw_float32: set[str] | None = None,
+                 float32: dict[str, tuple[str, ...]] | None = None) -> Topics:
     out: Topics = {}
-    float32: dict[str, tuple[str, ...]] = {}
+    float32 = {} if float32 is None else float32
     summary = _summary_channels(data, float32) if use_index else None
     channel_topic: dict[int, str] = dict(summary) if summary else {}
     wanted_ids = {cid: t for cid, t in channel_topic.items() if t in wanted}
@@ -405,14 +406,16 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
     if pending is not None:             # the file ends after the chunk (or inside its indexes)
         finish_chunk(False)
     for topic, fields in float32.items():   # the values as flown (module quadii.flightlog.float32)
-        if topic in out:
+        if topic in out and topic not in (raw_float32 or ()):
             restore_float32((payload for _, payload in out[topic]), fields)
     return out
 
 
 def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
                 metadata: dict[str, dict[str, str]] | None = None, *,
-                skip_fields: Mapping[str, Iterable[str]] | None = None) -> Topics:
+                skip_fields: Mapping[str, Iterable[str]] | None = None,
+                raw_float32: Iterable[str] = (),
+                float32_fields: dict[str, tuple[str, ...]] | None = None) -> Topics:
     """topic -> [(log_time_ns, payload), ...] of the wanted topics, each in file order.
 
     The same messages as :func:`iter_topic_messages` (and :func:`quadii.flightlog.read_log`),
@@ -420,18 +423,25 @@ def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
     ``metadata``, if given, is filled with the metadata records (name -> map).
     ``skip_fields``: topic -> fields the caller does not need; where such a field is an array of
     numbers it is cut out of the message before decoding (faster), so payloads may lack it.
+    ``raw_float32``: topics whose float32 fields are left as read (float32's digits as float64),
+    for a caller that rounds them itself while converting them anyway (the replay, through
+    :mod:`quadii.flightlog.float32`'s rule); ``float32_fields``, if given, is filled with every
+    channel's float32 fields (topic -> fields) so that it knows which.
     Raises LogError if the file cannot be read or is not MCAP.
     """
     wanted = set(topics)
+    raw = set(raw_float32)
     skip = {topic: _skip_pattern(fields) for topic, fields in (skip_fields or {}).items() if fields}
     data = _read(path)
     meta: dict[str, dict[str, str]] = {}
     with gc_paused():
         try:
-            out = _read_topics(data, wanted, meta, use_index=True, skip=skip)
+            out = _read_topics(data, wanted, meta, use_index=True, skip=skip, raw_float32=raw,
+                               float32=float32_fields)
         except _IndexMismatchError:
             meta = {}
-            out = _read_topics(data, wanted, meta, use_index=False, skip=skip)
+            out = _read_topics(data, wanted, meta, use_index=False, skip=skip, raw_float32=raw,
+                               float32=float32_fields)
     if metadata is not None:
         for name, record in meta.items():
             metadata.setdefault(name, {}).update(record)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -80,20 +81,28 @@ def restore_float32(payloads: Iterable[dict[str, Any]], fields: Sequence[str]) -
     todo = [p for p in payloads if FULL_PRECISION_KEY not in p]
     for k in fields:
         values = [p.get(k) for p in todo]
-        try:
-            # one numpy conversion for the whole topic (a replay reads 60,000 positions): float64 ->
-            # float32 -> float64 rounds to nearest even, as struct's "f" (and C's cast) does
-            array = np.asarray(values, dtype=np.float64)
-            ok = bool(np.isfinite(array).all())     # numpy makes a null (None) NaN
-        except (TypeError, ValueError):             # a ragged array or a string
-            ok = False
-        if not ok:                                  # a null, a missing field, ...: one by one
-            for p in todo:
+        if not _restore_vectors(todo, k, values):
+            for p in todo:              # a null, a missing field, a scalar field, ...: one by one
                 _restore_one(p, k)
-            continue
-        rounded = array.astype(np.float32).astype(np.float64).tolist()
-        for p, v in zip(todo, rounded, strict=True):
-            p[k] = v
+
+
+def _restore_vectors(todo: list[dict[str, Any]], k: str, values: list[Any]) -> bool:
+    """Field ``k`` of every payload when it is a list of 3 floats in all of them: one numpy pass.
+
+    (A replay reads 60,000 positions: one conversion for all of them, not one per message.)
+    False, changing nothing, when it is not.
+    """
+    if not values or any(type(v) is not list or len(v) != 3 for v in values):
+        return False
+    flat = np.array(list(chain.from_iterable(values)))
+    if flat.dtype != np.float64 or not np.isfinite(flat).all():     # a null makes an object array
+        return False
+    # float64 -> float32 -> float64 rounds to nearest even, as struct's "f" (and C's cast) does
+    r = flat.astype(np.float32).astype(np.float64).tolist()
+    for i, p in enumerate(todo):
+        j = 3 * i
+        p[k] = r[j:j + 3]
+    return True
 
 
 def _restore_one(p: dict[str, Any], k: str) -> None:

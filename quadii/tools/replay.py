@@ -18,6 +18,7 @@ law would have commanded on the same inputs, not how the flight would have gone.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +38,8 @@ from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
 from quadii.flightlog import payloads as pl
 from quadii.flightlog.fastread import gc_paused, read_topics
+from quadii.flightlog.float32 import restore_float32
+from quadii.flightlog.topics import FULL_PRECISION_KEY
 from quadii.model.params import VehicleParams, vehicle_from_config
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
@@ -169,8 +172,31 @@ _STATE_RATES: Any = VehicleState.__dataclass_fields__["body_rates"].default
 _REFERENCE_YAW_ACCEL: Any = ReferenceSample.__dataclass_fields__["yaw_accel"].default
 
 
-def _state(p: Mapping[str, Any]) -> VehicleState:
-    """A /vehicle/local_position payload as the director's VehicleState (the director's defaults)."""
+_F32x6 = struct.Struct("<6f")
+#: the float32 fields of /vehicle/local_position that :func:`_state` rounds itself (log format 2)
+_POSITION_FLOAT32 = ("position_m", "velocity_mps")
+
+
+def _state(p: Mapping[str, Any], float32: bool = False) -> VehicleState:
+    """A /vehicle/local_position payload as the director's VehicleState (the director's defaults).
+
+    ``float32``: position and velocity are float32's digits as read (log format 2, read with
+    ``raw_float32``): rounded through float32 here, in the one struct call that also makes the
+    tuples, which gives the values as flown (:mod:`quadii.flightlog.float32`) for less than the
+    reader's separate pass. A message marked full precision, or with a null, is taken as written.
+    """
+    if float32 and FULL_PRECISION_KEY not in p:
+        try:
+            v = _F32x6.unpack(_F32x6.pack(*p["position_m"], *p["velocity_mps"]))
+        except (struct.error, TypeError, OverflowError):
+            pass                # a null (not finite), not 3 + 3 numbers, too large: as written, below
+        else:
+            position, velocity = v[:3], v[3:]
+            if _new_state is not None:
+                rounded: VehicleState = _new_state(float(p["t_s"]), position, velocity, _STATE_ATTITUDE,
+                                                   _STATE_RATES)
+                return rounded
+            return VehicleState(float(p["t_s"]), position, velocity)
     t, position, velocity = float(p["t_s"]), tuple(p["position_m"]), tuple(p["velocity_mps"])
     if _new_state is not None:
         state: VehicleState = _new_state(t, position, velocity, _STATE_ATTITUDE, _STATE_RATES)
@@ -224,7 +250,14 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
               "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
     # the Euler angles of the logged setpoints are not compared (they follow from q_wxyz): not decoded
-    topics = read_topics(p, wanted, metadata=meta, skip_fields={"/ground/setpoint": ("euler_rad",)})
+    # the positions' float32 digits are rounded by _state, which makes their tuples anyway
+    float32: dict[str, tuple[str, ...]] = {}
+    topics = read_topics(p, wanted, metadata=meta, skip_fields={"/ground/setpoint": ("euler_rad",)},
+                         raw_float32=("/vehicle/local_position",), float32_fields=float32)
+    position_f32 = float32.get("/vehicle/local_position", ())
+    if position_f32 and position_f32 != _POSITION_FLOAT32:  # another layout: the reader's general rule
+        restore_float32((m for _, m in topics.get("/vehicle/local_position", ())), position_f32)
+    round_positions = position_f32 == _POSITION_FLOAT32
     # keyed by the sample's vehicle time, as the director logged them (the last one of a t wins)
     positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
     setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
@@ -266,7 +299,7 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
         pos = positions.get(t)
         if pos is None:
             continue
-        state, ref = _state(pos), _reference(ref_payload)
+        state, ref = _state(pos, round_positions), _reference(ref_payload)
         cmd: PositionCommand | None
         try:
             cmd = update(t, state, ref)
