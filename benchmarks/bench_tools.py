@@ -3,7 +3,7 @@
 Command::
 
     python benchmarks/bench_tools.py [--minutes 10] [--log PATH] [--repeat 3] [--json out.json]
-                                     [--baseline TREE]
+                                     [--baseline TREE [--baseline-log PATH]]
 
 Flies ``quadii fly --sim --lockstep`` for ``--minutes`` of trajectory (about 1.5 min of wall time
 for 10 min of flight; or reuses ``--log``), then measures on that real log:
@@ -16,7 +16,10 @@ for 10 min of flight; or reuses ``--log``), then measures on that real log:
 With ``--baseline TREE`` (another checkout, e.g. ``git worktree add /tmp/base <commit>``) the
 replay is also timed A/B: ``--repeat`` rounds, each running the replay once in a fresh process
 from this tree and once from TREE (alternating which goes first), on the same log, so that both
-see the same load on a shared machine.
+see the same load on a shared machine. A tree from before log format 2 (quadii-flightlog/2) cannot
+replay a format-2 log bit for bit (it does not round the float32 fields back): give it a log it
+wrote itself with ``--baseline-log`` (a 10-minute flight of that tree), and each tree replays its
+own log.
 
 Prints PASS/MISS against the targets; never asserts. The machine is shared: best-of-N is the speed.
 """
@@ -60,13 +63,16 @@ def replay_fps_in(tree: Path, log: Path) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def ab_replay(baseline: Path, log: Path, rounds: int) -> dict[str, list[float]]:
-    """Replay frames/s of this tree and of ``baseline``, interleaved (the first of each round alternates)."""
-    trees = {"this tree": ROOT, f"baseline {baseline}": baseline}
+def ab_replay(baseline: Path, log: Path, rounds: int, baseline_log: Path | None = None) -> dict[str, list[float]]:
+    """Replay frames/s of this tree and of ``baseline``, interleaved (the first of each round alternates).
+
+    ``baseline_log``: the log the baseline replays (default: ``log``, the one this tree replays).
+    """
+    trees = {"this tree": (ROOT, log), f"baseline {baseline}": (baseline, baseline_log or log)}
     rates: dict[str, list[float]] = {name: [] for name in trees}
     for k in range(rounds):
-        for name, tree in (list(trees.items()) if k % 2 == 0 else list(trees.items())[::-1]):
-            rates[name].append(replay_fps_in(tree, log))
+        for name, (tree, its_log) in (list(trees.items()) if k % 2 == 0 else list(trees.items())[::-1]):
+            rates[name].append(replay_fps_in(tree, its_log))
     return rates
 
 
@@ -77,6 +83,8 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--baseline", type=Path, help="another source tree to time the replay against (A/B)")
+    ap.add_argument("--baseline-log", type=Path, help="with --baseline: the log the baseline tree replays "
+                    "(one it wrote; default: the same log as this tree)")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     from quadii.tools.plot_command import plot_logs
@@ -96,7 +104,7 @@ def main() -> int:
             rates.append(r.frames / wall)
             rerun.append(r.frames_per_s)
             assert r.identical, "a fresh log must replay bit for bit"   # correctness, not timing
-        ab = ab_replay(args.baseline.resolve(), log, args.repeat) if args.baseline else {}
+        ab = ab_replay(args.baseline.resolve(), log, args.repeat, args.baseline_log) if args.baseline else {}
         plot_s = []
         for _ in range(max(1, args.repeat - 1)):
             out = Path(tmp) / "plots"

@@ -124,3 +124,24 @@ def test_restore_float32_without_fields_changes_nothing(fields: tuple[str, ...])
     payloads = [{"v": [0.1, 0.2, 0.3]}]
     restore_float32(payloads, fields)
     assert payloads == [{"v": [0.1, 0.2, 0.3]}]
+
+
+def test_replay_rounds_raw_positions_as_the_reader_does(tmp_path: Path) -> None:
+    """The replay reads positions with raw_float32 and rounds them itself: the same state either way."""
+    from quadii.tools.replay import _state
+
+    rng = np.random.default_rng(11)
+    path = tmp_path / "pos.mcap"
+    with FlightLogWriter(path, stats_interval_s=None) as w:
+        for i in range(200):
+            pos = tuple(float(v) for v in rng.normal(0.0, 2.0, 3).astype(np.float32))
+            w.write("/vehicle/local_position", {"t_s": i / 100, "position_m": pos, "velocity_mps": pos})
+        w.write("/vehicle/local_position", {"t_s": 9.0, "position_m": (0.1, 0.2, 0.3), "velocity_mps": (0.0,) * 3})
+    fields: dict[str, tuple[str, ...]] = {}
+    raw = read_topics(path, ["/vehicle/local_position"], raw_float32=["/vehicle/local_position"],
+                      float32_fields=fields)["/vehicle/local_position"]
+    restored = read_log(path).payloads("/vehicle/local_position")
+    assert fields["/vehicle/local_position"] == ("position_m", "velocity_mps")
+    assert raw[0][1]["position_m"] != restored[0]["position_m"]          # float32's digits, as read
+    assert [_state(p, True) for _, p in raw] == [_state(p) for p in restored]
+    assert _state(raw[-1][1], True).position == (0.1, 0.2, 0.3)         # marked full precision: as written
