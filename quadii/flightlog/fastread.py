@@ -31,13 +31,17 @@ import contextlib
 import gc
 import json
 import os
+import re
 import struct
-from collections.abc import Iterable, Iterator
+import threading
+from collections.abc import Iterable, Iterator, Mapping
 from operator import itemgetter
 from typing import Any
 
 from quadii.flightlog.errors import LogError
+from quadii.flightlog.float32 import restore_float32
 from quadii.flightlog.reader import FlightLogData, TopicInfo
+from quadii.flightlog.topics import FLOAT32_FIELDS_KEY
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER = 0x02
@@ -85,18 +89,27 @@ def gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
+#: one zstd decompressor per thread (not shareable between threads), made on first use: a new
+#: context per chunk costs its allocation, 575 times for a 10-minute log
+_ZSTD = threading.local()
 
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+
+def _decompress(compression: str, data: bytes | memoryview, size: int) -> bytes:
+    if compression == "":
+        return bytes(data)
+    if compression == "zstd":
+        decompressor = getattr(_ZSTD, "d", None)
+        if decompressor is None:
+            import zstandard
+
+            decompressor = _ZSTD.d = zstandard.ZstdDecompressor()
+        out: bytes = decompressor.decompress(data, max_output_size=size)
+        return out
     if compression == "lz4":
         import lz4.frame
 
-        out: bytes = lz4.frame.decompress(data)
-        return out
+        lz4_out: bytes = lz4.frame.decompress(data)
+        return lz4_out
     raise LogError(f"chunk compression {compression!r}: expected zstd, lz4 or none")
 
 
@@ -114,6 +127,29 @@ def _read(path: str | os.PathLike[str]) -> bytes:
     if not data.startswith(MAGIC):
         raise LogError(f"{path}: not an MCAP file (expected the MCAP magic bytes at the start)")
     return data
+
+
+def _string_map(buf: bytes, p: int) -> dict[str, str]:
+    (map_len,) = _U32(buf, p)
+    p += 4
+    stop = p + map_len
+    out: dict[str, str] = {}
+    while p < stop:
+        key, p = _string(buf, p)
+        value, p = _string(buf, p)
+        out[key] = value
+    return out
+
+
+def _channel(buf: bytes, body: int, float32: dict[str, tuple[str, ...]]) -> tuple[int, str]:
+    """(id, topic) of the Channel record at ``body``; its float32 fields (metadata) go into ``float32``."""
+    (cid,) = _U16(buf, body)
+    topic, p = _string(buf, body + 4)
+    _encoding, p = _string(buf, p)
+    fields = _string_map(buf, p).get(FLOAT32_FIELDS_KEY, "")
+    if fields:
+        float32[topic] = tuple(name for name in fields.split(",") if name)
+    return cid, topic
 
 
 def _metadata(data: bytes, body: int, metadata: dict[str, dict[str, str]]) -> None:
@@ -140,6 +176,7 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
     """
     wanted = set(topics)
     channel_topic: dict[int, str] = {}
+    float32: dict[str, tuple[str, ...]] = {}
     data = _read(path)
     end = len(data)
     o = len(MAGIC)
@@ -152,14 +189,20 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
             return                      # truncated: the last record is incomplete
         if op == _OP_CHUNK:
             if wanted:
-                yield from _walk(_chunk_records(data, body), wanted, channel_topic)
+                for name, t, payload in _walk(_chunk_records(data, body), wanted, channel_topic, float32):
+                    if name in float32:
+                        restore_float32((payload,), float32[name])
+                    yield name, t, payload
         elif op == _OP_CHANNEL:
-            (cid,) = _U16(data, body)
-            channel_topic[cid] = _string(data, body + 4)[0]
+            cid, name = _channel(data, body, float32)
+            channel_topic[cid] = name
         elif op == _OP_MESSAGE:
             topic = channel_topic.get(_U16(data, body)[0])
-            if topic in wanted:
-                yield topic, _U64(data, body + 6)[0], _DECODE(data[body + 22:nxt].decode())
+            if topic is not None and topic in wanted:
+                payload = _DECODE(data[body + 22:nxt].decode())
+                if topic in float32:
+                    restore_float32((payload,), float32[topic])
+                yield topic, _U64(data, body + 6)[0], payload
         elif op == _OP_METADATA and metadata is not None:
             _metadata(data, body, metadata)
         elif op == _OP_FOOTER:
@@ -172,10 +215,12 @@ def _chunk_records(data: bytes, body: int) -> bytes:
     (size,) = _U64(data, body + 16)
     compression, p = _string(data, body + 28)
     (rec_len,) = _U64(data, p)
-    return _decompress(compression, data[p + 8:p + 8 + rec_len], size)
+    # a view, not a copy of the compressed bytes
+    return _decompress(compression, memoryview(data)[p + 8:p + 8 + rec_len], size)
 
 
-def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Iterator[tuple[str, int, dict[str, Any]]]:
+def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str], float32: dict[str, tuple[str, ...]]
+          ) -> Iterator[tuple[str, int, dict[str, Any]]]:
     end = len(data)
     o = 0
     u64, u16 = _U64, _U16
@@ -190,13 +235,17 @@ def _walk(data: bytes, wanted: set[str], channel_topic: dict[int, str]) -> Itera
             if topic in wanted:
                 yield topic, u64(data, body + 6)[0], decode(data[body + 22:o].decode())
         elif op == _OP_CHANNEL:
-            channel_topic[u16(data, body)[0]] = _string(data, body + 4)[0]
+            cid, topic = _channel(data, body, float32)
+            channel_topic[cid] = topic
 
 
 # -- per-topic bulk reading --------------------------------------------------------------
 
-def _summary_channels(data: bytes) -> dict[int, str] | None:
-    """channel id -> topic from the summary of a cleanly closed file (None: no summary or no channels)."""
+def _summary_channels(data: bytes, float32: dict[str, tuple[str, ...]] | None = None) -> dict[int, str] | None:
+    """channel id -> topic from the summary of a cleanly closed file (None: no summary or no channels).
+
+    The channels' float32 fields go into ``float32`` (topic -> fields).
+    """
     end = len(data)
     foot = end - len(MAGIC) - _FOOTER_LEN
     if foot < len(MAGIC) or data[end - len(MAGIC):] != MAGIC or data[foot] != _OP_FOOTER:
@@ -205,6 +254,7 @@ def _summary_channels(data: bytes) -> dict[int, str] | None:
     if not len(MAGIC) <= summary_start < foot:
         return None
     channels: dict[int, str] = {}
+    float32 = {} if float32 is None else float32
     o = summary_start
     while o + 9 <= foot:
         op = data[o]
@@ -213,17 +263,36 @@ def _summary_channels(data: bytes) -> dict[int, str] | None:
         if body + length > foot:
             return None
         if op == _OP_CHANNEL:
-            channels[_U16(data, body)[0]] = _string(data, body + 4)[0]
+            cid, topic = _channel(data, body, float32)
+            channels[cid] = topic
         o = body + length
     return channels or None
 
 
-def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> None:
-    """Decode one chunk's messages of one topic with a single json call (a JSON array of them)."""
+Skip = dict[str, "re.Pattern[bytes]"]
+
+
+def _skip_pattern(fields: Iterable[str]) -> re.Pattern[bytes]:
+    """Matches ``,"name":[numbers]`` of the fields (an array of numbers or nulls: no brackets,
+    braces or quotes inside, so the match cannot run into a string or the next member)."""
+    names = b"|".join(re.escape(json.dumps(f).encode()) for f in fields)
+    return re.compile(rb",(?:" + names + rb"):\[[^\]\[{}\"]*\]")
+
+
+def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes], skip: Skip | None = None) -> None:
+    """Decode one chunk's messages of one topic with a single json call (a JSON array of them).
+
+    ``skip``: topic -> fields to cut out of the text before decoding (parsing a float64's 17
+    digits is the cost of reading a log; the replay does not need the Euler angles).
+    """
     if not raw:
         return
+    blob = b"[" + b",".join(raw) + b"]"
+    pattern = skip.get(topic) if skip else None
+    if pattern is not None:
+        blob = pattern.sub(b"", blob)
     try:
-        payloads = _DECODE((b"[" + b",".join(raw) + b"]").decode())
+        payloads = _DECODE(blob.decode())
     except ValueError:
         payloads = None
     if not isinstance(payloads, list) or len(payloads) != len(raw):
@@ -231,7 +300,8 @@ def _add_batch(out: Topics, topic: str, times: list[int], raw: list[bytes]) -> N
     out.setdefault(topic, []).extend(zip(times, payloads, strict=True))
 
 
-def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics) -> None:
+def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str], out: Topics,
+                float32: dict[str, tuple[str, ...]], skip: Skip | None = None) -> None:
     """Every record of a chunk: register its channels, collect the wanted messages per topic."""
     end = len(records)
     o = 0
@@ -249,13 +319,14 @@ def _walk_chunk(records: bytes, wanted: set[str], channel_topic: dict[int, str],
                 times.append(u64(records, body + 6)[0])
                 raw.append(records[body + 22:o])
         elif op == _OP_CHANNEL:
-            channel_topic[u16(records, body)[0]] = _string(records, body + 4)[0]
+            cid, topic = _channel(records, body, float32)
+            channel_topic[cid] = topic
     for topic, (times, raw) in batch.items():
-        _add_batch(out, topic, times, raw)
+        _add_batch(out, topic, times, raw, skip)
 
 
 def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: dict[int, str],
-                   out: Topics) -> None:
+                   out: Topics, skip: Skip | None = None) -> None:
     """The wanted messages of a chunk, straight from its message indexes (channel -> offsets)."""
     head = _MESSAGE_HEAD
     n = len(records)
@@ -272,13 +343,15 @@ def _indexed_chunk(records: bytes, offsets: dict[int, list[int]], wanted_ids: di
         if set(map(_OP_AND_CHANNEL, heads)) != {(_OP_MESSAGE, cid)} or offs[-1] + 9 + heads[-1][1] > n:
             raise _IndexMismatchError
         _add_batch(out, topic, list(map(_LOG_TIME, heads)),
-                   [records[o + _MESSAGE_DATA:o + 9 + h[1]] for o, h in zip(offs, heads, strict=True)])
+                   [records[o + _MESSAGE_DATA:o + 9 + h[1]] for o, h in zip(offs, heads, strict=True)], skip)
 
 
 def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None,
-                 use_index: bool) -> Topics:
+                 use_index: bool, skip: Skip | None = None, raw_float32: set[str] | None = None,
+                 float32: dict[str, tuple[str, ...]] | None = None) -> Topics:
     out: Topics = {}
-    summary = _summary_channels(data) if use_index else None
+    float32 = {} if float32 is None else float32
+    summary = _summary_channels(data, float32) if use_index else None
     channel_topic: dict[int, str] = dict(summary) if summary else {}
     wanted_ids = {cid: t for cid, t in channel_topic.items() if t in wanted}
     end = len(data)
@@ -292,9 +365,9 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
         records = _chunk_records(data, pending)
         if summary is not None and complete and index_ok and offsets and all(cid in channel_topic
                                                                                for cid in offsets):
-            _indexed_chunk(records, offsets, wanted_ids, out)
+            _indexed_chunk(records, offsets, wanted_ids, out, skip)
         else:
-            _walk_chunk(records, wanted, channel_topic, out)
+            _walk_chunk(records, wanted, channel_topic, out, float32, skip)
 
     while o + 9 <= end:
         op = data[o]
@@ -319,7 +392,8 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
             if wanted:
                 pending = body
         elif op == _OP_CHANNEL:
-            channel_topic.setdefault(_U16(data, body)[0], _string(data, body + 4)[0])
+            cid, name = _channel(data, body, float32)
+            channel_topic.setdefault(cid, name)
         elif op == _OP_MESSAGE:
             topic = channel_topic.get(_U16(data, body)[0])
             if topic in wanted:
@@ -331,27 +405,43 @@ def _read_topics(data: bytes, wanted: set[str], metadata: dict[str, dict[str, st
         o = nxt
     if pending is not None:             # the file ends after the chunk (or inside its indexes)
         finish_chunk(False)
+    for topic, fields in float32.items():   # the values as flown (module quadii.flightlog.float32)
+        if topic in out and topic not in (raw_float32 or ()):
+            restore_float32((payload for _, payload in out[topic]), fields)
     return out
 
 
 def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
-                metadata: dict[str, dict[str, str]] | None = None) -> Topics:
+                metadata: dict[str, dict[str, str]] | None = None, *,
+                skip_fields: Mapping[str, Iterable[str]] | None = None,
+                raw_float32: Iterable[str] = (),
+                float32_fields: dict[str, tuple[str, ...]] | None = None) -> Topics:
     """topic -> [(log_time_ns, payload), ...] of the wanted topics, each in file order.
 
     The same messages as :func:`iter_topic_messages` (and :func:`quadii.flightlog.read_log`),
     grouped by topic; on a cleanly closed file through the message indexes (module docstring).
     ``metadata``, if given, is filled with the metadata records (name -> map).
+    ``skip_fields``: topic -> fields the caller does not need; where such a field is an array of
+    numbers it is cut out of the message before decoding (faster), so payloads may lack it.
+    ``raw_float32``: topics whose float32 fields are left as read (float32's digits as float64),
+    for a caller that rounds them itself while converting them anyway (the replay, through
+    :mod:`quadii.flightlog.float32`'s rule); ``float32_fields``, if given, is filled with every
+    channel's float32 fields (topic -> fields) so that it knows which.
     Raises LogError if the file cannot be read or is not MCAP.
     """
     wanted = set(topics)
+    raw = set(raw_float32)
+    skip = {topic: _skip_pattern(fields) for topic, fields in (skip_fields or {}).items() if fields}
     data = _read(path)
     meta: dict[str, dict[str, str]] = {}
     with gc_paused():
         try:
-            out = _read_topics(data, wanted, meta, use_index=True)
+            out = _read_topics(data, wanted, meta, use_index=True, skip=skip, raw_float32=raw,
+                               float32=float32_fields)
         except _IndexMismatchError:
             meta = {}
-            out = _read_topics(data, wanted, meta, use_index=False)
+            out = _read_topics(data, wanted, meta, use_index=False, skip=skip, raw_float32=raw,
+                               float32=float32_fields)
     if metadata is not None:
         for name, record in meta.items():
             metadata.setdefault(name, {}).update(record)
