@@ -67,6 +67,7 @@ def _sim(args: argparse.Namespace) -> int:
     from link.transport import UdpIn, open_transport
     from quadii.sim.scenario import load_scenario
     from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle import READY_BANNER
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
 
@@ -95,7 +96,7 @@ def _sim(args: argparse.Namespace) -> int:
         autopilot.require_signed = True
         autopilot.link_rejections = lambda: rejection_counts(runner.codec.counters)
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
-    print(f"quadii sim: vehicle {config.system_id} ({scenario.name}, attitude law "
+    print(f"{READY_BANNER}{config.system_id} ({scenario.name}, attitude law "
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
           f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
           "Ctrl-C to stop", flush=True)

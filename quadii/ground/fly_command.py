@@ -28,6 +28,7 @@ from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
+from typing import IO
 
 from link.faults import parse_fault_overrides
 from link.signing import (
@@ -50,10 +51,16 @@ from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR, load_scenario
+from quadii.simvehicle import READY_BANNER
 from quadii.trajectory import NAMED_TRAJECTORIES, Trajectory, load_trajectory, named_trajectory
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
 DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
+#: longest wait for the simulated vehicle to open its endpoint, wall s: the first run after an
+#: install builds its compiled loop (quadii.sim.kernel), 10-20 s on a 2-core machine
+SIM_START_TIMEOUT_S = 180.0
+#: after this long, say why the start takes time (once), wall s
+SIM_START_NOTICE_S = 2.0
 
 
 def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -143,13 +150,11 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
     if lockstep:
         cmd.append("--lockstep")
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
+    out = tempfile.TemporaryFile()  # noqa: SIM115 (its banner says it listens; closed below)
     # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
-    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True)
     try:
-        time.sleep(0.3)
-        if child.poll() is not None:
-            err.seek(0)
-            raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
+        wait_until_listening(child, out, err)
         yield f"udpout:127.0.0.1:{port}"
     finally:
         code = child.poll()
@@ -167,8 +172,40 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
                 child.kill()
                 child.wait()
         err.close()
+        out.close()
         if key_dir is not None:
             key_dir.cleanup()
+
+
+def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO[bytes],
+                         timeout_s: float = SIM_START_TIMEOUT_S,
+                         notice_s: float = SIM_START_NOTICE_S) -> None:
+    """Return once the child ``quadii sim`` printed its banner (its endpoint is open) to ``out``.
+
+    The ground's wait for the first HEARTBEAT (``heartbeat_timeout_s``, 10 s) starts after this:
+    on the first run after an install the vehicle builds its compiled loop first, which takes
+    longer than that. Raises LinkError (with the child's stderr) if it exits, or after
+    ``timeout_s`` wall seconds (the child is then killed).
+    """
+    t0 = time.monotonic()
+    told = False
+    while True:
+        out.seek(0)
+        if READY_BANNER.encode() in out.read():
+            return
+        if child.poll() is not None:
+            err.seek(0)
+            raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
+        waited = time.monotonic() - t0
+        if waited > timeout_s:
+            child.kill()
+            child.wait()
+            raise LinkError(f"the simulated vehicle did not open its endpoint within {timeout_s:g} s")
+        if not told and waited > notice_s:
+            told = True
+            print("quadii fly: starting the simulated vehicle (the first run after an install builds its "
+                  "compiled loop: 10-20 s)", file=sys.stderr, flush=True)
+        time.sleep(0.05)
 
 
 def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
