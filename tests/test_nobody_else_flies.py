@@ -44,8 +44,11 @@ from quadii.trajectory import named_trajectory
 from .mavlink_harness import RecordingWorld, SimHandle, default_parts, fly, scenario, true_errors
 
 KEY = bytes.fromhex("6b1f0c3e9a2d4f5871c6e0b3a94d2f7e15c8b0a6d3e9f2417c5b8a0e6d3f9c21")
+#: telemetry_stale_s 1 s, not 0.3: this test is about who may fly, and its ground and vehicle
+#: share one process, where a pause of a few hundred ms (a collector run, a load spike; seen once:
+#: 0.33 s in a full-suite run) is not a link fault (the stale failsafe has its own tests)
 CONFIG = GroundConfig(trajectory_duration_s=6.0, heartbeat_timeout_s=5.0, mode_timeout_s=2.0,
-                      command_timeout_s=0.3, command_tries=2)
+                      command_timeout_s=0.3, command_tries=2, telemetry_stale_s=1.0)
 SCORE_AFTER_S = 2.0
 INTRUDER = Path(__file__).with_name("intruder.py")
 
