@@ -39,9 +39,8 @@ from operator import itemgetter
 from typing import Any
 
 from quadii.flightlog.errors import LogError
-from quadii.flightlog.float32 import restore_float32
+from quadii.flightlog.float32 import channel_float32_fields, restore_float32
 from quadii.flightlog.reader import FlightLogData, TopicInfo
-from quadii.flightlog.topics import FLOAT32_FIELDS_KEY
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_FOOTER = 0x02
@@ -166,23 +165,15 @@ def _channel(buf: bytes, body: int, float32: dict[str, tuple[str, ...]]) -> tupl
     (cid,) = _U16(buf, body)
     topic, p = _string(buf, body + 4)
     _encoding, p = _string(buf, p)
-    fields = _string_map(buf, p).get(FLOAT32_FIELDS_KEY, "")
+    fields = channel_float32_fields(_string_map(buf, p))
     if fields:
-        float32[topic] = tuple(name for name in fields.split(",") if name)
+        float32[topic] = fields
     return cid, topic
 
 
 def _metadata(data: bytes, body: int, metadata: dict[str, dict[str, str]]) -> None:
     name, p = _string(data, body)
-    (map_len,) = _U32(data, p)
-    p += 4
-    stop = p + map_len
-    record: dict[str, str] = {}
-    while p < stop:
-        key, p = _string(data, p)
-        value, p = _string(data, p)
-        record[key] = value
-    metadata.setdefault(name, {}).update(record)
+    metadata.setdefault(name, {}).update(_string_map(data, p))
 
 
 def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],

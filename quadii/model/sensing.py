@@ -71,7 +71,7 @@ class GaussianNoise:
     compiled world loop of :mod:`quadii.sim.kernel` reads, advancing ``index`` itself).
     """
 
-    __slots__ = ("_block", "_i", "_rng", "array", "sigma")
+    __slots__ = ("_block", "_rng", "array", "index", "sigma")
 
     BLOCK = 1024
 
@@ -80,28 +80,20 @@ class GaussianNoise:
         self._rng = rng
         self._block: list[list[float]] = []
         self.array = np.zeros((0, 3))
-        self._i = 0
-
-    @property
-    def index(self) -> int:
-        """Samples of the current block used so far."""
-        return self._i
-
-    @index.setter
-    def index(self, i: int) -> None:
-        self._i = i
+        #: samples of the current block used so far
+        self.index = 0
 
     def refill(self) -> None:
         """A new block from the generator (what :meth:`draw` does when the block is used up)."""
         self.array = self._rng.normal(0.0, self.sigma, (self.BLOCK, 3))
         self._block = self.array.tolist()
-        self._i = 0
+        self.index = 0
 
     def draw(self) -> tuple[float, float, float]:
-        if self._i >= len(self._block):
+        if self.index >= len(self._block):
             self.refill()
-        v = self._block[self._i]
-        self._i += 1
+        v = self._block[self.index]
+        self.index += 1
         return (v[0], v[1], v[2])
 
 

@@ -4,8 +4,9 @@
 plain-Python loop spends ~35 us per step in the interpreter (RK4 of eqs. (1)-(10), the DO law
 of eqs. (29)-(36), the mixer), so a 2-core machine managed 20-30x real time. This module holds
 the same loop written over flat float64 arrays, compiled with numba (``njit``) when numba is
-installed: one call runs the 10 steps between two ground ticks in well under a microsecond
-per step.
+installed: one call runs the 10 steps between two ground ticks in 7-13 us on a quiet 2-core
+machine (paper-case1 / its realistic variant with noise; ``benchmarks/bench_core.py`` [2b] times
+it inside the real loop), and copying the world's state in and out around it costs about 17 us.
 
 **It is the same arithmetic, bit for bit.** Every expression here is the one of
 :class:`quadii.model.dynamics.QuadrotorDynamics`, :class:`quadii.onboard.OnboardAttitudeLoop`,
