@@ -601,12 +601,13 @@ class SimAutopilot:
                 out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
         return out
 
-    def quiet_steps(self) -> int:
-        """How many steps from the current one on have no telemetry due (0: some is due now).
+    def quiet_steps(self, after: int = 0) -> int:
+        """How many steps from the current one (``after`` steps on) have no telemetry due (0: some is due then).
 
-        :meth:`advance` may run that many steps without :meth:`telemetry_now` missing anything.
+        :meth:`advance` may run that many steps without :meth:`telemetry_now` missing anything
+        (``after`` > 0: once the steps before them ran, with their telemetry taken).
         """
-        k = self.world.steps
+        k = self.world.steps + after
         n = -k % self._every_gcd                     # steps to the next multiple of the periods' gcd
         hb_due = self._hb_due
         if hb_due is None:

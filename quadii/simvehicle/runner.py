@@ -11,6 +11,12 @@ Two clocks:
   time until the ground answers again, so a dead ground still trips the
   vehicle's own offboard-loss failsafe in (simulated) time.
 
+In real time the vehicle reads the link every :data:`REALTIME_CHUNK_STEPS` physics steps
+(4 ms, 250 Hz) and runs the steps in between in one call, stopping before any step with
+telemetry due: a setpoint is applied at most 4 ms after it arrived, telemetry leaves at its
+own step. Waking at 1 kHz to find nothing cost about 15 % of a core per vehicle, which
+several simulated vehicles on one machine (the test suite's fault matrix) could not afford.
+
 The answer to the telemetry of step k is applied before step k is integrated,
 exactly as the in-process closed loop does, so a lockstep MAVLink flight and a
 ``quadii simulate`` run see the same timing.
@@ -54,6 +60,8 @@ log = logging.getLogger(__name__)
 
 #: Fall this far behind real time (s) and the runner stops trying to catch up.
 MAX_LAG_S = 0.05
+#: In real time, the link is read every this many physics steps (4 at 1 kHz: 250 Hz).
+REALTIME_CHUNK_STEPS = 4
 
 
 @dataclass
@@ -81,13 +89,18 @@ class SimVehicleRunner:
         clock: wall clock, s (injectable for tests).
         pipeline: in lockstep, send a telemetry frame before simulating the steps up to it when
             its content is known already (see the module docstring).
+        realtime_chunk_steps: in real time (``lockstep=False``), read the link every this many
+            physics steps (1: every step); telemetry still leaves at its own step.
     """
 
     def __init__(self, transport: Transport, autopilot: SimAutopilot, *, lockstep: bool = False,
                  speed: float = 1.0, lockstep_timeout_s: float = 0.1,
-                 clock: Callable[[], float] = time.monotonic, pipeline: bool = True) -> None:
+                 clock: Callable[[], float] = time.monotonic, pipeline: bool = True,
+                 realtime_chunk_steps: int = REALTIME_CHUNK_STEPS) -> None:
         if not speed > 0.0:
             raise ValueError(f"speed = {speed!r}: expected a factor > 0")
+        if realtime_chunk_steps < 1:
+            raise ValueError(f"realtime_chunk_steps = {realtime_chunk_steps!r}: expected a number of steps >= 1")
         self.transport = transport
         self.autopilot = autopilot
         cfg = autopilot.config
@@ -96,11 +109,14 @@ class SimVehicleRunner:
         self.speed = speed
         self.lockstep_timeout_s = lockstep_timeout_s
         self.pipeline = pipeline
+        self.realtime_chunk_steps = realtime_chunk_steps
         self.clock = clock
         self.stats = RunnerStats()
         self._rate = speed / autopilot.world.dt      # physics steps per wall second
         self._out: list[Message] = []
         self._locked = False                          # lockstep engaged (the ground answers)
+        self._wall0 = 0.0                             # real-time pacing: wall s at step _steps0
+        self._steps0 = 0
 
     def _flush(self) -> None:
         if self._out:
@@ -143,31 +159,58 @@ class SimVehicleRunner:
             self._receive(remaining)
             self._flush()
 
+    def _restart_pacing(self) -> None:
+        """Real-time pacing counts from now and the current step."""
+        self._wall0, self._steps0 = self.clock(), self.autopilot.world.steps
+
+    def _due(self) -> float:
+        """The wall time of the current step; after falling too far behind, now (no catching up)."""
+        due = self._wall0 + (self.autopilot.world.steps - self._steps0) / self._rate
+        now = self.clock()
+        if now - due > MAX_LAG_S:
+            self.stats.behind_s += now - due
+            self._restart_pacing()                  # cannot keep up: do not spiral
+            return self._wall0
+        return due
+
     def run(self, duration_s: float | None = None, stop: threading.Event | None = None) -> None:
         """Simulate until ``duration_s`` simulated seconds have passed or ``stop`` is set."""
         ap = self.autopilot
         world = ap.world
         end = None if duration_s is None else world.steps + round(duration_s / world.dt)
-        wall0, steps0 = self.clock(), world.steps
+        self._restart_pacing()
         try:
             while (stop is None or not stop.is_set()) and (end is None or world.steps < end):
                 first, deferrable = ap.telemetry_parts()
+                if not self.lockstep:
+                    due = self._due()
+                    self._flush()
+                    self._receive(0.0)
+                    while (now := self.clock()) < due:       # what arrives meanwhile: answered at once
+                        self._receive(due - now)
+                        self._flush()
+                    self._out += first                       # this step's telemetry leaves at its time
+                    self._out += deferrable
+                    self._flush()
+                    # this step and the rest of its chunk in one call, up to the next step with telemetry due
+                    n = 1 + min(ap.quiet_steps(after=1), self.realtime_chunk_steps - 1)
+                    if end is not None:
+                        n = min(n, end - world.steps)
+                    self._out += ap.advance(n)
+                    continue
                 self._out += first
                 if self._locked and ap.awaiting_answer:
                     self._flush()                   # the frame the ground answers, alone
                     self._out += deferrable
                     self._flush()                   # the rest while the ground computes
                     self._await_answer()
-                    wall0, steps0 = self.clock(), world.steps
+                    self._restart_pacing()
                 elif self._locked:
                     self._out += deferrable         # lockstep: no pacing between telemetry frames
                 else:
+                    # lockstep not engaged yet (or the ground stopped answering): real time, step by step
                     self._out += deferrable
-                    due = wall0 + (world.steps - steps0) / self._rate
-                    now = self.clock()
-                    if now - due > MAX_LAG_S:
-                        self.stats.behind_s += now - due
-                        wall0, steps0 = now, world.steps     # cannot keep up: do not spiral
+                    due = self._due()
                     self._flush()
                     self._receive(0.0)
                     while (now := self.clock()) < due and not (self._locked and ap.awaiting_answer):

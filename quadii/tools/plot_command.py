@@ -31,16 +31,9 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
-import matplotlib
 import numpy as np
-from matplotlib.artist import Artist
-from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
 
 from quadii.tools.plot_data import (
     FlightData,
@@ -53,6 +46,14 @@ from quadii.tools.plot_data import (
     load_flight,
     match_exact,
 )
+
+if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+# matplotlib itself is imported where a figure is drawn: importing it costs ~0.8 s, and every
+# ``quadii`` command (a flight, the simulated vehicle) builds the parser that registers ``plot``
 
 __all__ = [
     "FIGURES",
@@ -239,6 +240,9 @@ class _Plotter:
 
     def figure(self, nrows: int, title: str, subtitle: str, notes: Sequence[str] = (),
                row_height: float = 2.2) -> tuple[Figure, list[Axes]]:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(11.0, 1.9 + row_height * nrows), layout="constrained")
         FigureCanvasAgg(fig)
         grid = fig.subplots(nrows, 1, sharex=True, squeeze=False)
@@ -260,6 +264,9 @@ class _Plotter:
 
     def decorate(self, axes: Sequence[Axes], *, legend_per_axis: bool = False) -> None:
         """Fan windows, failsafes, phase changes, law switches, limits and the legends."""
+        from matplotlib.lines import Line2D
+        from matplotlib.patches import Patch
+
         extra: list[Artist] = []
         fans: list[tuple[float, float]] = []
         for f in self.flights:
@@ -528,6 +535,9 @@ class _Plotter:
         return fig
 
     def fig_path(self) -> Figure:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
         fig = Figure(figsize=(8.5, 8.5), layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.subplots()
@@ -611,6 +621,8 @@ def plot_flights(flights: Sequence[FlightData], out_dir: str | os.PathLike[str],
     _label_flights(flights)
     result = PlotResult()
     result.notes.extend(f"{f.label}: {n}" for f in flights for n in f.notes)
+    import matplotlib
+
     with matplotlib.rc_context(cast(Any, _RC)):
         p = _Plotter(flights, time_origin, max(int(max_points), 100))
 

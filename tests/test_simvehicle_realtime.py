@@ -1,0 +1,155 @@
+"""The simulated vehicle in real time: its link is read every few steps, its telemetry leaves on time.
+
+In real time :class:`SimVehicleRunner` waits for the wall time of a step, reads what arrived,
+sends that step's telemetry, then runs it and the rest of its chunk (at most
+``realtime_chunk_steps`` steps, never past the next step with telemetry due) in one call. These
+tests drive it on a simulated wall clock (the link's waits advance it), so they are exact and
+take no real time:
+
+* with nothing arriving, the chunked loop sends and simulates exactly what the step-by-step loop
+  (``realtime_chunk_steps=1``) does;
+* every datagram with telemetry leaves at its step's wall time, never before;
+* a setpoint is applied at the first chunk boundary after it arrived: within one chunk.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from link.codec import MavlinkCodec
+from link.messages import Message, Received, SetAttitudeTarget
+from link.transport import Transport
+from quadii.sim.scenario import load_scenario
+from quadii.sim.world import SimulatedWorld
+from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
+from quadii.simvehicle.runner import REALTIME_CHUNK_STEPS, SimVehicleRunner
+from quadii.types import AttitudeThrustSetpoint
+
+SCENARIO = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "paper-case1-realistic.yaml"
+GROUND = (255, 190)
+WALL0 = 100.0           # the simulated wall clock's start, s
+
+
+class _SimulatedLink(Transport):
+    """A link on a simulated wall clock: waiting advances the clock; datagrams arrive at set times.
+
+    Records every datagram the vehicle sends with the clock and the vehicle's step at that moment.
+    """
+
+    def __init__(self, autopilot: SimAutopilot, arrivals: list[tuple[float, bytes]] | None = None) -> None:
+        super().__init__("simulated link")
+        self.now = WALL0
+        self.autopilot = autopilot
+        self.arrivals = sorted(arrivals or [], key=lambda a: a[0])
+        self.ground = MavlinkCodec(*GROUND)
+        self.sent: list[tuple[float, int, list[str]]] = []     # (wall s, vehicle step, message reprs)
+
+    def clock(self) -> float:
+        return self.now
+
+    def fileno(self) -> int | None:
+        return None
+
+    def _send(self, data: bytes) -> bool:
+        names = [repr(rx.message) for rx in self.ground.feed(data)]
+        self.sent.append((self.now, self.autopilot.world.steps, names))
+        return True
+
+    def _recv(self, timeout: float) -> bytes:
+        if self.arrivals and self.arrivals[0][0] <= self.now + timeout:
+            at, data = self.arrivals.pop(0)
+            self.now = max(self.now, at)
+            return data
+        self.now += timeout
+        return b""
+
+    def _close(self) -> None:
+        pass
+
+
+def _flying_autopilot() -> SimAutopilot:
+    """Motors on with a setpoint: the attitude loop runs and its 50 Hz streams are on."""
+    ap = SimAutopilot(SimulatedWorld(load_scenario(SCENARIO)), SimVehicleConfig())
+    ap.world.motors_enabled = True
+    ap.world.onboard.set_setpoint(AttitudeThrustSetpoint(0.0, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.8, 0.0))
+    return ap
+
+
+def _run(chunk: int, arrivals: list[tuple[float, bytes]] | None = None,
+         duration_s: float = 1.5) -> tuple[SimVehicleRunner, _SimulatedLink]:
+    ap = _flying_autopilot()
+    link = _SimulatedLink(ap, arrivals)
+    runner = SimVehicleRunner(link, ap, clock=link.clock, realtime_chunk_steps=chunk)
+    runner.run(duration_s=duration_s)
+    return runner, link
+
+
+def test_chunked_real_time_sends_and_simulates_what_step_by_step_does() -> None:
+    step_by_step, one_link = _run(1)
+    chunked, chunk_link = _run(REALTIME_CHUNK_STEPS)
+    assert REALTIME_CHUNK_STEPS > 1
+    assert chunked.autopilot.world.state.position[2] > 0.05          # it flew (thrust 0.8)
+    assert chunked.autopilot.world.steps == step_by_step.autopilot.world.steps == 1500
+    # the same datagrams, with the same messages, at the same steps and wall times
+    assert chunk_link.sent == one_link.sent
+    assert sum(1 for _, _, names in chunk_link.sent for n in names if n.startswith("LocalPosition")) >= 140
+    assert chunked.autopilot.world.state == step_by_step.autopilot.world.state
+    assert chunked.autopilot._used_mah == step_by_step.autopilot._used_mah
+    assert chunked.stats.behind_s == 0.0
+
+
+def test_telemetry_leaves_at_its_steps_wall_time_not_before() -> None:
+    runner, link = _run(REALTIME_CHUNK_STEPS)
+    dt = runner.autopilot.world.dt
+    with_position = [(wall, step) for wall, step, names in link.sent
+                     if any(n.startswith("LocalPosition") for n in names)]
+    assert len(with_position) >= 140
+    for wall, step in with_position:
+        assert step % 10 == 0, step                         # 100 Hz: steps 0, 10, 20, ...
+        due = WALL0 + step * dt
+        # not before its time; after it by at most the link's wait granularity (exact here)
+        assert due - 1e-9 <= wall <= due + 1e-6, (step, wall - due)
+
+
+def _setpoint_frame(thrust: float) -> bytes:
+    ground = MavlinkCodec(*GROUND)
+    return ground.encode(SetAttitudeTarget(t=0.0, target_system=1, target_component=1,
+                                           attitude=(1.0, 0.0, 0.0, 0.0), body_rates=(0.0, 0.0, 0.0),
+                                           thrust=thrust, type_mask=0))
+
+
+@pytest.mark.parametrize("chunk", [1, REALTIME_CHUNK_STEPS])
+def test_a_setpoint_is_applied_within_one_chunk_of_its_arrival(chunk: int) -> None:
+    # arrivals off the step grid and at every phase of a chunk and of the 10-step telemetry grid
+    offsets = [0.1003, 0.2117, 0.3251, 0.4389, 0.5005, 0.6098, 0.7142, 0.8276, 0.9331, 1.0004]
+    arrivals = [(WALL0 + off, _setpoint_frame(0.5 + 0.01 * i)) for i, off in enumerate(offsets)]
+    ap = _flying_autopilot()
+    link = _SimulatedLink(ap, arrivals)
+    applied: list[tuple[float, int]] = []          # (thrust, step at which the vehicle handled it)
+    handle = ap.handle
+
+    def recording_handle(rx: Received) -> list[Message]:
+        if isinstance(rx.message, SetAttitudeTarget):
+            applied.append((rx.message.thrust, ap.world.steps))
+        return handle(rx)
+
+    ap.handle = recording_handle  # type: ignore[method-assign]
+    runner = SimVehicleRunner(link, ap, clock=link.clock, realtime_chunk_steps=chunk)
+    runner.run(duration_s=1.2)
+    assert [round(thrust, 6) for thrust, _ in applied] == [round(0.5 + 0.01 * i, 6) for i in range(len(offsets))]
+    dt = ap.world.dt
+    for (_, step), off in zip(applied, offsets, strict=True):
+        # handled before the step it arrived during (or the next one) is integrated: the first
+        # step whose wall time is at or after the arrival, at most one chunk on
+        late = WALL0 + step * dt - (WALL0 + off)
+        assert -1e-9 <= late < chunk * dt + 1e-9, (off, step, late)
+    assert ap.counters.setpoints_accepted == len(offsets)
+
+
+def test_chunk_size_must_be_a_positive_number_of_steps() -> None:
+    ap = _flying_autopilot()
+    link = _SimulatedLink(ap)
+    with pytest.raises(ValueError, match="realtime_chunk_steps"):
+        SimVehicleRunner(link, ap, clock=link.clock, realtime_chunk_steps=0)
