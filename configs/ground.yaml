@@ -1,6 +1,7 @@
 # Ground settings of `quadii fly` (every key optional; these are the defaults).
 system_id: 255                 # the ground's MAVLink address (as QGroundControl)
 component_id: 190
+vehicle_system_id: 0           # the vehicle to fly; 0: the first one heard (no arming if another is on the link)
 heartbeat_timeout_s: 10.0      # wait for the vehicle's first HEARTBEAT (wall clock)
 command_timeout_s: 1.0         # per COMMAND_LONG try
 command_tries: 3

@@ -18,6 +18,9 @@ class GroundConfig:
 
     Attributes:
         system_id, component_id: the ground's MAVLink address (255/190, as QGC).
+        vehicle_system_id: the MAVLink system id of the vehicle to fly; 0: the first flight
+            controller heard, and the preflight refuses to arm when another one is on the link
+            (which of them would it be flying?).
         heartbeat_timeout_s: wait for the vehicle's first HEARTBEAT, wall s.
         command_timeout_s, command_tries: per COMMAND_LONG try, wall s, and tries.
         mode_timeout_s: a mode/arming change must show in HEARTBEAT within this, wall s.
@@ -60,6 +63,7 @@ class GroundConfig:
 
     system_id: int = 255
     component_id: int = 190
+    vehicle_system_id: int = 0
     heartbeat_timeout_s: float = 10.0
     command_timeout_s: float = 1.0
     command_tries: int = 3
@@ -103,6 +107,7 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
     cfg = GroundConfig(
         system_id=node.integer("system_id", d.system_id, minimum=1, maximum=255),
         component_id=node.integer("component_id", d.component_id, minimum=1, maximum=255),
+        vehicle_system_id=node.integer("vehicle_system_id", d.vehicle_system_id, minimum=0, maximum=255),
         heartbeat_timeout_s=node.number("heartbeat_timeout_s", d.heartbeat_timeout_s, minimum=0.1, unit="s"),
         command_timeout_s=node.number("command_timeout_s", d.command_timeout_s, minimum=0.01, unit="s"),
         command_tries=node.integer("command_tries", d.command_tries, minimum=1, maximum=20),
@@ -141,6 +146,9 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
                                      unit="s"),
         log_min_free_mb=node.number("log_min_free_mb", d.log_min_free_mb, minimum=0.0, unit="MB"),
     )
+    if cfg.vehicle_system_id == cfg.system_id:
+        raise node.error("vehicle_system_id", cfg.vehicle_system_id,
+                         f"the vehicle's system id, not the ground's own (system_id = {cfg.system_id})")
     node.finish()
     return cfg
 

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 from link.budget import LinkBudget, link_budget
 from link.commands import CommandSender, CommandStatus, set_message_interval
-from link.heartbeat import HeartbeatSupervisor, gcs_heartbeat
+from link.heartbeat import HeartbeatSupervisor, gcs_heartbeat, is_vehicle_heartbeat
 from link.messages import (
     AttitudeQuaternion,
     ExtendedSysState,
@@ -225,7 +225,10 @@ class FlightDirector:
         self.score_after_s = 10.0
         self.stats = FlightStats()
         own = config.system_id
-        self._hb = HeartbeatSupervisor(gcs_heartbeat(), own_sysid=own)
+        # vehicle_system_id 0: the first flight controller heard becomes the vehicle
+        self._hb = HeartbeatSupervisor(gcs_heartbeat(), own_sysid=own, peer_sysid=config.vehicle_system_id or None)
+        #: flight controllers heard other than the one flown: system id -> when first heard, wall s
+        self.other_vehicles: dict[int, float] = {}
         self._commands = CommandSender(own_system=own, own_component=config.component_id,
                                        timeout=config.command_timeout_s, tries=config.command_tries)
         self._modes: ModeChanger | None = None
@@ -330,6 +333,8 @@ class FlightDirector:
         """One decoded frame from the link; returns what to send now."""
         if not self._started:
             self._start(now)
+        if rx.sysid not in self.other_vehicles and is_vehicle_heartbeat(rx):
+            self._note_other_vehicle(rx, now)
         if self.vehicle is not None and rx.sysid != self.vehicle[0]:
             self.stats.foreign_frames += 1      # another system on the link: never flown by it
             return self._take_out()
@@ -607,6 +612,22 @@ class FlightDirector:
         self._step(now)
         return self._take_out()
 
+    def _note_other_vehicle(self, rx: Received, now: float) -> None:
+        """Remember a flight controller's HEARTBEAT from a system other than the one flown (or to be)."""
+        if rx.sysid == self.config.system_id:
+            return
+        if self.vehicle is not None:
+            ours: int | None = self.vehicle[0]
+        elif self.config.vehicle_system_id:
+            ours = self.config.vehicle_system_id
+        else:
+            peer = self._hb.peer
+            ours = peer[0] if peer is not None else None     # None: this one becomes the vehicle
+        if ours is None or rx.sysid == ours:
+            return
+        self.other_vehicles[rx.sysid] = now
+        self._event(now, "warning", f"another vehicle (system {rx.sysid}) on the link: its frames are ignored")
+
     def _step(self, now: float) -> None:
         cfg = self.config
         phase = self.phase
@@ -615,9 +636,15 @@ class FlightDirector:
             if peer is not None:
                 self._identify(peer, now)
             elif now - self._phase_since > cfg.heartbeat_timeout_s:
-                self._fail(Outcome.NO_VEHICLE, now,
-                           f"no vehicle HEARTBEAT within {cfg.heartbeat_timeout_s:g} s: check --connect, "
-                           "the cable or radio, and that the vehicle is powered")
+                if cfg.vehicle_system_id:
+                    heard = ", ".join(str(i) for i in sorted(self.other_vehicles)) or "none"
+                    self._fail(Outcome.NO_VEHICLE, now,
+                               f"no HEARTBEAT from vehicle system {cfg.vehicle_system_id} (vehicle_system_id) "
+                               f"within {cfg.heartbeat_timeout_s:g} s; other flight controllers heard: {heard}")
+                else:
+                    self._fail(Outcome.NO_VEHICLE, now,
+                               f"no vehicle HEARTBEAT within {cfg.heartbeat_timeout_s:g} s: check --connect, "
+                               "the cable or radio, and that the vehicle is powered")
         elif phase is Phase.PREFLIGHT:
             if now - self._phase_since >= cfg.preflight_window_s:
                 problems = self._preflight_problems(now)
@@ -673,6 +700,10 @@ class FlightDirector:
         if rate < cfg.min_rate_fraction * cfg.telemetry_hz:
             problems.append(f"position telemetry at {rate:.0f} Hz, expected {cfg.telemetry_hz:.0f} Hz "
                             f"(at least {cfg.min_rate_fraction:.0%})")
+        if self.other_vehicles and not cfg.vehicle_system_id and self.vehicle is not None:
+            others = ", ".join(str(i) for i in sorted(self.other_vehicles))
+            problems.append(f"more than one vehicle on the link (systems {self.vehicle[0]} and {others}): set "
+                            "vehicle_system_id in the ground config (or --vehicle-sysid) to say which to fly")
         s = self.last_state
         if s is None:
             problems.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
@@ -995,6 +1026,8 @@ class FlightDirector:
             "telemetry_samples": self.stats.telemetry_samples,
             "disarm_refusals": self.stats.disarm_refusals,
             "link_losses": self.stats.link_losses,
+            "vehicle_system_id": self.vehicle[0] if self.vehicle is not None else None,
+            "other_vehicles": sorted(self.other_vehicles),
         }
 
 

@@ -86,6 +86,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      help="seconds of the trajectory phase (default: a finite trajectory's length, "
                           "else trajectory_duration_s of the config); a finite one then holds its end point")
     fly.add_argument("--baud", type=int, help="baud rate for the link budget when not in the connection string")
+    fly.add_argument("--vehicle-sysid", type=int, metavar="N",
+                     help="MAVLink system id of the vehicle to fly (vehicle_system_id of the config; default: the "
+                          "first flight controller heard, and no arming while another one is on the link)")
     fly.add_argument("--log", help="MCAP log path (default logs/YYYYMMDD-HHMMSS-<vehicle>.mcap)")
     fly.add_argument("--no-log", action="store_true", help="do not write a flight log")
     fly.add_argument("--log-content", choices=list(LOG_CONTENTS), default="full",
@@ -127,8 +130,11 @@ def _free_udp_port() -> int:
 
 @contextlib.contextmanager
 def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None,
-                      faults: list[str] | None = None, signing_key: bytes | None = None) -> Iterator[str]:
+                      faults: list[str] | None = None, signing_key: bytes | None = None,
+                      system_id: int = 0) -> Iterator[str]:
     """Start ``quadii sim`` as a child process; yields the ground's connection string.
+
+    ``system_id``: the child's MAVLink system id (0: its default, 1).
 
     ``signing_key``: the child signs with it too; it gets it in a temporary file (mode 0600,
     as hex, deleted when the child is gone), never on its command line.
@@ -145,6 +151,8 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         cmd += ["--signing-key", str(key_path)]
     if attitude_law:
         cmd += ["--attitude-law", attitude_law]
+    if system_id:
+        cmd += ["--system-id", str(system_id)]
     for fault in faults or []:
         cmd += ["--fault", fault]
     if lockstep:
@@ -215,6 +223,12 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
         if not args.duration > 0:
             raise ConfigError(f"--duration {args.duration}: expected seconds > 0")
         config = replace(config, trajectory_duration_s=args.duration)
+    sysid = getattr(args, "vehicle_sysid", None)
+    if sysid is not None:
+        if not 1 <= sysid <= 255 or sysid == config.system_id:
+            raise ConfigError(f"--vehicle-sysid {sysid}: expected the vehicle's MAVLink system id, 1..255, not the "
+                              f"ground's own ({config.system_id})")
+        config = replace(config, vehicle_system_id=sysid)
     nominal = load_vehicle(args.vehicle)
     controller = load_controller_config(args.controller_config)
     if args.controller:
@@ -244,7 +258,7 @@ def run_fly(args: argparse.Namespace) -> int:
         sim_attitude = "nominal" if args.controller == "nominal" else None
         conn = stack.enter_context(simulated_vehicle(
             args.sim_scenario, args.lockstep, sim_attitude, args.sim_fault,
-            signing.key if signing is not None else None)) if args.sim else args.connect
+            signing.key if signing is not None else None, config.vehicle_system_id)) if args.sim else args.connect
         if args.sim:
             controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
         transport: Transport = _signed_transport(open_transport(conn, baud=args.baud), signing)
