@@ -130,6 +130,18 @@ class TimeSync:
         b = self.best
         return None if b is None else b.rtt_ns
 
+    def recent_rtt_ns(self, n: int = 3) -> int | None:
+        """Median RTT of the latest ``n`` samples (fewer while there are fewer), ns; None before any.
+
+        What the link's delay is now, for supervision: the minimum-RTT filter answers how fast
+        the link can be (for the offset), not how slow it has become; the median of a few keeps
+        one late answer (a scheduling pause on either side) from counting.
+        """
+        if n < 1:
+            raise ValueError(f"recent_rtt_ns(n={n}): expected a number of samples >= 1")
+        latest = sorted(s.rtt_ns for s in list(self._window)[-n:])
+        return latest[len(latest) // 2] if latest else None
+
     def to_peer_time(self, now: float) -> float | None:
         """Our ``now`` (s) expressed on the peer's clock, s; None before any answer."""
         off = self.offset_ns

@@ -5,7 +5,7 @@ the simulated vehicle (:mod:`tests.fault_vehicle`, the objects of ``quadii sim``
 sinusoids at 0.5 m for 8 s (:mod:`tests.degradation_harness`). Faults are injected on the
 vehicle's socket on **both directions** unless the row says ``up`` (ground -> vehicle only) or
 ``down`` (vehicle -> ground only), from 4 simulated s after arming (about 0.2 s into the
-trajectory phase; the preflight checks see a clean link, except in the ``from start`` row); cut
+trajectory phase; the preflight checks see a clean link, except in the ``from start`` rows); cut
 times count from that onset. Latency is per direction (both: the round trip grows by twice it).
 
 Pacing: **real time** for every fault except the lockstep rows. Latency, jitter, reordering and
@@ -23,8 +23,11 @@ Thresholds, from the runs measured while writing this (2-core machine, load aver
 other jobs; RMS = 3-D position error in the trajectory phase from 3 s on):
 real-time baseline 1.56-2.03 cm; loss 5 %/20 %, 20 ms latency, corruption, reordering,
 duplication 1.44-1.76 cm (at most +0.2 cm over their baseline) -> bound: +1.0 cm; loss 50 %
-3.87 cm (+2.0 cm) -> bound +5 cm; latency 50 and 100 ms each way: the I&I estimate reaches its
-bound and the ground's controller failsafe switches to the nominal law (3 of 3 runs at 100 ms).
+3.87 cm (+2.0 cm) -> bound +5 cm. Latency 50 and 100 ms each way (before the latency failsafe: the
+I&I estimate reached its bound, the ground switched to the nominal law, which the geofence then
+had to land): the round trip (TIMESYNC, median of 3 every 0.25 s) goes over ``max_rtt_s`` 75 ms and
+the ground lands at once, 0.25-0.75 s after the onset -> the ``latency`` failsafe first, within 1.5 s;
+100 ms from the start: the preflight refuses to arm (the round trip is named).
 Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silence (setting
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
@@ -57,9 +60,12 @@ CASES: list[FaultCase] = [
     FaultCase("loss", "20 %", ("loss=0.2",)),
     FaultCase("loss", "50 %", ("loss=0.5",)),
     FaultCase("latency", "20 ms +- 5", ("delay_s=0.02", "jitter_s=0.005")),
-    FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01")),
+    FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01"), expect="failsafe_landed",
+              expect_side="ground"),
     FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02"), expect="failsafe_landed",
               expect_side="ground"),
+    FaultCase("latency", "100 ms from start", ("delay_s=0.1", "jitter_s=0.02"), fault_after_arm_s=None,
+              expect="preflight_failed"),
     FaultCase("corrupt", "1e-4", ("corrupt_per_byte=1e-4",)),
     FaultCase("corrupt", "1e-3", ("corrupt_per_byte=1e-3",)),
     FaultCase("reorder", "5 %", ("reorder=0.05",)),
@@ -75,8 +81,9 @@ CASES: list[FaultCase] = [
 BY_NAME = {c.name: c for c in CASES}
 EXIT_CODES = {"completed": 0, "failsafe_landed": 7, "preflight_failed": 5}
 LOCKSTEP_DUPLICATE = "duplicate-5-lockstep"
-LATENCY_50 = "latency-50_ms_10-realtime"      # at the edge: its own test below
 UP_CUT = "cut-1_s-up-realtime"
+#: the latency failsafe: after the onset within this, vehicle s (3 TIMESYNC exchanges 0.25 s apart, + margin)
+LATENCY_FAILSAFE_S = 1.5
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +120,7 @@ def _cut_start(r: FlightResult) -> float:
     return onset + CUT_AT_S
 
 
-@pytest.mark.parametrize("name", [c.name for c in CASES if c.name not in (LOCKSTEP_DUPLICATE, LATENCY_50)])
+@pytest.mark.parametrize("name", [c.name for c in CASES if c.name != LOCKSTEP_DUPLICATE])
 def test_degradation_row(matrix: dict[str, FlightResult], name: str) -> None:
     r = matrix[name]
     case = BY_NAME[name]
@@ -130,10 +137,17 @@ def test_degradation_row(matrix: dict[str, FlightResult], name: str) -> None:
     elif case.expect == "preflight_failed":
         assert not any("Armed" in text for _, text in r.vehicle.get("events", [])), why
         assert r.phases[-1][0] == "failed" and "arm" not in [p for p, _ in r.phases], why
+        if case.fault == "latency":
+            assert "link round trip" in r.ground_stderr and "max_rtt_s" in r.ground_stderr, why
     elif case.fault == "latency":
-        # the round trip grows by 200 ms: the I&I estimate runs into its bound; the ground's
-        # controller supervision switches to the nominal law and the flight lands
-        assert "controller" in kinds and r.vehicle_failsafes == [], why
+        # the round trip grows by 100-200 ms: the ground lands before the position loop (which
+        # does not compensate delay) runs away; the landing may still switch to the nominal law
+        onset = r.vehicle.get("fault_onset_s")
+        assert isinstance(onset, float), why
+        assert kinds and kinds[0] == "latency" and set(kinds) <= {"latency", "controller"}, why
+        t_fs = r.ground_failsafes[0][1]
+        assert t_fs is not None and 0.0 < t_fs - onset <= LATENCY_FAILSAFE_S, why
+        assert r.vehicle_failsafes == [], why
     else:
         _check_cut(r, kinds)
 
@@ -160,22 +174,6 @@ def _check_cut(r: FlightResult, kinds: list[str]) -> None:
         # the vehicle landed and disarmed itself before the link came back
         disarm = [t for t, text in r.vehicle.get("events", []) if "Landing detected, disarmed" in text]
         assert disarm and disarm[0] < cut + 5.0, why
-
-
-def test_latency_50ms_each_way_completes_or_lands_on_the_controller_failsafe(
-        matrix: dict[str, FlightResult]) -> None:
-    """+100 ms round trip is at the edge: measured 2 of 2 runs ending on the controller failsafe.
-
-    After that failsafe the ground flies the nominal law (eq. 47), which the same latency can also push
-    out of the geofence; the geofence failsafe then lands it (seen once on a loaded machine). Either
-    way the flight must end on the ground's failsafes, landed and disarmed."""
-    r = matrix[LATENCY_50]
-    why = _describe(r)
-    assert not r.stalled and not r.ground_traceback and not r.vehicle_traceback and r.vehicle_code == 0, why
-    assert r.vehicle_disarmed_on_ground and r.vehicle_failsafes == [], why
-    if r.outcome != "completed":
-        kinds = [k for k, _, _ in r.ground_failsafes]
-        assert r.ground_code == 7 and kinds in (["controller"], ["controller", "geofence"]), why
 
 
 def test_lockstep_duplication_flies_through(matrix: dict[str, FlightResult]) -> None:

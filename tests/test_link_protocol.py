@@ -490,6 +490,25 @@ def test_timesync_exchange_between_ground_and_simulator() -> None:
     assert ground.to_peer_time(50.0) == pytest.approx(150.0)
 
 
+def test_recent_rtt_is_the_median_of_the_latest_samples_not_the_fastest() -> None:
+    ground = TimeSync(own_sysid=255, window=10)
+    assert ground.recent_rtt_ns() is None
+    t = 0.0
+    for rtt_ms in (10, 12, 11, 200, 105, 110, 98):       # one late answer, then the link slows down
+        (req,) = ground.poll(t)
+        ground.on_message(deliver(Timesync(tc1=1, ts1=req.ts1)), t + rtt_ms / 1000.0)
+        if rtt_ms == 10:
+            assert ground.recent_rtt_ns() == 10_000_000          # one sample: itself
+        if rtt_ms == 200:
+            assert ground.recent_rtt_ns() == 12_000_000          # one late answer does not count
+        t += 1.0
+    assert ground.recent_rtt_ns() == 105_000_000                 # median of 105, 110, 98 ms
+    assert ground.recent_rtt_ns(1) == 98_000_000
+    assert ground.rtt_ns == 10_000_000                           # the offset filter still takes the fastest
+    with pytest.raises(ValueError, match="recent_rtt_ns"):
+        ground.recent_rtt_ns(0)
+
+
 def test_timesync_slow_radio_samples_are_kept() -> None:
     ground = TimeSync(own_sysid=255, rtt_threshold=0.05)
     (req,) = ground.poll(0.0)

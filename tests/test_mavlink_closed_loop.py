@@ -21,6 +21,11 @@ from .mavlink_harness import FdTransport, fly, scenario, sim_thread, true_errors
 
 TRAJECTORY_S = 40.0
 SCORE_AFTER_S = 10.0
+#: the ground and the vehicle share this process (the vehicle in a thread): a pause of a few
+#: hundred ms from the machine's load is not a link fault here (seen once: the 0.3 s stale-telemetry
+#: failsafe in a lockstep pty flight with a dozen other processes on the 2 cpus); this test is about
+#: the tracking error, the stale failsafe has its own tests (test_fly_safety, the degradation matrix)
+CONFIG = GroundConfig(trajectory_duration_s=TRAJECTORY_S, telemetry_stale_s=1.0)
 
 
 def _rms(errors: list[tuple[float, ...]]) -> np.ndarray:
@@ -56,7 +61,7 @@ def test_lockstep_flight_over_udp(in_process_rms: np.ndarray) -> None:
     port = vehicle_side.local_address[1]  # type: ignore[attr-defined]
     with sim_thread(vehicle_side, scenario("paper-case1-realistic")) as handle:
         outcome, director, _ = fly(open_transport(f"udpout:127.0.0.1:{port}"),
-                                   config=GroundConfig(trajectory_duration_s=TRAJECTORY_S))
+                                   config=CONFIG)
     _check_flight(outcome, director, handle, in_process_rms)
     assert math.isfinite(float(director.summary()["mb_estimate"]))  # type: ignore[arg-type]
     # nothing kept per sample after the preflight's rate window (the soak benchmark found the
@@ -72,6 +77,6 @@ def test_lockstep_flight_over_a_pseudo_terminal(in_process_rms: np.ndarray) -> N
     ground = SerialTransport(path, 921600)      # the real serial code path on the pty's slave side
     os.close(slave)
     with sim_thread(FdTransport(master), scenario("paper-case1-realistic")) as handle:
-        outcome, director, _ = fly(ground, config=GroundConfig(trajectory_duration_s=TRAJECTORY_S),
+        outcome, director, _ = fly(ground, config=CONFIG,
                                    baud=921600)
     _check_flight(outcome, director, handle, in_process_rms)

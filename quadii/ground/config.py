@@ -45,6 +45,11 @@ class GroundConfig:
         on_estimator_fault: "nominal" (switch to eq. 47) or "land" when the I&I estimate leaves
             its bounds or a non-finite value appears.
         link_budget_margin: the configured rates must use at most this fraction of the link.
+        max_rtt_s: the link's round trip (TIMESYNC, median of the latest 3) must stay below this,
+            wall s: above it before arming the preflight refuses, in flight the vehicle lands
+            (``latency`` failsafe). The position loop does not compensate delay: in the realistic
+            simulation (20 ms sensor delay) 40 ms of round trip flies, 100 ms does not (0: no check).
+        timesync_period_s: a TIMESYNC request every this long, wall s.
         check_plan_in_fence: preflight refuses a trajectory that leaves the geofence.
         geofence_samples: consecutive position samples outside the box before the geofence fires.
         max_position_jump_m: a sample this far from where the previous one predicts is a glitch
@@ -92,6 +97,8 @@ class GroundConfig:
     max_position_jump_m: float = 0.5
     glitch_accept_after: int = 5
     link_budget_margin: float = 0.8
+    max_rtt_s: float = 0.075
+    timesync_period_s: float = 0.25
     reopen_for_s: float = 5.0
     disarm_warn_after: int = 3
     disarm_timeout_s: float = 60.0
@@ -140,6 +147,9 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         max_position_jump_m=node.number("max_position_jump_m", d.max_position_jump_m, minimum=0.01, unit="m"),
         glitch_accept_after=node.integer("glitch_accept_after", d.glitch_accept_after, minimum=0, maximum=1000),
         link_budget_margin=node.number("link_budget_margin", d.link_budget_margin, minimum=0.1, maximum=1.0),
+        max_rtt_s=node.number("max_rtt_s", d.max_rtt_s, minimum=0.0, maximum=10.0, unit="s"),
+        timesync_period_s=node.number("timesync_period_s", d.timesync_period_s, minimum=0.05, maximum=10.0,
+                                      unit="s"),
         reopen_for_s=node.number("reopen_for_s", d.reopen_for_s, minimum=0.0, maximum=600.0, unit="s"),
         disarm_warn_after=node.integer("disarm_warn_after", d.disarm_warn_after, minimum=1, maximum=100),
         disarm_timeout_s=node.number("disarm_timeout_s", d.disarm_timeout_s, minimum=1.0, maximum=3600.0,

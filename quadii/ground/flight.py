@@ -77,6 +77,7 @@ MSG_SET_ATTITUDE_TARGET = 82
 MSG_HEARTBEAT = 0
 MSG_SYS_STATUS = 1
 MSG_EXTENDED_SYS_STATE = 245
+MSG_TIMESYNC = 111
 #: a refused disarm is asked again after 1 s, doubling up to this, s (a refusal comes back
 #: within one round trip: asking at once would flood the vehicle with commands it refuses)
 DISARM_RETRY_MAX_S = 8.0
@@ -232,7 +233,7 @@ class FlightDirector:
         self._commands = CommandSender(own_system=own, own_component=config.component_id,
                                        timeout=config.command_timeout_s, tries=config.command_tries)
         self._modes: ModeChanger | None = None
-        self._timesync = TimeSync(own_sysid=own)
+        self._timesync = TimeSync(own_sysid=own, period=config.timesync_period_s)
         self._statustext = StatusTextAssembler()
         self.vehicle: tuple[int, int] | None = None
         self.position_controller: PositionController = make_position_controller(
@@ -295,6 +296,12 @@ class FlightDirector:
     def rtt_s(self) -> float | None:
         """Round-trip time of the link from TIMESYNC (minimum-RTT filter), s."""
         rtt = self._timesync.rtt_ns
+        return None if rtt is None else rtt / 1e9
+
+    @property
+    def recent_rtt_s(self) -> float | None:
+        """The link's round trip now (median of the latest 3 TIMESYNC exchanges), s; None before any."""
+        rtt = self._timesync.recent_rtt_ns(3)
         return None if rtt is None else rtt / 1e9
 
     @property
@@ -718,6 +725,12 @@ class FlightDirector:
             budget = self.link_budget()
             if budget is not None and not budget.fits:
                 problems.append(budget.message)
+        rtt = self.recent_rtt_s
+        if cfg.max_rtt_s > 0.0 and rtt is not None and rtt > cfg.max_rtt_s:
+            problems.append(f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above max_rtt_s "
+                            f"{1000 * cfg.max_rtt_s:.0f} ms: the position loop does not fly with that delay")
+        elif cfg.max_rtt_s > 0.0 and rtt is None:
+            self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
         return problems
 
     def _plan_outside_fence(self) -> str:
@@ -740,9 +753,10 @@ class FlightDirector:
         if self.baud is None:
             return None
         hz = self.config.telemetry_hz
-        uplink = [(MSG_SET_ATTITUDE_TARGET, hz), (MSG_HEARTBEAT, 1.0)]
+        sync_hz = 1.0 / self.config.timesync_period_s        # our requests up, the answers down
+        uplink = [(MSG_SET_ATTITUDE_TARGET, hz), (MSG_HEARTBEAT, 1.0), (MSG_TIMESYNC, sync_hz)]
         downlink = [(MSG_LOCAL_POSITION_NED, hz), (MSG_ATTITUDE_QUATERNION, hz), (MSG_HEARTBEAT, 1.0),
-                    (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0)]
+                    (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0), (MSG_TIMESYNC, sync_hz)]
         return link_budget(self.baud, uplink, downlink, signed=self.signed, margin=self.config.link_budget_margin)
 
     def _change_results(self, now: float) -> None:
@@ -855,6 +869,14 @@ class FlightDirector:
             if now >= self._stale_next_send:
                 self._stale_next_send = now + 0.02
                 self._send_stale_descent(s, now - last)
+            return
+        rtt = self.recent_rtt_s
+        if cfg.max_rtt_s > 0.0 and rtt is not None and rtt > cfg.max_rtt_s and \
+                self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
+            self._failsafe(now, "latency", f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above "
+                           f"{1000 * cfg.max_rtt_s:.0f} ms", "land")
+            self._failsafe_landing = True
+            self._begin_land(now, from_state=True, why="link latency")
             return
         if self.phase is Phase.TRAJECTORY and s.t - self._plan_t0 >= self._takeoff_s + self._trajectory_duration:
             self._begin_land(now, from_state=False, why="trajectory complete")
@@ -1027,6 +1049,7 @@ class FlightDirector:
             "disarm_refusals": self.stats.disarm_refusals,
             "link_losses": self.stats.link_losses,
             "vehicle_system_id": self.vehicle[0] if self.vehicle is not None else None,
+            "link_rtt_s": {"min": self.rtt_s, "recent": self.recent_rtt_s},
             "other_vehicles": sorted(self.other_vehicles),
         }
 
