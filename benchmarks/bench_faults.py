@@ -66,6 +66,8 @@ def cases(cut_at_s: float) -> list[FaultCase]:
         FaultCase("latency", "20 ms +- 5", ("delay_s=0.02", "jitter_s=0.005")),
         FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01")),
         FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02")),
+        FaultCase("latency", "30 ms +- 5", ("delay_s=0.03", "jitter_s=0.005")),
+        FaultCase("latency", "100 ms from start", ("delay_s=0.1", "jitter_s=0.02"), fault_after_arm_s=None),
         FaultCase("corrupt", "1e-4", ("corrupt_per_byte=1e-4",)),
         FaultCase("corrupt", "1e-3", ("corrupt_per_byte=1e-3",)),
         FaultCase("duplicate", "5 %", ("duplicate=0.05",)),

@@ -25,7 +25,7 @@ real-time baseline 1.56-2.03 cm; loss 5 %/20 %, 20 ms latency, corruption, reord
 duplication 1.44-1.76 cm (at most +0.2 cm over their baseline) -> bound: +1.0 cm; loss 50 %
 3.87 cm (+2.0 cm) -> bound +5 cm. Latency 50 and 100 ms each way (before the latency failsafe: the
 I&I estimate reached its bound, the ground switched to the nominal law, which the geofence then
-had to land): the round trip (TIMESYNC, median of 3 every 0.25 s) goes over ``max_rtt_s`` 75 ms and
+had to land): the round trip (TIMESYNC, median of 3 every 0.25 s) goes over ``max_rtt_s`` 55 ms and
 the ground lands at once, 0.25-0.75 s after the onset -> the ``latency`` failsafe first, within 1.5 s;
 100 ms from the start: the preflight refuses to arm (the round trip is named).
 Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silence (setting
