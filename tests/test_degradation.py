@@ -32,7 +32,7 @@ Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silen
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
 
-The flights run 6 at a time (starts 0.7 s apart); the whole file takes about 75-90 s wall.
+The flights run 6 at a time (starts 0.7 s apart); the whole file takes about 60-75 s wall.
 """
 
 from __future__ import annotations
