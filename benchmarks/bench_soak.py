@@ -24,7 +24,7 @@ Printed:
   processes, sampled every ``--sample-every`` wall s: first sample, then one per tenth of the run,
   last; the growth from the first sample in the trajectory phase to the last, in MB and MB/h;
 * **loop latency** per ``--window`` minutes of vehicle time of the trajectory phase: from a
-  LOCAL_POSITION_NED frame's receive time (``/mavlink/rx`` ``wall_time_s``, logged after decoding)
+  LOCAL_POSITION_NED frame's receive time (``/mavlink/rx`` log time, taken after decoding)
   to the SET_ATTITUDE_TARGET answering it (``/mavlink/tx`` with the same ``vehicle_time_s``):
   count, median, p90, p99, max in ms; first vs last window (drift);
 * **log completeness**: messages per topic vs what the rates predict over the flight's vehicle
@@ -97,14 +97,16 @@ def latencies(log: Path) -> list[tuple[float, float]]:
 
     rx: dict[float, float] = {}
     out = []
-    for topic, _, p in iter_topic_messages(log, ["/mavlink/rx", "/mavlink/tx"]):
+    for topic, log_ns, p in iter_topic_messages(log, ["/mavlink/rx", "/mavlink/tx"]):
         vt = p.get("vehicle_time_s")
         if vt is None:
             continue
+        # a frame's wall time is its log time (log format 1 also wrote it as wall_time_s)
+        wall = p.get("wall_time_s", log_ns / 1e9)
         if topic == "/mavlink/rx" and p["msg_id"] == MSG_LOCAL_POSITION_NED:
-            rx[vt] = p["wall_time_s"]
+            rx[vt] = wall
         elif topic == "/mavlink/tx" and p["msg_id"] == MSG_SET_ATTITUDE_TARGET and vt in rx:
-            out.append((vt, 1000.0 * (p["wall_time_s"] - rx.pop(vt))))
+            out.append((vt, 1000.0 * (wall - rx.pop(vt))))
     return out
 
 
