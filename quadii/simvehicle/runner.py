@@ -14,7 +14,7 @@ Two clocks:
 In real time the vehicle reads the link every :data:`REALTIME_CHUNK_STEPS` physics steps
 (4 ms, 250 Hz) and runs the steps in between in one call, stopping before any step with
 telemetry due: a setpoint is applied at most 4 ms after it arrived, telemetry leaves at its
-own step. Waking at 1 kHz to find nothing cost about 15 % of a core per vehicle, which
+own step. Reading it every step cost a flying vehicle 21 % of a core (13 % this way), which
 several simulated vehicles on one machine (the test suite's fault matrix) could not afford.
 
 The answer to the telemetry of step k is applied before step k is integrated,
