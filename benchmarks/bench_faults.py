@@ -3,6 +3,7 @@
 Command (from the repository root)::
 
     python benchmarks/bench_faults.py [--duration 30] [--parallel 4] [--only SUBSTRING] [--json out.json]
+        [--max-rtt S]
 
 Each row is one flight of ``quadii fly --connect udpout:127.0.0.1:PORT --json`` (the CLI) against
 the simulated vehicle of ``quadii sim`` in its own process (``tests/fault_vehicle.py``: the same
@@ -43,6 +44,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -136,6 +138,9 @@ def main() -> int:
     p.add_argument("--only", help="run only the rows whose name contains this")
     p.add_argument("--keep", help="keep the flights' logs and stderr in this directory")
     p.add_argument("--json", help="write the rows here")
+    p.add_argument("--max-rtt", type=float, metavar="S",
+                   help="the ground's max_rtt_s (default: configs/ground.yaml's; 0: no latency failsafe, to see "
+                        "what the delay does to the position loop)")
     args = p.parse_args()
     todo = [c for c in cases(args.cut_at) if not args.only or args.only in c.name]
     print(f"bench_faults: {len(todo)} flights, paper-case1 {args.duration:g} s, {args.parallel} at a time; "
@@ -143,9 +148,17 @@ def main() -> int:
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
         root = Path(args.keep) if args.keep else Path(tmp)
+        ground_args: tuple[str, ...] = ()
+        if args.max_rtt is not None:
+            # the shipped ground settings with only max_rtt_s changed
+            config = Path(tmp) / "ground.yaml"
+            shipped = (ROOT / "configs" / "ground.yaml").read_text()
+            config.write_text(re.sub(r"(?m)^max_rtt_s:.*$", f"max_rtt_s: {args.max_rtt!r}", shipped))
+            ground_args = ("--config", str(config))
+            print(f"bench_faults: max_rtt_s {args.max_rtt:g} s", flush=True)
         results = fly_all(todo, root, max_parallel=args.parallel, duration_s=args.duration,
                           score_after_s=args.score_after, trajectory="paper-case1",
-                          max_wall_s=4 * args.duration + 120)
+                          max_wall_s=4 * args.duration + 120, extra_ground_args=ground_args)
     rows = []
     for r in results.values():
         base = results.get("none-0-lockstep" if r.case.lockstep else "none-0-realtime")

@@ -71,6 +71,8 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
 
+    if args.read_every < 1:
+        raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     scenario = load_scenario(args.scenario, seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
@@ -90,7 +92,8 @@ def _sim(args: argparse.Namespace) -> int:
     if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)
-    runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed)
+    runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed,
+                              realtime_chunk_steps=args.read_every)
     if signing is not None:
         enable_signing(runner.codec, signing, VEHICLE_UNSIGNED_OK)
         autopilot.require_signed = True
@@ -159,6 +162,8 @@ def _print_table(s: dict[str, object]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from quadii.simvehicle.runner import REALTIME_CHUNK_STEPS
+
     parser = argparse.ArgumentParser(
         prog="quadii",
         description="Ground-station offboard flight controller for micro quadrotors "
@@ -186,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     pace.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
     pace.add_argument("--lockstep", action="store_true",
                       help="advance only when the ground answers each telemetry frame (tests)")
+    veh.add_argument("--read-every", type=int, default=REALTIME_CHUNK_STEPS, metavar="STEPS",
+                     help=f"real time: read the link every this many physics steps (default {REALTIME_CHUNK_STEPS}: "
+                          "4 ms at 1 kHz; 1: every step, at about twice the CPU)")
     veh.add_argument("--attitude-law", choices=["do", "nominal"], help="onboard law (default: the scenario's)")
     veh.add_argument("--offboard-timeout", type=float, default=0.5,
                      help="offboard setpoint loss before the failsafe descent, s (COM_OF_LOSS_T)")

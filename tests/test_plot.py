@@ -285,3 +285,13 @@ def test_match_exact_pairs_equal_times_only() -> None:
     b = Series(np.array([0.01, 0.025, 0.03]), np.array([[10.0], [20.0], [30.0]]))
     t, va, vb = match_exact(a, b)
     assert list(t) == [0.01, 0.03] and list(va[:, 0]) == [1.0, 3.0] and list(vb[:, 0]) == [10.0, 30.0]
+
+
+def test_the_command_line_does_not_load_matplotlib_until_a_plot_is_drawn() -> None:
+    """Every quadii process (a flight, the simulated vehicle) builds the parser that registers
+    ``plot``; importing matplotlib there cost each of them ~0.8 s of start-up."""
+    code = ("import sys\nfrom quadii.cli import build_parser\nbuild_parser().parse_args(['fly', '--sim'])\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]", res.stdout

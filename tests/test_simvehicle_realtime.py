@@ -9,11 +9,14 @@ take no real time:
 * with nothing arriving, the chunked loop sends and simulates exactly what the step-by-step loop
   (``realtime_chunk_steps=1``) does;
 * every datagram with telemetry leaves at its step's wall time, never before;
-* a setpoint is applied at the first chunk boundary after it arrived: within one chunk.
+* a setpoint is applied at the first chunk boundary after it arrived: within one chunk;
+* ``quadii sim --read-every`` refuses a chunk of no steps.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -153,3 +156,11 @@ def test_chunk_size_must_be_a_positive_number_of_steps() -> None:
     link = _SimulatedLink(ap)
     with pytest.raises(ValueError, match="realtime_chunk_steps"):
         SimVehicleRunner(link, ap, clock=link.clock, realtime_chunk_steps=0)
+
+
+def test_sim_read_every_zero_is_a_one_line_error() -> None:
+    res = subprocess.run([sys.executable, "-m", "quadii.cli", "sim", "--connect", "udpin:127.0.0.1:0",
+                          "--read-every", "0", "--duration", "0.1"], cwd=SCENARIO.parents[2], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 2, res
+    assert "--read-every 0" in res.stderr and "Traceback" not in res.stderr, res.stderr

@@ -725,13 +725,19 @@ class FlightDirector:
             budget = self.link_budget()
             if budget is not None and not budget.fits:
                 problems.append(budget.message)
-        rtt = self.recent_rtt_s
-        if cfg.max_rtt_s > 0.0 and rtt is not None and rtt > cfg.max_rtt_s:
-            problems.append(f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above max_rtt_s "
-                            f"{1000 * cfg.max_rtt_s:.0f} ms: the position loop does not fly with that delay")
-        elif cfg.max_rtt_s > 0.0 and rtt is None:
+        slow = self._rtt_over_limit()
+        if slow:
+            problems.append(f"{slow}: the position loop does not fly with that delay")
+        elif cfg.max_rtt_s > 0.0 and self.recent_rtt_s is None:
             self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
         return problems
+
+    def _rtt_over_limit(self) -> str:
+        """What is wrong when the link's recent round trip is above ``max_rtt_s``, '' when it is not (or unknown)."""
+        limit, rtt = self.config.max_rtt_s, self.recent_rtt_s
+        if limit > 0.0 and rtt is not None and rtt > limit:
+            return f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above max_rtt_s {1000 * limit:.0f} ms"
+        return ""
 
     def _plan_outside_fence(self) -> str:
         """Where the trajectory leaves the geofence (sampled at 10 Hz), '' if it stays inside."""
@@ -870,11 +876,9 @@ class FlightDirector:
                 self._stale_next_send = now + 0.02
                 self._send_stale_descent(s, now - last)
             return
-        rtt = self.recent_rtt_s
-        if cfg.max_rtt_s > 0.0 and rtt is not None and rtt > cfg.max_rtt_s and \
-                self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
-            self._failsafe(now, "latency", f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above "
-                           f"{1000 * cfg.max_rtt_s:.0f} ms", "land")
+        slow = self._rtt_over_limit() if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY) else ""
+        if slow:
+            self._failsafe(now, "latency", slow, "land")
             self._failsafe_landing = True
             self._begin_land(now, from_state=True, why="link latency")
             return

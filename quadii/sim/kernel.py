@@ -88,6 +88,30 @@ def _rotor_terms(dyn: F64, w1: float, w2: float, w3: float, w4: float, d1: float
             (cd * (q1 - q2 + q3 - q4) + d3) * ijz, jr_or * ijx, jr_or * ijy)
 
 
+def _rates(dyn: F64, f: tuple[float, float, float, float, float, float], bx: float, by: float, bz: float,
+           vx: float, vy: float, vz: float, qw: float, qx: float, qy: float, qz: float,
+           ox: float, oy: float, oz: float) -> tuple[float, float, float, float, float, float, float, float,
+                                                      float, float]:
+    """One RK4 stage's derivatives (QuadrotorDynamics._derivative, eqs. 1-7, same operations in the
+    same order): acceleration (world z-up, m/s^2), quaternion rate (w, x, y, z), body angular
+    acceleration (rad/s^2). ``f``: the stage's rotor terms (thrust/mass, torques/inertia, gyro);
+    ``bx, by, bz``: external force/mass and gravity."""
+    a_t, al1, al2, al3, gy1, gy2 = f
+    zx = 2.0 * (qx * qz + qw * qy)
+    zy = 2.0 * (qy * qz - qw * qx)
+    zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    return (a_t * zx - dyn[D_KXM] * vx + bx,
+            a_t * zy - dyn[D_KYM] * vy + by,
+            a_t * zz - dyn[D_KZM] * vz + bz,
+            -0.5 * (qx * ox + qy * oy + qz * oz),
+            0.5 * (qw * ox + qy * oz - qz * oy),
+            0.5 * (qw * oy - qx * oz + qz * ox),
+            0.5 * (qw * oz + qx * oy - qy * ox),
+            al1 - gy1 * oy - dyn[D_KRX] * ox - dyn[D_JZY] * oy * oz,
+            al2 + gy2 * ox - dyn[D_KPY] * oy - dyn[D_JXZ] * ox * oz,
+            al3 - dyn[D_KQZ] * oz - dyn[D_JYX] * ox * oy)
+
+
 def _physics_step(body: F64, c: F64, dt: float, dyn: F64, tq: F64, fo: F64, out: F64) -> bool:
     """QuadrotorDynamics.step of ``body`` under rotor command ``c`` into ``out``.
 
@@ -116,83 +140,28 @@ def _physics_step(body: F64, c: F64, dt: float, dyn: F64, tq: F64, fo: F64, out:
         f_half = f_start
         f_end = f_start
 
-    g, kxm, kym, kzm = dyn[D_G], dyn[D_KXM], dyn[D_KYM], dyn[D_KZM]
-    krx, kpy, kqz, jzy, jxz, jyx = dyn[D_KRX], dyn[D_KPY], dyn[D_KQZ], dyn[D_JZY], dyn[D_JXZ], dyn[D_JYX]
     inv_m = dyn[D_INV_M]
-    bx, by, bz = fo[0] * inv_m, fo[1] * inv_m, fo[2] * inv_m - g
+    bx, by, bz = fo[0] * inv_m, fo[1] * inv_m, fo[2] * inv_m - dyn[D_G]
     px, py, pz = body[B_POS], body[B_POS + 1], body[B_POS + 2]
     vx, vy, vz = body[B_VEL], body[B_VEL + 1], body[B_VEL + 2]
     qw, qx, qy, qz = body[B_Q], body[B_Q + 1], body[B_Q + 2], body[B_Q + 3]
     ox, oy, oz = body[B_RATES], body[B_RATES + 1], body[B_RATES + 2]
     h = 0.5 * dt
 
-    a_t, al1, al2, al3, gy1, gy2 = f_start
-    zx = 2.0 * (qx * qz + qw * qy)
-    zy = 2.0 * (qy * qz - qw * qx)
-    zz = 1.0 - 2.0 * (qx * qx + qy * qy)
-    ax1 = a_t * zx - kxm * vx + bx
-    ay1 = a_t * zy - kym * vy + by
-    az1 = a_t * zz - kzm * vz + bz
-    dw1 = -0.5 * (qx * ox + qy * oy + qz * oz)
-    dx1 = 0.5 * (qw * ox + qy * oz - qz * oy)
-    dy1 = 0.5 * (qw * oy - qx * oz + qz * ox)
-    dz1 = 0.5 * (qw * oz + qx * oy - qy * ox)
-    ox1 = al1 - gy1 * oy - krx * ox - jzy * oy * oz
-    oy1 = al2 + gy2 * ox - kpy * oy - jxz * ox * oz
-    oz1 = al3 - kqz * oz - jyx * ox * oy
-
+    ax1, ay1, az1, dw1, dx1, dy1, dz1, ox1, oy1, oz1 = _rates(dyn, f_start, bx, by, bz, vx, vy, vz,
+                                                              qw, qx, qy, qz, ox, oy, oz)
     vx2, vy2, vz2 = vx + h * ax1, vy + h * ay1, vz + h * az1
-    sw, sx, sy, sz = qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1
-    sox, soy, soz = ox + h * ox1, oy + h * oy1, oz + h * oz1
-    a_t, al1, al2, al3, gy1, gy2 = f_half
-    zx = 2.0 * (sx * sz + sw * sy)
-    zy = 2.0 * (sy * sz - sw * sx)
-    zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-    ax2 = a_t * zx - kxm * vx2 + bx
-    ay2 = a_t * zy - kym * vy2 + by
-    az2 = a_t * zz - kzm * vz2 + bz
-    dw2 = -0.5 * (sx * sox + sy * soy + sz * soz)
-    dx2 = 0.5 * (sw * sox + sy * soz - sz * soy)
-    dy2 = 0.5 * (sw * soy - sx * soz + sz * sox)
-    dz2 = 0.5 * (sw * soz + sx * soy - sy * sox)
-    ox2 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-    oy2 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-    oz2 = al3 - kqz * soz - jyx * sox * soy
-
+    ax2, ay2, az2, dw2, dx2, dy2, dz2, ox2, oy2, oz2 = _rates(
+        dyn, f_half, bx, by, bz, vx2, vy2, vz2, qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1,
+        ox + h * ox1, oy + h * oy1, oz + h * oz1)
     vx3, vy3, vz3 = vx + h * ax2, vy + h * ay2, vz + h * az2
-    sw, sx, sy, sz = qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2
-    sox, soy, soz = ox + h * ox2, oy + h * oy2, oz + h * oz2
-    zx = 2.0 * (sx * sz + sw * sy)
-    zy = 2.0 * (sy * sz - sw * sx)
-    zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-    ax3 = a_t * zx - kxm * vx3 + bx
-    ay3 = a_t * zy - kym * vy3 + by
-    az3 = a_t * zz - kzm * vz3 + bz
-    dw3 = -0.5 * (sx * sox + sy * soy + sz * soz)
-    dx3 = 0.5 * (sw * sox + sy * soz - sz * soy)
-    dy3 = 0.5 * (sw * soy - sx * soz + sz * sox)
-    dz3 = 0.5 * (sw * soz + sx * soy - sy * sox)
-    ox3 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-    oy3 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-    oz3 = al3 - kqz * soz - jyx * sox * soy
-
+    ax3, ay3, az3, dw3, dx3, dy3, dz3, ox3, oy3, oz3 = _rates(
+        dyn, f_half, bx, by, bz, vx3, vy3, vz3, qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2,
+        ox + h * ox2, oy + h * oy2, oz + h * oz2)
     vx4, vy4, vz4 = vx + dt * ax3, vy + dt * ay3, vz + dt * az3
-    sw, sx, sy, sz = qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3
-    sox, soy, soz = ox + dt * ox3, oy + dt * oy3, oz + dt * oz3
-    a_t, al1, al2, al3, gy1, gy2 = f_end
-    zx = 2.0 * (sx * sz + sw * sy)
-    zy = 2.0 * (sy * sz - sw * sx)
-    zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-    ax4 = a_t * zx - kxm * vx4 + bx
-    ay4 = a_t * zy - kym * vy4 + by
-    az4 = a_t * zz - kzm * vz4 + bz
-    dw4 = -0.5 * (sx * sox + sy * soy + sz * soz)
-    dx4 = 0.5 * (sw * sox + sy * soz - sz * soy)
-    dy4 = 0.5 * (sw * soy - sx * soz + sz * sox)
-    dz4 = 0.5 * (sw * soz + sx * soy - sy * sox)
-    ox4 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-    oy4 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-    oz4 = al3 - kqz * soz - jyx * sox * soy
+    ax4, ay4, az4, dw4, dx4, dy4, dz4, ox4, oy4, oz4 = _rates(
+        dyn, f_end, bx, by, bz, vx4, vy4, vz4, qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3,
+        ox + dt * ox3, oy + dt * oy3, oz + dt * oz3)
 
     s = dt / 6.0
     nqw = qw + s * (dw1 + 2.0 * (dw2 + dw3) + dw4)
@@ -595,7 +564,7 @@ def _compile() -> KernelFn | None:
         return None
     jit = numba.njit(cache=True, error_model="numpy")
     g = globals()
-    for name in ("_rotor_terms", "_physics_step", "_ground_contact", "_quat_from_euler",
+    for name in ("_rotor_terms", "_rates", "_physics_step", "_ground_contact", "_quat_from_euler",
                  "_euler_from_quat", "_disturbance", "_mix", "_fits", "_mix_with_limits",
                  "_onboard_step", "_do_law", "_nominal_law"):
         g[name] = jit(g[name])
