@@ -230,3 +230,98 @@ def test_sim_refuses_offboard_before_a_second_of_setpoints() -> None:
         for _ in range(10):
             ap.tick()
     assert offboard() == MavResult.ACCEPTED
+
+
+class HeartbeatEater(Transport):
+    """Wraps the vehicle's transport; while ``eat`` is set, its HEARTBEAT frames (message id 0)
+    are cut out of what it sends, and every other frame goes through unchanged."""
+
+    def __init__(self, inner: Transport) -> None:
+        super().__init__(f"heartbeat-eater({inner.description})")
+        self.inner = inner
+        self.eat = threading.Event()
+        self.eaten = 0
+
+    def fileno(self) -> int | None:
+        return self.inner.fileno()
+
+    def _send(self, data: bytes) -> bool:
+        if self.eat.is_set():
+            data = self._without_heartbeats(data)
+            if not data:
+                return True
+        self.inner.send(data)
+        return True
+
+    def _without_heartbeats(self, data: bytes) -> bytes:
+        kept, i = bytearray(), 0
+        while i < len(data):
+            assert data[i] == 0xFD, "the simulated vehicle speaks MAVLink 2"
+            size = 10 + data[i + 1] + 2 + (13 if data[i + 2] & 0x01 else 0)
+            if int.from_bytes(data[i + 7:i + 10], "little") == 0:
+                self.eaten += 1
+            else:
+                kept += data[i:i + size]
+            i += size
+        return bytes(kept)
+
+    def _recv(self, timeout: float) -> bytes:
+        return self.inner.recv(timeout)
+
+    def _close(self) -> None:
+        self.inner.close()
+
+
+def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
+    """vehicle_lost_s counts silence of *any* frame: on a lossy radio many heartbeats in a row
+    can go while positions keep coming (CI saw ten in a row at 50 % loss), and the vehicle
+    is plainly there. Here its heartbeats are cut for twice vehicle_lost_s in the trajectory."""
+    vehicle, ground_t = _udp_pair()
+    eater = HeartbeatEater(vehicle)
+    with sim_thread(eater, scenario("paper-case1")) as handle:
+        world = handle.world
+
+        def eat_for_a_while() -> None:
+            while world.t < 9.0:        # in the trajectory
+                time.sleep(0.001)
+            eater.eat.set()
+            time.sleep(2.0)             # wall s; over vehicle_lost_s, under the 3 s heartbeat timeout
+            eater.eat.clear()
+
+        th = threading.Thread(target=eat_for_a_while, daemon=True)
+        th.start()
+        outcome, _director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=60.0,
+                                                                 vehicle_lost_s=1.0))
+        th.join(10)
+    texts = [f"{e.kind}: {e.text}" for e in events]
+    assert eater.eaten >= 1, "no heartbeat was cut: the test did not test anything"
+    assert outcome is Outcome.COMPLETED, texts
+    assert not any("vehicle lost" in t for t in texts), texts
+    assert not handle.autopilot.armed and handle.autopilot.landed
+
+
+def test_silence_of_every_frame_loses_the_vehicle() -> None:
+    """The other side of it: nothing at all from the vehicle for vehicle_lost_s in flight ends
+    the ground's part (exit 3), after the stale-telemetry failsafe; the vehicle lands itself."""
+    vehicle, ground_t = _udp_pair()
+    cuttable = CuttableTransport(vehicle)
+    with sim_thread(cuttable, scenario("paper-case1")) as handle:
+        world = handle.world
+
+        def cut_for_good() -> None:
+            while world.t < 9.0:
+                time.sleep(0.001)
+            cuttable.cut.set()
+
+        th = threading.Thread(target=cut_for_good, daemon=True)
+        th.start()
+        outcome, _director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=60.0,
+                                                                 vehicle_lost_s=1.0))
+        th.join(10)
+        deadline = time.monotonic() + 20
+        while handle.autopilot.armed and time.monotonic() < deadline:
+            time.sleep(0.05)        # lockstep without the ground: the vehicle waits out its timeout
+    texts = [f"{e.kind}: {e.text}" for e in events]
+    assert outcome is Outcome.LINK_LOST and int(outcome) == 3, texts
+    assert any("vehicle lost: nothing heard for" in t for t in texts), texts
+    assert any(e.kind == "failsafe" and "telemetry_stale" in e.text for e in events), texts

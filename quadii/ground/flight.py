@@ -244,6 +244,7 @@ class FlightDirector:
         self.last_state: VehicleState | None = None
         self.last_attitude: Quat | None = None
         self.last_telemetry_wall: float | None = None
+        self._last_vehicle_frame_wall: float | None = None     # wall s of the latest frame of the flown vehicle
         self.battery_v: float | None = None
         self.landed_state: int | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
@@ -346,6 +347,9 @@ class FlightDirector:
             self.stats.foreign_frames += 1      # another system on the link: never flown by it
             return self._take_out()
         self._hb.on_message(rx, now)
+        peer = self._hb.peer
+        if peer is not None and rx.sysid == peer[0]:
+            self._last_vehicle_frame_wall = now     # any frame of the flown vehicle proves it is alive
         self._commands.on_message(rx, now)
         if self._modes is not None:
             self._modes.on_message(rx, now)
@@ -860,7 +864,9 @@ class FlightDirector:
         s = self.last_state
         if s is None:
             return
-        seen = self._hb.last_seen
+        # Any frame counts, not only HEARTBEATs: on a lossy radio (50 % loss) ten heartbeats in a
+        # row can be lost while positions keep arriving, and the vehicle is plainly still there.
+        seen = self._last_vehicle_frame_wall
         if seen is not None and now - seen > cfg.vehicle_lost_s:
             self._fail(Outcome.LINK_LOST, now, f"vehicle lost: nothing heard for {now - seen:.1f} s; "
                        "its own failsafe must land it")
