@@ -244,7 +244,7 @@ class FlightDirector:
         self.last_state: VehicleState | None = None
         self.last_attitude: Quat | None = None
         self.last_telemetry_wall: float | None = None
-        self._last_vehicle_frame_wall: float | None = None     # wall s of the latest frame of the flown vehicle
+        self._last_vehicle_frame_wall: float | None = None     # wall s of the flight controller's latest frame
         self.battery_v: float | None = None
         self.landed_state: int | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
@@ -347,9 +347,10 @@ class FlightDirector:
             self.stats.foreign_frames += 1      # another system on the link: never flown by it
             return self._take_out()
         self._hb.on_message(rx, now)
-        peer = self._hb.peer
-        if peer is not None and rx.sysid == peer[0]:
-            self._last_vehicle_frame_wall = now     # any frame of the flown vehicle proves it is alive
+        if self._hb.peer == (rx.sysid, rx.compid):
+            # any frame of the flight controller flown proves it is alive (not a companion
+            # computer's on the same system: the autopilot could be dead while it talks on)
+            self._last_vehicle_frame_wall = now
         self._commands.on_message(rx, now)
         if self._modes is not None:
             self._modes.on_message(rx, now)
