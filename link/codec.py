@@ -52,7 +52,7 @@ import operator
 import re
 import struct
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -112,6 +112,7 @@ __all__ = [
     "message_id_of",
     "message_name",
     "signing_timestamp",
+    "whole_v2_frames",
 ]
 
 logger = logging.getLogger(__name__)
@@ -225,6 +226,22 @@ class SenderStats:
     frames: int
     dropped: int
     last_seq: int
+
+
+def whole_v2_frames(data: bytes) -> Iterator[bytes]:
+    """The MAVLink 2 frames of a datagram written as whole frames back to back, in order.
+
+    Walks the length bytes only (no CRC check, that is :class:`MavlinkCodec`'s job) and stops
+    at the first byte that does not start a MAVLink 2 frame or at a frame cut short: the
+    rest is not yielded. For checks that look at a sender's own datagrams (signing).
+    """
+    pos, n = 0, len(data)
+    while pos + _HEADER_V2 + _CRC_LEN <= n and data[pos] == _STX_V2:
+        total = _HEADER_V2 + data[pos + 1] + _CRC_LEN + (_SIGNATURE_LEN if data[pos + 2] & _IFLAG_SIGNED else 0)
+        if pos + total > n:
+            return
+        yield data[pos:pos + total]
+        pos += total
 
 
 def message_id_of(message: Message) -> int:

@@ -39,7 +39,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from link.codec import CodecCounters, MavlinkCodec, signing_timestamp
+from link.codec import CodecCounters, MavlinkCodec, signing_timestamp, whole_v2_frames
 from quadii.errors import ConfigError
 
 __all__ = [
@@ -186,13 +186,7 @@ class SignedPeerCheck:
 
     def __call__(self, data: bytes) -> bool:
         ok = False
-        pos, n = 0, len(data)
-        while pos + 12 <= n and data[pos] == 0xFD:
-            total = 12 + data[pos + 1] + (13 if data[pos + 2] & 0x01 else 0)
-            if pos + total > n:
-                break
-            frame = data[pos:pos + total]
-            pos += total
+        for frame in whole_v2_frames(data):
             if not frame[2] & 0x01:
                 continue
             if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:

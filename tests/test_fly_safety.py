@@ -10,9 +10,11 @@ import os
 import threading
 import time
 from dataclasses import replace
+from typing import Any
 
 import pytest
 
+from link.codec import whole_v2_frames
 from link.transport import SerialTransport, Transport, open_transport
 from quadii.ground.config import GroundConfig
 from quadii.ground.flight import FlightDirector, Outcome
@@ -49,6 +51,23 @@ class CuttableTransport(Transport):
 
     def _close(self) -> None:
         self.inner.close()
+
+
+def _switch_in_flight(world: Any, switch: threading.Event, *, at_t: float,
+                      for_s: float | None) -> threading.Thread:
+    """A started thread that sets ``switch`` once the vehicle's clock reaches ``at_t``
+    (simulated s) and clears it ``for_s`` wall s later (None: leaves it set)."""
+    def run() -> None:
+        while world.t < at_t:
+            time.sleep(0.001)
+        switch.set()
+        if for_s is not None:
+            time.sleep(for_s)
+            switch.clear()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
 
 
 def _udp_pair() -> tuple[Transport, Transport]:
@@ -109,17 +128,8 @@ def test_link_cut_mid_flight_both_failsafes_fire() -> None:
     vehicle, ground_t = _udp_pair()
     cuttable = CuttableTransport(vehicle)
     with sim_thread(cuttable, scenario("paper-case1")) as handle:
-        world = handle.world
-
-        def cutter() -> None:
-            while world.t < 12.0:       # well into the trajectory
-                time.sleep(0.001)
-            cuttable.cut.set()
-            time.sleep(4.0)             # longer than both sides' timeouts
-            cuttable.cut.clear()
-
-        th = threading.Thread(target=cutter, daemon=True)
-        th.start()
+        # well into the trajectory, for longer than both sides' timeouts
+        th = _switch_in_flight(handle.world, cuttable.cut, at_t=12.0, for_s=4.0)
         outcome, director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=20.0))
         th.join(10)
     texts = [f"{e.kind}: {e.text}" for e in events]
@@ -254,16 +264,11 @@ class HeartbeatEater(Transport):
         return True
 
     def _without_heartbeats(self, data: bytes) -> bytes:
-        kept, i = bytearray(), 0
-        while i < len(data):
-            assert data[i] == 0xFD, "the simulated vehicle speaks MAVLink 2"
-            size = 10 + data[i + 1] + 2 + (13 if data[i + 2] & 0x01 else 0)
-            if int.from_bytes(data[i + 7:i + 10], "little") == 0:
-                self.eaten += 1
-            else:
-                kept += data[i:i + size]
-            i += size
-        return bytes(kept)
+        frames = list(whole_v2_frames(data))
+        assert sum(map(len, frames)) == len(data), "the simulated vehicle sends whole MAVLink 2 frames"
+        kept = [f for f in frames if int.from_bytes(f[7:10], "little") != 0]     # message id 0: HEARTBEAT
+        self.eaten += len(frames) - len(kept)
+        return b"".join(kept)
 
     def _recv(self, timeout: float) -> bytes:
         return self.inner.recv(timeout)
@@ -279,17 +284,8 @@ def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
     vehicle, ground_t = _udp_pair()
     eater = HeartbeatEater(vehicle)
     with sim_thread(eater, scenario("paper-case1")) as handle:
-        world = handle.world
-
-        def eat_for_a_while() -> None:
-            while world.t < 9.0:        # in the trajectory
-                time.sleep(0.001)
-            eater.eat.set()
-            time.sleep(2.0)             # wall s; over vehicle_lost_s, under the 3 s heartbeat timeout
-            eater.eat.clear()
-
-        th = threading.Thread(target=eat_for_a_while, daemon=True)
-        th.start()
+        # in the trajectory, for 2 wall s: over vehicle_lost_s, under the 3 s heartbeat timeout
+        th = _switch_in_flight(handle.world, eater.eat, at_t=9.0, for_s=2.0)
         outcome, _director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=60.0,
                                                                  vehicle_lost_s=1.0))
         th.join(10)
@@ -302,25 +298,15 @@ def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
 
 def test_silence_of_every_frame_loses_the_vehicle() -> None:
     """The other side of it: nothing at all from the vehicle for vehicle_lost_s in flight ends
-    the ground's part (exit 3), after the stale-telemetry failsafe; the vehicle lands itself."""
+    the ground's part (exit 3), after the stale-telemetry failsafe (that the vehicle then lands
+    itself is test_link_cut_mid_flight_both_failsafes_fire's)."""
     vehicle, ground_t = _udp_pair()
     cuttable = CuttableTransport(vehicle)
     with sim_thread(cuttable, scenario("paper-case1")) as handle:
-        world = handle.world
-
-        def cut_for_good() -> None:
-            while world.t < 9.0:
-                time.sleep(0.001)
-            cuttable.cut.set()
-
-        th = threading.Thread(target=cut_for_good, daemon=True)
-        th.start()
+        th = _switch_in_flight(handle.world, cuttable.cut, at_t=9.0, for_s=None)
         outcome, _director, events = fly(ground_t, config=replace(FAST, trajectory_duration_s=60.0,
                                                                  vehicle_lost_s=1.0))
         th.join(10)
-        deadline = time.monotonic() + 20
-        while handle.autopilot.armed and time.monotonic() < deadline:
-            time.sleep(0.05)        # lockstep without the ground: the vehicle waits out its timeout
     texts = [f"{e.kind}: {e.text}" for e in events]
     assert outcome is Outcome.LINK_LOST and int(outcome) == 3, texts
     assert any("vehicle lost: nothing heard for" in t for t in texts), texts

@@ -23,6 +23,7 @@ from link.codec import (
     message_id_of,
     message_name,
     signing_timestamp,
+    whole_v2_frames,
 )
 from link.messages import (
     AdaptiveBoundEstimate,
@@ -640,3 +641,17 @@ def test_setup_signing_validates() -> None:
     g.disable_signing()
     assert not g.signing_enabled
     assert len(g.encode(hb())) == 21
+
+
+def test_whole_v2_frames_splits_a_datagram_and_stops_at_what_is_not_a_frame() -> None:
+    """Unsigned and signed frames back to back come out whole and in order; a frame cut short,
+    or a byte that does not start a MAVLink 2 frame, ends the walk (nothing after it)."""
+    plain, signer = MavlinkCodec(1, 1), MavlinkCodec(1, 1)
+    signer.setup_signing(bytes(range(32)), initial_timestamp=1)
+    frames = [plain.encode(hb(1)), signer.encode(hb(2)), plain.encode(SAMPLES[1]), signer.encode(SAMPLES[2])]
+    assert len(frames[1]) == len(frames[0]) + 13          # the signature is walked over too
+    data = b"".join(frames)
+    assert list(whole_v2_frames(data)) == frames
+    assert list(whole_v2_frames(data[:-1])) == frames[:3]
+    assert list(whole_v2_frames(frames[0] + b"\x00" + frames[1])) == frames[:1]
+    assert list(whole_v2_frames(b"")) == []
