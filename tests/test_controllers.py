@@ -48,7 +48,12 @@ def test_same_interface(cls: type, nominal: VehicleParams) -> None:
     c = _make(cls, nominal)
     assert isinstance(c.name, str) and c.name
     sig = inspect.signature(c.update)
-    assert list(sig.parameters) == ["t", "measurement", "reference"]
+    params = list(sig.parameters)
+    assert params[:3] == ["t", "measurement", "reference"]
+    # the position laws take the adaptation switch as an optional 4th argument, nothing else
+    assert params[3:] == (["adapt"] if cls in POSITION else [])
+    if params[3:]:
+        assert sig.parameters["adapt"].default is True
     assert callable(c.reset) and callable(c.internals)
     # constructor takes (nominal parameters, gains) and nothing else
     assert list(inspect.signature(cls.__init__).parameters)[1:] == ["nominal", "gains"]

@@ -2,14 +2,27 @@
 
 from __future__ import annotations
 
-from quadii.control.base import Controller, PositionCommand
+from typing import Protocol
+
+from quadii.control.base import PositionCommand, Signal
 from quadii.control.gains import PositionGains
 from quadii.control.ii_position import IIAdaptivePositionController
 from quadii.control.nominal_position import NominalPositionController
 from quadii.model.params import VehicleParams
 from quadii.types import ReferenceSample, VehicleState
 
-PositionController = Controller[VehicleState, ReferenceSample, PositionCommand]
+
+class PositionController(Protocol):
+    """A ground-side position law: the Controller interface plus the ``adapt`` switch."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def update(self, t: float, measurement: VehicleState, reference: ReferenceSample,
+               adapt: bool = True) -> PositionCommand: ...
+
+    def internals(self) -> dict[str, Signal]: ...
 
 
 def make_position_controller(law: str, nominal: VehicleParams, gains: PositionGains) -> PositionController:

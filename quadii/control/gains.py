@@ -8,10 +8,11 @@ The file format is ``configs/controllers/paper-section5.yaml``: three mappings,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadii.configio import ConfigNode
+from quadii.control.predictor import PredictorConfig
 from quadii.types import Vec3
 
 
@@ -97,6 +98,7 @@ class ControllerConfig:
     position: PositionGains = PositionGains()
     setpoint: SetpointLimits = SetpointLimits()
     attitude: AttitudeGains = AttitudeGains()
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
 
 
 POSITION_LAWS = ("ii", "nominal")
@@ -175,8 +177,27 @@ def attitude_gains_from_config(node: ConfigNode) -> AttitudeGains:
     return gains
 
 
+def predictor_config_from_config(node: ConfigNode) -> PredictorConfig:
+    """The ``predictor:`` mapping: enabled, horizon_s ("auto" or seconds), hold_s, lag_s, max_horizon_s."""
+    d = PredictorConfig()
+    max_h = node.number("max_horizon_s", d.max_horizon_s, minimum=0.0, maximum=1.0, unit="s")
+    horizon: float | None = None
+    raw = node.raw("horizon_s", "auto")
+    if raw != "auto":
+        horizon = node.number("horizon_s", minimum=0.0, maximum=max_h, unit="s")
+    config = PredictorConfig(
+        enabled=node.boolean("enabled", d.enabled),
+        horizon_s=horizon,
+        hold_s=node.number("hold_s", d.hold_s, minimum=0.0, maximum=0.1, unit="s"),
+        lag_s=node.number("lag_s", d.lag_s, minimum=0.0, maximum=0.5, unit="s"),
+        max_horizon_s=max_h,
+    )
+    node.finish()
+    return config
+
+
 def controller_config_from_config(node: ConfigNode) -> ControllerConfig:
-    """Validate a controller file (keys ``position``, ``setpoint``, ``attitude``)."""
+    """Validate a controller file (keys ``position``, ``setpoint``, ``attitude``, ``predictor``)."""
     pos_node = node.child("position", default_empty=True)
     position_law = pos_node.string("law", "ii", choices=POSITION_LAWS)
     position = position_gains_from_config(pos_node)
@@ -186,8 +207,9 @@ def controller_config_from_config(node: ConfigNode) -> ControllerConfig:
     attitude_law = att_node.string("law", "do", choices=ATTITUDE_LAWS)
     attitude = attitude_gains_from_config(att_node)
     att_node.finish()
+    predictor = predictor_config_from_config(node.child("predictor", default_empty=True))
     node.finish()
-    return ControllerConfig(position_law, attitude_law, position, setpoint, attitude)
+    return ControllerConfig(position_law, attitude_law, position, setpoint, attitude, predictor)
 
 
 def load_controller_config(path: str | Path) -> ControllerConfig:
@@ -220,6 +242,12 @@ def dump_controller_config(c: ControllerConfig) -> str:
             "law": c.attitude_law, "lambda": list(a.Lambda), "k_s": list(a.k_s), "l_omega": list(a.l_Omega),
             "gamma_eta": list(a.gamma_eta), "sigma_eta": list(a.sigma_eta), "epsilon": a.epsilon,
             "eta_max": a.eta_max, "disturbance_max": a.disturbance_max,
+        },
+        "predictor": {
+            "enabled": c.predictor.enabled,
+            "horizon_s": "auto" if c.predictor.horizon_s is None else c.predictor.horizon_s,
+            "hold_s": c.predictor.hold_s, "lag_s": c.predictor.lag_s,
+            "max_horizon_s": c.predictor.max_horizon_s,
         },
     }
     return yaml.safe_dump(data, sort_keys=False)

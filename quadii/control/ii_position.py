@@ -36,6 +36,14 @@ Bounds (not in the paper; DESIGN.md reports the printed law diverging after a
 theta_hat_2 + beta_2 (m/b) are projected into configured intervals by moving
 theta_hat (the integrated state), and |e_I| is limited (anti-windup).
 
+Freezing (``update(..., adapt=False)``, not in the paper): while the vehicle does not follow
+the setpoints (not in offboard, on the ground, the mapper at its tilt or thrust limit) the
+tracking error says nothing about m/b or K/m, and adapting on it winds the estimates into
+their bounds (an uplink cut tripped the controller failsafe 2 s into the vehicle's own
+landing). Frozen, theta_hat_1 and theta_hat_2 are not integrated and the totals
+theta_hat + beta are held at their last values (theta_hat re-based under the moving beta),
+so resuming is bumpless; e_I still integrates (within its limit).
+
 Integration: semi-implicit Euler over the vehicle-time step between calls:
 the derivatives use the current errors and the previous estimates.
 """
@@ -107,12 +115,17 @@ class IIAdaptivePositionController:
         self.theta_hat_1 = list(self.gains.theta_hat_1_initial)
         self.theta_hat_2 = [self.gains.theta_hat_2_initial] * 3
         self._last_step: tuple[Any, ...] | None = None
+        #: the totals theta_hat_1 + beta_1 and theta_hat_2 + beta_2 of the last update (held while frozen)
+        self._held: tuple[list[float], list[float]] | None = None
         #: non-empty when the last update had to project the m/b estimate into its bounds
         self.projection_active = ""
 
     # -- the law ------------------------------------------------------------------------
-    def update(self, t: float, measurement: VehicleState, reference: ReferenceSample) -> PositionCommand:
+    def update(self, t: float, measurement: VehicleState, reference: ReferenceSample,
+               adapt: bool = True) -> PositionCommand:
         """u = f_bar R_d e3 (world ENU, rad^2/s^2) for the state measured at vehicle time t (s).
+
+        ``adapt=False`` freezes the estimates (see the module docstring).
 
         One pass over the axes per phase (every term of axis i depends on axis i only);
         the terms are evaluated in the order of the formulas in the module docstring.
@@ -135,6 +148,8 @@ class IIAdaptivePositionController:
                 eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
                 # e_I_dot = e_P (eq. 14), limited (anti-windup)
                 e_I_new[i] = _clamp(eI + dt * eP, -e_I_max, e_I_max)
+                if not adapt:
+                    continue
                 th1 = theta_hat_1[i]
                 phi_0 = -(eD + vi)
                 w = -k_P * eP - k_I * eI - k_D * eD
@@ -163,11 +178,16 @@ class IIAdaptivePositionController:
         lo1, hi1 = self.gains.damping_bounds_per_s
         mb_lo, mb_hi = self._mb_lo, self._mb_hi
         self.projection_active = ""
+        held = None if adapt else self._held
+        theta_1_total = [0.0, 0.0, 0.0]
         for i in (0, 1, 2):
             k_P, k_I, k_D, gamma_1, gamma_2, _, _, G, _, adapt_mb = axes[i]
             eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
             b1 = beta_1[i] = _beta_1(gamma_1, eD, vi)
             theta_1 = theta_hat_1[i] + b1
+            if held is not None:
+                theta_1 = held[0][i]
+                theta_hat_1[i] = theta_1 - b1
             if theta_1 < lo1 or theta_1 > hi1:
                 theta_1 = _clamp(theta_1, lo1, hi1)
                 theta_hat_1[i] = theta_1 - b1
@@ -176,12 +196,17 @@ class IIAdaptivePositionController:
                 b2 = beta_2[i] = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai,
                                          theta_hat_1[i])
                 total = theta_hat_2[i] + b2
+                if held is not None:
+                    total = held[1][i]
+                    theta_hat_2[i] = total - b2
                 if total < mb_lo or total > mb_hi:
                     self.projection_active = (f"m/b estimate {total:.4g} outside "
                                               f"[{mb_lo:.4g}, {mb_hi:.4g}]")
                     total = _clamp(total, mb_lo, mb_hi)
                     theta_hat_2[i] = total - b2
                 mb[i] = total
+            theta_1_total[i] = theta_1
+        self._held = (theta_1_total, list(mb))
         if self._single:
             mb[0] = mb[1] = mb[2]
         u: Vec3 = (mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2])   # eq. (17)

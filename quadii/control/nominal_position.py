@@ -31,8 +31,12 @@ class NominalPositionController:
         self.e_I = [0.0, 0.0, 0.0]
         self._last: dict[str, Signal] = {}
 
-    def update(self, t: float, measurement: VehicleState, reference: ReferenceSample) -> PositionCommand:
-        """u_N of eq. (47), world ENU, rad^2/s^2, for the state measured at vehicle time t (s)."""
+    def update(self, t: float, measurement: VehicleState, reference: ReferenceSample,
+               adapt: bool = True) -> PositionCommand:
+        """u_N of eq. (47), world ENU, rad^2/s^2, for the state measured at vehicle time t (s).
+
+        ``adapt`` is accepted for the I&I law's interface; eq. (47) has nothing to adapt.
+        """
         require_finite("position measurement", measurement.position, measurement.velocity)
         require_finite("reference", reference.position, reference.velocity, reference.acceleration)
         dt = self._clock.advance(t)

@@ -3,9 +3,13 @@
 Per physics step (1/physics_hz):
 
 1. every ``position_every`` steps, the ground loop takes the newest telemetry
-   sample (noisy, ``delay_s`` old, stamped with its vehicle time), samples the
-   trajectory at that time, runs the position law and eq. (13), and hands the
-   setpoint to the onboard loop;
+   sample that has arrived (noisy, ``sensing.delay_s`` old plus the jitter of
+   ``latency.jitter_s``, stamped with its vehicle time), rolls it forward with the
+   state predictor to when its setpoint will act (:mod:`quadii.control.predictor`;
+   the sample's age is known exactly here and the uplink estimate is the scenario's
+   ``latency.uplink_s``), samples the trajectory at that time, runs the position law
+   and eq. (13), and sends the setpoint to the onboard loop, where it arrives
+   ``latency.uplink_s`` (plus jitter) later, in arrival order;
 2. every ``attitude_every`` steps, the onboard loop turns the setpoint and its
    attitude estimate into rotor-speed commands;
 3. the world integrates the rigid body (RK4) under the disturbances.
@@ -23,11 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.predictor import StatePredictor
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.model.dynamics import RigidBodyState
+from quadii.rotation import body_z_axis
 from quadii.sim.scenario import Scenario
 from quadii.sim.world import SimulatedWorld
-from quadii.types import ZERO3, ReferenceSample, VehicleState
+from quadii.types import ZERO3, AttitudeThrustSetpoint, ReferenceSample, Vec3, VehicleState
 
 #: A flight counts as diverged past these (position error m, tilt rad).
 DIVERGED_POSITION_ERROR_M = 5.0
@@ -115,16 +121,100 @@ class ClosedLoopSim:
         self.position_controller: PositionController = make_position_controller(
             c.position_law, scenario.nominal, c.position)
         self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
+        self.predictor = StatePredictor(scenario.nominal.gravity_mps2, c.predictor)
+        self._predict = c.predictor.enabled
         self._last_mb = math.nan
+        self._mb_for_prediction = (c.position.theta_hat_2_initial if c.position_law == "ii"
+                                   else scenario.nominal.mass_over_thrust)
+        lat = scenario.latency
+        self._uplink_steps = round(lat.uplink_s * scenario.rates.physics_hz)
+        self._jitter = lat.jitter_s
+        self._link_rng = np.random.default_rng(scenario.seed + 2) if lat.jitter_s > 0.0 else None
+        #: setpoints on their way up: (arrival physics step, send order, setpoint)
+        self._uplink: list[tuple[int, int, AttitudeThrustSetpoint]] = []
+        self._sent = 0
+        #: downlink with jitter: per measurement step, its delivery step (drawn once, in order)
+        self._arrivals: dict[int, int] = {}
+        self._next_draw = 0
+        self._last_delivered = -1
 
     def ground_step(self, meas: VehicleState) -> ReferenceSample:
-        """The ground's position loop on one telemetry sample; hands the setpoint onboard."""
-        ref = self.scenario.trajectory.sample(meas.t)
-        cmd = self.position_controller.update(meas.t, meas, ref)
+        """The ground's position loop on one telemetry sample; sends the setpoint onboard."""
+        t_now = self.world.t
+        if self._predict:
+            uplink = self.scenario.latency.uplink_s
+            t_effect = meas.t + (t_now - meas.t) + uplink
+            t_f = meas.t + self.predictor.horizon(t_now - meas.t, uplink)
+            if t_f < t_effect:
+                t_effect = t_f
+            mb = self._last_mb if self._last_mb == self._last_mb else self._mb_for_prediction
+            state = self.predictor.predict(meas, t_f, mb)
+        else:
+            state = meas
+        t = state.t
+        ref = self.scenario.trajectory.sample(t)
+        cmd = self.position_controller.update(t, state, ref)
         self._last_mb = cmd.mb_estimate
-        sp = self.mapper.update(meas.t, cmd.u, ref.yaw, ref.yaw_rate)
-        self.onboard.set_setpoint(sp)
+        sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
+        if self._predict:
+            self.predictor.record(t_effect, _u_of(sp))
+        self._send(sp)
         return ref
+
+    def _send(self, sp: AttitudeThrustSetpoint) -> None:
+        """The setpoint to the onboard loop, now or after the uplink delay (plus jitter)."""
+        delay = self._uplink_steps
+        if self._link_rng is not None:
+            jitter = self._link_rng.uniform(-self._jitter, self._jitter)
+            delay = max(0, round(delay + jitter * self.scenario.rates.physics_hz))
+        if delay == 0 and not self._uplink:
+            self.onboard.set_setpoint(sp)
+            return
+        self._uplink.append((self.world.steps + delay, self._sent, sp))
+        self._sent += 1
+        self._uplink.sort()
+
+    def _advance(self, n: int) -> None:
+        """n physics steps, delivering the setpoints that arrive in between at their step."""
+        world = self.world
+        end = world.steps + n
+        while self._uplink and self._uplink[0][0] <= end:
+            due, _, sp = self._uplink[0]
+            if due > world.steps:
+                world.advance(due - world.steps)
+            self._uplink.pop(0)
+            self.onboard.set_setpoint(sp)
+        if end > world.steps:
+            world.advance(end - world.steps)
+
+    def _telemetry(self) -> VehicleState | None:
+        """The newest telemetry sample that has reached the ground now (None: nothing new).
+
+        Without jitter: the sensor's sample, ``sensing.delay_s`` old. With jitter: samples are
+        taken every ground period and each is delivered ``delay_s`` plus a uniform draw in
+        [-jitter_s, +jitter_s] later (at least 0); the newest delivered one is used, once.
+        """
+        world = self.world
+        if self._link_rng is None:
+            return world.telemetry()
+        every = self.scenario.rates.position_every
+        hz = self.scenario.rates.physics_hz
+        delay = self.scenario.sensing.delay_s
+        now = world.steps
+        while self._next_draw <= now:       # draw each measurement's delivery step, in order
+            j = self._link_rng.uniform(-self._jitter, self._jitter)
+            self._arrivals[self._next_draw] = self._next_draw + max(0, round((delay + j) * hz))
+            self._next_draw += every
+        newest = -1
+        for m, due in self._arrivals.items():
+            if due <= now and m > newest:
+                newest = m
+        for m in [m for m in self._arrivals if m <= newest]:
+            del self._arrivals[m]
+        if newest <= self._last_delivered:
+            return None
+        self._last_delivered = newest
+        return world.sensor.sample(newest / hz + delay)
 
     def run(self, duration_s: float | None = None) -> SimResult:
         sc = self.scenario
@@ -137,12 +227,12 @@ class ClosedLoopSim:
         wall0 = time.perf_counter()
         for k in range(0, n_steps, pos_every):
             # a ground tick, then the physics steps up to the next one
-            meas = world.telemetry()
+            meas = self._telemetry()
             t_now = world.t
             ref_now: ReferenceSample | None = None
             if meas is not None:
                 ref = self.ground_step(meas)
-                if meas.t == t_now:     # undelayed telemetry: the ground sampled the same time
+                if ref.t == t_now:      # undelayed (or exactly predicted) time: the same reference
                     ref_now = ref
             if ref_now is None:         # the reference at the true time, for the score
                 ref_now = sc.trajectory.sample(t_now)
@@ -151,7 +241,10 @@ class ClosedLoopSim:
             if reason:
                 diverged = True
                 break
-            world.advance(min(pos_every, n_steps - k))
+            if self._uplink or self._link_rng is not None:
+                self._advance(min(pos_every, n_steps - k))
+            else:
+                world.advance(min(pos_every, n_steps - k))
         wall = time.perf_counter() - wall0
         return self._score(trace, world.t, wall, diverged, reason)
 
@@ -202,6 +295,13 @@ class ClosedLoopSim:
             mb_estimate=mb_final, mb_true=mb_true, sim_seconds=sim_seconds,
             wall_seconds=wall, diverged=diverged, diverged_reason=reason, trace=arrays,
         )
+
+
+def _u_of(sp: AttitudeThrustSetpoint) -> Vec3:
+    """The u = f_bar R_d e3 a setpoint asks for (after the mapper's limits), world ENU, rad^2/s^2."""
+    zx, zy, zz = body_z_axis(sp.attitude)
+    f = sp.collective
+    return (f * zx, f * zy, f * zz)
 
 
 def simulate(scenario: Scenario) -> SimResult:

@@ -57,6 +57,24 @@ class LoopRates:
 
 
 @dataclass(frozen=True, slots=True)
+class LatencyParams:
+    """The in-process link's latency beyond ``sensing.delay_s`` (the downlink's fixed part).
+
+    Attributes:
+        uplink_s: delay of every setpoint from the ground to the onboard loop, s.
+        jitter_s: half-width of a uniform draw added to each telemetry sample's and each
+            setpoint's delay (the sum clipped at 0), s; seeded from the scenario's seed.
+    """
+
+    uplink_s: float = 0.0
+    jitter_s: float = 0.0
+
+    @property
+    def ideal(self) -> bool:
+        return self.uplink_s == 0.0 and self.jitter_s == 0.0
+
+
+@dataclass(frozen=True, slots=True)
 class InitialState:
     """Where the vehicle starts: world ENU position (m) and yaw (rad); z = 0 is on the ground."""
 
@@ -86,6 +104,8 @@ class Scenario:
     score_after_s: float
     seed: int
     start_from_state: bool
+    #: the in-process link's uplink delay and jitter (``latency:``); the downlink's is ``sensing.delay_s``
+    latency: LatencyParams = LatencyParams()
     #: faults of the vehicle's MAVLink link (``quadii sim``): the ``link_faults:`` mapping, see link/faults.py
     link_faults: FaultConfig = NO_FAULTS
 
@@ -95,6 +115,16 @@ class Scenario:
         c = replace(c, position_law=position_law or c.position_law,
                     attitude_law=attitude_law or c.attitude_law)
         return replace(self, controller=c)
+
+    def with_predictor(self, enabled: bool) -> Scenario:
+        """The same scenario with the ground's state predictor on or off."""
+        c = self.controller
+        return replace(self, controller=replace(c, predictor=replace(c.predictor, enabled=enabled)))
+
+    def with_latency(self, downlink_s: float, uplink_s: float, jitter_s: float) -> Scenario:
+        """The same scenario with these delays each way (s) and jitter (s)."""
+        return replace(self, sensing=replace(self.sensing, delay_s=downlink_s),
+                       latency=LatencyParams(uplink_s=uplink_s, jitter_s=jitter_s))
 
 
 def _resolve(base: Path, ref: str, kind: str) -> Path:
@@ -185,11 +215,17 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
             raise ConfigError(f"--duration {duration_s!r}: expected a number of seconds > 0")
         duration = duration_s
     score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
+    lat_node = node.child("latency", default_empty=True)
+    latency = LatencyParams(
+        uplink_s=lat_node.number("uplink_s", 0.0, minimum=0.0, maximum=1.0, unit="s"),
+        jitter_s=lat_node.number("jitter_s", 0.0, minimum=0.0, maximum=0.2, unit="s"),
+    )
+    lat_node.finish()
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
-        start_from_state=start_from_state, link_faults=link_faults,
+        start_from_state=start_from_state, latency=latency, link_faults=link_faults,
     )
