@@ -14,6 +14,7 @@ from quadii.control.gains import AttitudeGains, PositionGains, SetpointLimits
 from quadii.control.ii_position import IIAdaptivePositionController
 from quadii.control.nominal_attitude import NominalAttitudeController
 from quadii.control.nominal_position import NominalPositionController
+from quadii.control.predictor import PredictorConfig
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ControlError
 from quadii.model.params import VehicleParams
@@ -216,6 +217,50 @@ def test_ii_estimates_are_projected_into_their_bounds(nominal: VehicleParams) ->
     assert max(abs(v) for v in c.e_I) <= max(PositionGains().integral_limit_m_s) + 1e-12
 
 
+def _self_landing(c: Any, adapt_from: float, seconds: float) -> tuple[list[float], str]:
+    """An uplink cut at 1 m: the vehicle lands itself at 0.5 m/s while the reference holds 1 m.
+
+    ``adapt`` is False from ``adapt_from`` s on. Returns the m/b estimates and the first
+    projection message (what trips the ground's controller failsafe), '' if none.
+    """
+    seen, tripped = [], ""
+    for k in range(round(100 * seconds)):
+        t = 0.01 * k
+        z = max(1.0 - 0.5 * max(t - 1.0, 0.0), 0.0)
+        vz = -0.5 if 0.0 < z < 1.0 else 0.0
+        cmd = c.update(t, VehicleState(t, (0.0, 0.0, z), (0.0, 0.0, vz)), ReferenceSample(t, (0.0, 0.0, 1.0)),
+                       adapt=t < adapt_from)
+        seen.append(cmd.mb_estimate)
+        tripped = tripped or c.projection_active
+    return seen, tripped
+
+
+def test_ii_frozen_adaptation_holds_the_estimates_through_a_self_landing(nominal: VehicleParams) -> None:
+    """Adapting on a vehicle that ignores the setpoints (it lands itself) winds m/b into its bound,
+    the ground's controller failsafe; frozen, the estimates hold still."""
+    _, tripped = _self_landing(IIAdaptivePositionController(nominal, PositionGains()), math.inf, 4.0)
+    assert "m/b estimate" in tripped                              # the spurious failsafe of today
+    c = IIAdaptivePositionController(nominal, PositionGains())
+    seen, tripped = _self_landing(c, 1.0, 4.0)                    # frozen when the cut begins
+    assert tripped == ""
+    held = seen[99]
+    assert all(v == pytest.approx(held, rel=1e-12) for v in seen[100:])
+    # resuming is bumpless: the estimate moves by the integration step only (nothing for dt -> 0),
+    # although beta_2 changed with the errors while frozen
+    t = 3.99 + 1e-7
+    cmd = c.update(t, VehicleState(t, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), ReferenceSample(t, (0.0, 0.0, 1.0)))
+    assert cmd.mb_estimate == pytest.approx(held, rel=1e-3)
+
+
+def test_nominal_law_accepts_adapt(nominal: VehicleParams) -> None:
+    c = NominalPositionController(nominal, PositionGains())
+    ref = ReferenceSample(0.0, (0.0, 0.0, 1.0))
+    a = c.update(0.0, VehicleState(0.0, (0.0, 0.0, 0.9), (0.0, 0.0, 0.0)), ref, adapt=False)
+    c.reset()
+    b = c.update(0.0, VehicleState(0.0, (0.0, 0.0, 0.9), (0.0, 0.0, 0.0)), ref)
+    assert a == b
+
+
 def test_controller_config_dump_round_trips_exactly() -> None:
     """The controller YAML logged with a flight rebuilds the same configuration (replay needs it)."""
     import yaml
@@ -231,7 +276,8 @@ def test_controller_config_dump_round_trips_exactly() -> None:
     from .conftest import CONFIGS
     base = load_controller_config(CONFIGS / "controllers" / "paper-section5.yaml")
     odd = ControllerConfig("nominal", "nominal", PositionGains(k_P=(0.1 + 0.2, 4.0, 1 / 3)), SetpointLimits(),
-                           AttitudeGains(epsilon=0.07))
+                           AttitudeGains(epsilon=0.07),
+                           PredictorConfig(enabled=False, horizon_s=0.1 + 0.02, hold_s=0.005, lag_s=1 / 30))
     for c in (base, odd):
         again = controller_config_from_config(ConfigNode(yaml.safe_load(dump_controller_config(c)), "dump"))
         assert again == c

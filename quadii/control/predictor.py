@@ -164,6 +164,9 @@ class StatePredictor:
         if samples and t_s <= samples[-1][0]:
             return                      # not a newer sample: nothing to learn
         t_prev = samples[-1][0] if samples else t_s
+        if t_s - t_prev > c.bias_window_s:
+            samples.clear()             # a gap (or the vehicle's clock stepped): a new baseline
+            t_prev = t_s
         samples.append((t_s, v_s))
         while len(samples) > 2 and samples[1][0] <= t_s - c.bias_window_s:
             samples.popleft()

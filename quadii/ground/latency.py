@@ -30,7 +30,8 @@ Robustness:
 - Clock jumps (the vehicle's clock reset or stepped): ``jump_samples`` telemetry samples in
   a row, all more than ``jump_threshold_s`` from the median on the same side, restart the
   sample window from them; two TIMESYNC offsets in a row that far from the estimate restart
-  the offset window. No single outlier can do either.
+  the offset window (an exchange faster than the best one so far is simply a better
+  estimate). No single outlier can do either.
 """
 
 from __future__ import annotations
@@ -112,7 +113,9 @@ class DelayEstimator:
         """One completed exchange: its round trip (s, >= 0) and offset (vehicle - ground, s)."""
         if not (math.isfinite(rtt_s) and math.isfinite(offset_s)) or rtt_s < 0.0:
             return                          # untrusted input: a corrupt answer is ignored
-        if self.offset_s is not None and abs(offset_s - self.offset_s) > max(self.jump_threshold_s, rtt_s):
+        best = min(self._rtt)[0] if self._rtt else math.inf
+        if (self.offset_s is not None and rtt_s >= best
+                and abs(offset_s - self.offset_s) > max(self.jump_threshold_s, rtt_s)):
             self._offset_suspect.append((rtt_s, offset_s))
             if len(self._offset_suspect) < 2:
                 return

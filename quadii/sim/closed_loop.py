@@ -153,7 +153,11 @@ class ClosedLoopSim:
             state = meas
         t = state.t
         ref = self.scenario.trajectory.sample(t)
-        cmd = self.position_controller.update(t, state, ref)
+        # adapt only while the vehicle can follow the setpoints: airborne (what a landed detector
+        # reports) and the previous setpoint not cut by the mapper's tilt or thrust limits
+        m = self.mapper
+        adapt = not (self.world.state.on_ground or m.tilt_limited or m.thrust_limited)
+        cmd = self.position_controller.update(t, state, ref, adapt=adapt)
         self._last_mb = cmd.mb_estimate
         sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
         if self._predict:

@@ -1,0 +1,135 @@
+"""The delay estimator (quadii/ground/latency.py): jitter, outliers, clock jumps, asymmetry."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadii.errors import ConfigError
+from quadii.ground.latency import DelayEstimator
+
+
+class Link:
+    """A simulated link: downlink/uplink delays per packet, the vehicle clock = ground + offset."""
+
+    def __init__(self, down: float, up: float, jitter: float, seed: int = 0) -> None:
+        self.down, self.up, self.jitter = down, up, jitter
+        self.rng = np.random.default_rng(seed)
+        self.offset = 50.0
+
+    def draw(self, base: float) -> float:
+        return max(0.0, base + self.rng.uniform(-self.jitter, self.jitter))
+
+    def timesync(self, est: DelayEstimator, now: float, extra_up: float = 0.0) -> None:
+        """An exchange answered at ground time now: (RTT, offset) as TIMESYNC computes them."""
+        up, down = self.draw(self.up) + extra_up, self.draw(self.down)
+        ts1 = now - up - down
+        tc1 = ts1 + up + self.offset              # the vehicle's clock when it answered
+        est.on_timesync(now - ts1, (2.0 * tc1 - ts1 - now) / 2.0)
+
+
+def _fly(link: Link, est: DelayEstimator, n: int, t0: float = 0.0,
+         late: dict[int, float] | None = None) -> list[tuple[float, float, float | None]]:
+    """n telemetry samples at 100 Hz: (true sample delay, horizon_s, sample_age_s) for each."""
+    out = []
+    for k in range(n):
+        now = t0 + 0.01 * k
+        if k % 25 == 0:
+            link.timesync(est, now)
+        d = link.draw(link.down) + (late or {}).get(k, 0.0)
+        e = est.on_sample(now - d + link.offset, now)
+        out.append((d, e.horizon_s, e.sample_age_s))
+    return out
+
+
+def test_nothing_known_before_timesync() -> None:
+    est = DelayEstimator()
+    e = est.on_sample(12.0, 3.0)
+    assert e.horizon_s == 0.0 and e.sample_age_s is None and e.uplink_s is None and e.rtt_s is None
+
+
+def test_jitter_each_samples_own_delay_plus_the_typical_uplink() -> None:
+    """+-10 ms of jitter each way: the horizon follows each sample's real downlink delay (it is
+    measured) plus the median uplink; its error is only the uplink's unknowable jitter share."""
+    link = Link(down=0.03, up=0.03, jitter=0.01, seed=1)
+    est = DelayEstimator()
+    rows = _fly(link, est, 1000)[60:]
+    errors = [h - (d + 0.03) for d, h, _ in rows]
+    assert abs(float(np.median(errors))) < 0.003
+    assert float(np.percentile(np.abs(errors), 95)) < 0.008
+    # the per-sample part is real: horizons spread like the downlink's jitter (not a constant)
+    assert float(np.std([h for _, h, _ in rows])) > 0.004
+    ages = [a for _, _, a in rows if a is not None]
+    assert abs(float(np.median(ages)) - 0.03) < 0.004
+
+
+def test_outliers_do_not_move_the_estimates() -> None:
+    """Late samples (scheduling pauses) and late TIMESYNC answers: the median RTT stays, a late
+    sample's extra delay is used but capped, the others are not affected."""
+    link = Link(down=0.02, up=0.02, jitter=0.002, seed=2)
+    est = DelayEstimator(max_extra_s=0.2)
+    late = {k: 0.5 for k in range(100, 1000, 37)}          # 0.5 s pauses, ~3 % of samples
+    out = []
+    for k in range(1000):
+        now = 0.01 * k
+        if k % 25 == 0:
+            link.timesync(est, now, extra_up=0.4 if k % 75 == 0 else 0.0)   # a third of them late
+        d = link.draw(link.down) + late.get(k, 0.0)
+        out.append((k, d, est.on_sample(now - d + link.offset, now)))
+    rtt = est.rtt_s
+    assert rtt is not None and abs(rtt - 0.04) < 0.005
+    # from a full RTT window on (9 exchanges, 2.25 s: before it, 2 of 4 answers were late)
+    normal = [e.horizon_s - (d + 0.02) for k, d, e in out[250:] if k not in late]
+    assert max(abs(x) for x in normal) < 0.008
+    for k, _, e in out[250:]:
+        if k in late:
+            assert e.horizon_s == pytest.approx(rtt + 0.2, abs=0.01)    # capped at max_extra_s
+    assert est.clock_jumps == 0                               # isolated outliers are not a jump
+
+
+@pytest.mark.parametrize("step", [+2.0, -0.5])
+def test_clock_jump_recovers_within_a_few_samples(step: float) -> None:
+    """The vehicle's clock steps: its samples' delays jump and so do the TIMESYNC offsets.
+    The horizon never uses the stale statistics beyond jump_samples samples, and the age
+    (which needs the offset) is right again after two exchanges."""
+    link = Link(down=0.03, up=0.03, jitter=0.0)
+    est = DelayEstimator(jump_samples=5)
+    _fly(link, est, 300)
+    link.offset += step
+    rows = _fly(link, est, 300, t0=3.0)
+    # until the jump is confirmed a sample can only look late (extra delay capped) or not early
+    for d, h, _ in rows[:4]:
+        assert d + 0.03 - 1e-6 <= h <= d + 0.03 + est.max_extra_s + 1e-6
+    for d, h, _ in rows[4:]:
+        assert h == pytest.approx(d + 0.03, abs=1e-6)         # the horizon is offset-free
+    assert est.clock_jumps == 2                               # samples' window and offset window
+    assert rows[-1][2] == pytest.approx(0.03, abs=1e-6)       # the age, with the new offset
+
+
+def test_asymmetric_link_gives_the_right_sum() -> None:
+    """80 ms up, 10 ms down: TIMESYNC cannot split them (age and uplink come out 45/45), but their
+    sum, which is when the setpoint acts counted from the sample, is right."""
+    link = Link(down=0.01, up=0.08, jitter=0.0)
+    est = DelayEstimator()
+    _fly(link, est, 200)
+    e = est.last
+    assert e.horizon_s == pytest.approx(0.09, abs=1e-6)
+    assert e.sample_age_s == pytest.approx(0.045, abs=1e-6)
+    assert e.uplink_s == pytest.approx(0.045, abs=1e-6)
+
+
+def test_untrusted_inputs_are_ignored_and_bad_settings_refused() -> None:
+    est = DelayEstimator()
+    est.on_timesync(math.nan, 0.0)
+    est.on_timesync(-0.01, 0.0)
+    est.on_timesync(math.inf, 0.0)
+    assert est.rtt_s is None
+    est.on_timesync(0.04, 1.0)
+    before = est.last
+    assert est.on_sample(math.nan, 3.0) is before
+    with pytest.raises(ConfigError, match="window"):
+        DelayEstimator(window=1)
+    with pytest.raises(ConfigError, match="low_quantile"):
+        DelayEstimator(low_quantile=0.7)
