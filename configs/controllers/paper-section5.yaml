@@ -14,6 +14,7 @@ position:
   mb_bounds_ratio: [0.5, 3.0]          # m/b estimate kept within these multiples of m_N/b_N
   damping_bounds_per_s: [0.0, 5.0]     # K/m estimate kept within [lo, hi], 1/s
   integral_limit_m_s: [1.0, 1.0, 0.5]  # |e_I| anti-windup limit, m s
+  delay_scaling: 3.0         # an axis with k_D x round trip above this is time-scaled slower (0: off; docs/latency.md)
 setpoint:
   tilt_max_deg: 35           # largest commanded tilt
   thrust_min: 0.05           # normalized collective limits (f_bar / (4 omega_max^2))
@@ -29,3 +30,12 @@ attitude:
   epsilon: 0.1
   eta_max: 200.0             # bound on eta_hat, rad/s^2
   disturbance_max: 500.0     # bound on D_hat, rad/s^2
+predictor:                   # the ground's state predictor (docs/latency.md)
+  enabled: true              # roll each sample forward to when its setpoint acts onboard
+  horizon_s: auto            # auto: sample age + uplink (TIMESYNC) + hold_s; or a fixed horizon, s
+  hold_s: 0.0                # added to the automatic horizon for the onboard hold, s
+  lag_s: 0.03                # first-order lag of the executed thrust vector (attitude + motors), s
+  max_horizon_s: 0.5         # never predict further than this, s
+  bias_filter_s: 0.5         # time constant of the model-error (acceleration bias) estimate, s; 0: off
+  bias_window_s: 0.5         # baseline of the measured-vs-modelled velocity change, s
+  bias_max_mps2: 3.0         # bound on the bias estimate per axis, m/s^2

@@ -8,7 +8,7 @@ The file format is ``configs/controllers/paper-section5.yaml``: three mappings,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from quadii.configio import ConfigNode
@@ -31,6 +31,8 @@ class PositionGains:
         mb_bounds_ratio: the m/b estimate is kept within [lo, hi] x nominal m_N/b_N.
         damping_bounds_per_s: the K/m estimate is kept within [lo, hi], 1/s.
         integral_limit_m_s: |e_I| limit per axis, m s (anti-windup).
+        delay_scaling: delay-aware gain scaling (see :func:`delay_scaled_gains`): an axis whose
+            k_D times the loop's delay exceeds this has its PID gains time-scaled down; 0: off.
     """
 
     k_P: Vec3 = (4.0, 4.0, 50.0)
@@ -46,6 +48,36 @@ class PositionGains:
     mb_bounds_ratio: tuple[float, float] = (0.5, 3.0)
     damping_bounds_per_s: tuple[float, float] = (0.0, 5.0)
     integral_limit_m_s: Vec3 = (1.0, 1.0, 0.5)
+    delay_scaling: float = 3.0
+
+
+def delay_scaled_gains(gains: PositionGains, delay_s: float) -> PositionGains:
+    """The gains for a loop delay of ``delay_s`` (s): section V's up to a point, then slower.
+
+    The residual of what the predictor cannot know (the uplink's jitter, the attitude and motor
+    response beyond its lag model) grows with the horizon it predicts over; the phase it costs
+    an axis grows with that axis's bandwidth, about k_D. Per axis, with
+    ``kappa = min(1, delay_scaling / (k_D delay))``, the PID gains are time-scaled::
+
+        k_D -> kappa k_D,   k_P -> kappa^2 k_P,   k_I -> kappa^3 k_I
+
+    which keeps the closed-loop poles' damping and moves them by kappa (the same response,
+    1/kappa times slower). kappa = 1, the paper's gains exactly, while k_D delay <= delay_scaling
+    (with the default 3.0: the height loop, k_D = 20, up to 150 ms of round trip; x and y,
+    k_D = 4, up to 750 ms), and always at zero delay. The adaptation gains are not changed.
+    The gains are chosen once per flight (take-off) from the round trip measured then: the
+    law's tuning functions (19) depend on them, so they do not change in flight.
+    """
+    c = gains.delay_scaling
+    if c <= 0.0 or not delay_s > 0.0:
+        return gains
+    kappa = [min(1.0, c / (gains.k_D[i] * delay_s)) for i in range(3)]
+    if kappa == [1.0, 1.0, 1.0]:
+        return gains
+    return replace(gains,
+                   k_D=(gains.k_D[0] * kappa[0], gains.k_D[1] * kappa[1], gains.k_D[2] * kappa[2]),
+                   k_P=(gains.k_P[0] * kappa[0] ** 2, gains.k_P[1] * kappa[1] ** 2, gains.k_P[2] * kappa[2] ** 2),
+                   k_I=(gains.k_I[0] * kappa[0] ** 3, gains.k_I[1] * kappa[1] ** 3, gains.k_I[2] * kappa[2] ** 3))
 
 
 @dataclass(frozen=True, slots=True)
@@ -139,6 +171,7 @@ def position_gains_from_config(node: ConfigNode) -> PositionGains:
         mb_bounds_ratio=(mb_bounds[0], mb_bounds[1]),
         damping_bounds_per_s=(damp[0], damp[1]),
         integral_limit_m_s=_gain(node, "integral_limit_m_s", d.integral_limit_m_s, "m s"),
+        delay_scaling=node.number("delay_scaling", d.delay_scaling, minimum=0.0, maximum=100.0),
     )
     return gains
 
@@ -178,7 +211,7 @@ def attitude_gains_from_config(node: ConfigNode) -> AttitudeGains:
 
 
 def predictor_config_from_config(node: ConfigNode) -> PredictorConfig:
-    """The ``predictor:`` mapping: enabled, horizon_s ("auto" or seconds), hold_s, lag_s, max_horizon_s."""
+    """The ``predictor:`` mapping (the keys of :class:`~quadii.control.predictor.PredictorConfig`)."""
     d = PredictorConfig()
     max_h = node.number("max_horizon_s", d.max_horizon_s, minimum=0.0, maximum=1.0, unit="s")
     horizon: float | None = None
@@ -191,6 +224,9 @@ def predictor_config_from_config(node: ConfigNode) -> PredictorConfig:
         hold_s=node.number("hold_s", d.hold_s, minimum=0.0, maximum=0.1, unit="s"),
         lag_s=node.number("lag_s", d.lag_s, minimum=0.0, maximum=0.5, unit="s"),
         max_horizon_s=max_h,
+        bias_filter_s=node.number("bias_filter_s", d.bias_filter_s, minimum=0.0, maximum=100.0, unit="s"),
+        bias_window_s=node.number("bias_window_s", d.bias_window_s, minimum=0.02, maximum=1.0, unit="s"),
+        bias_max_mps2=node.number("bias_max_mps2", d.bias_max_mps2, minimum=0.0, maximum=20.0, unit="m/s^2"),
     )
     node.finish()
     return config
@@ -232,7 +268,7 @@ def dump_controller_config(c: ControllerConfig) -> str:
             "sigma_2": list(p.sigma_2), "mb_estimator": p.mb_estimator,
             "theta_hat_1_initial": list(p.theta_hat_1_initial), "theta_hat_2_initial": p.theta_hat_2_initial,
             "mb_bounds_ratio": list(p.mb_bounds_ratio), "damping_bounds_per_s": list(p.damping_bounds_per_s),
-            "integral_limit_m_s": list(p.integral_limit_m_s),
+            "integral_limit_m_s": list(p.integral_limit_m_s), "delay_scaling": p.delay_scaling,
         },
         "setpoint": {
             "tilt_max_deg": math.degrees(s.tilt_max_rad), "thrust_min": s.thrust_min, "thrust_max": s.thrust_max,
@@ -247,7 +283,8 @@ def dump_controller_config(c: ControllerConfig) -> str:
             "enabled": c.predictor.enabled,
             "horizon_s": "auto" if c.predictor.horizon_s is None else c.predictor.horizon_s,
             "hold_s": c.predictor.hold_s, "lag_s": c.predictor.lag_s,
-            "max_horizon_s": c.predictor.max_horizon_s,
+            "max_horizon_s": c.predictor.max_horizon_s, "bias_filter_s": c.predictor.bias_filter_s,
+            "bias_window_s": c.predictor.bias_window_s, "bias_max_mps2": c.predictor.bias_max_mps2,
         },
     }
     return yaml.safe_dump(data, sort_keys=False)

@@ -73,7 +73,7 @@ class PredictorConfig:
     horizon_s: float | None = None
     hold_s: float = 0.0
     lag_s: float = 0.03
-    max_horizon_s: float = 0.3
+    max_horizon_s: float = 0.5
     bias_filter_s: float = 0.5
     bias_window_s: float = 0.5
     bias_max_mps2: float = 3.0
@@ -137,22 +137,26 @@ class StatePredictor:
             return c.horizon_s
         return sample_age_s + uplink_s + c.hold_s
 
-    def predict(self, state: VehicleState, t_f: float, mb: float, learn: bool = True) -> VehicleState:
+    def predict(self, state: VehicleState, t_f: float, mb: float, airborne: bool = True) -> VehicleState:
         """The state at vehicle time t_f (s) from ``state`` (taken at state.t) with m/b = mb.
 
-        ``learn``: update the bias estimate with this sample (False while the vehicle does not
-        follow the setpoints: on the ground, not in offboard). Attitude and body rates are
+        ``airborne=False`` (the vehicle's landed detector says it is on the ground): the ground
+        holds it, whatever the model says the thrust would do: the sample's position and
+        velocity are returned at t_f, and nothing is learned. Attitude and body rates are
         passed through (the position law uses neither).
         """
         if not (mb > 0.0 and math.isfinite(mb)):
             raise ValueError(f"predictor m/b = {mb!r}: expected a finite value > 0")
         inv_mb = 1.0 / mb
         t_s = state.t
-        if learn and self.config.bias_filter_s > 0.0:
+        if airborne and self.config.bias_filter_s > 0.0:
             self._learn_bias(t_s, state.velocity, inv_mb)
         horizon = min(t_f - t_s, self.config.max_horizon_s)
         if not horizon > 0.0:
             return state
+        if not airborne:
+            return VehicleState(t=t_s + horizon, position=state.position, velocity=state.velocity,
+                                attitude=state.attitude, body_rates=state.body_rates)
         p, v = self._propagate(state.position, state.velocity, t_s, t_s + horizon, inv_mb, self.bias)
         return VehicleState(t=t_s + horizon, position=p, velocity=v, attitude=state.attitude,
                             body_rates=state.body_rates)

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.gains import delay_scaled_gains
 from quadii.control.predictor import StatePredictor
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.model.dynamics import RigidBodyState
@@ -118,8 +119,10 @@ class ClosedLoopSim:
         self.world = SimulatedWorld(scenario)
         self.world.motors_enabled = True    # in-process: the vehicle is armed from t = 0
         self.onboard = self.world.onboard
+        # the round trip the ground would measure before take-off sets the delay-aware gains
+        self.round_trip_s = scenario.sensing.delay_s + scenario.latency.uplink_s
         self.position_controller: PositionController = make_position_controller(
-            c.position_law, scenario.nominal, c.position)
+            c.position_law, scenario.nominal, delay_scaled_gains(c.position, self.round_trip_s))
         self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
         self.predictor = StatePredictor(scenario.nominal.gravity_mps2, c.predictor)
         self._predict = c.predictor.enabled
@@ -148,7 +151,7 @@ class ClosedLoopSim:
             if t_f < t_effect:
                 t_effect = t_f
             mb = self._last_mb if self._last_mb == self._last_mb else self._mb_for_prediction
-            state = self.predictor.predict(meas, t_f, mb)
+            state = self.predictor.predict(meas, t_f, mb, airborne=not self.world.state.on_ground)
         else:
             state = meas
         t = state.t
