@@ -141,6 +141,7 @@ class Injector:
             last = d.last_state
             last_attitude = d.last_attitude
             streaming = d.last_setpoint is not None
+            rejections_before = dict(d.rejections)
             out = d.on_frame(rx, f.wall)
             after = telemetry_counts(d)
             delta = tuple(a - b for a, b in zip(after, before, strict=True))
@@ -150,9 +151,18 @@ class Injector:
             elif isinstance(rx.message, LocalPosition):
                 m = rx.message
                 assert rx.nonfinite == (not all(math.isfinite(v) for v in (*m.position, *m.velocity)))
+                why = {k: n - rejections_before.get(k, 0) for k, n in d.rejections.items()
+                       if n != rejections_before.get(k, 0)}
                 if rx.nonfinite or (last is not None and m.t <= last.t):
                     assert delta == (0, 1, 0, 0), (m, last)
                     assert d.last_state is last
+                elif why == {"vehicle clock": 1}:
+                    # stamped off the vehicle's clock (TIMESYNC, or faster than the wall clock allows)
+                    assert delta == (0, 1, 0, 0) and d.last_state is last, (m, last)
+                elif why == {"position and velocity disagree": 1}:
+                    assert delta == (0, 0, 1, 0) and d.last_state is last, (m, last)
+                elif not d.telemetry_trusted and delta == (0, 0, 0, 0):
+                    assert d.last_state is last         # the stream is untrusted: the ground flies blind
                 else:
                     # the glitch filter: a sample far from where the last one predicts is held back
                     # (while setpoints stream: the last one is repeated meanwhile)

@@ -350,7 +350,7 @@ def test_refused_disarm_backs_off_tells_the_operator_once_and_gives_up() -> None
         outcome, director, events = fly(ground, config=config, max_wall_s=90)
         assert not handle.error, handle.error
         still_armed = handle.autopilot.armed
-    assert outcome is Outcome.REFUSED and int(outcome) == 6
+    assert outcome is Outcome.LEFT_ARMED and int(outcome) == 10      # its own exit code
     assert still_armed
     # asked after 0, 1, 2 and 4 s (back-off), not every second: 4 requests in the 8 s allowed
     assert len(calls) == 4 == director.stats.disarm_refusals, calls
@@ -360,7 +360,7 @@ def test_refused_disarm_backs_off_tells_the_operator_once_and_gives_up() -> None
     texts = [f"{e.kind}: {e.text}" for e in events]
     tell = [t for t in texts if "disarm it by RC or its kill switch" in t and "refused to disarm 3 times" in t]
     assert len(tell) == 1 and tell[0].startswith("error:"), texts   # an error: --quiet shows it too
-    assert any(t.startswith("error:") and "still armed" in t and "quadii stops" in t for t in texts), texts
+    assert any(t.startswith("error:") and "still ARMED" in t and "quadii stops" in t for t in texts), texts
     # zero thrust, level, all along the wait
     assert director.last_setpoint is not None and director.last_setpoint.thrust == 0.0
     assert director.summary()["disarm_refusals"] == 4

@@ -62,9 +62,17 @@ class GroundConfig:
         disarm_warn_after: refused disarm requests after touchdown before the operator is told to
             disarm by RC or the kill switch (requests are repeated after 1, 2, 4, 8, 8, ... s).
         disarm_timeout_s: still armed this long after the first disarm request, wall s -> stop
-            asking and end (exit code 6); zero thrust is streamed until then.
+            asking and end (exit code 10, the vehicle left armed); zero thrust is streamed until then.
         log_min_free_mb: refuse to start when the flight log's file system has less free space
             than this, MB (10^6 bytes; 0: no check).
+        vehicle_clock_tolerance_s: a position sample stamped further than this (vehicle s, plus the
+            round trip) from the vehicle clock predicted by TIMESYNC is rejected.
+        max_velocity_inconsistency_m: over ~0.5 s the position must move as the reported velocity
+            integrates to, within this, m (else the sample is rejected).
+        max_rejected_fraction: more than this fraction of the latest 100 position samples rejected
+            (clock, order, glitch, consistency) -> the stream is untrusted: blind level descent.
+        blind_descent_max_s: a blind (no position) descent is taken as landed and disarmed after at
+            most this long, wall s (sooner from a low height, or when the vehicle reports ON_GROUND).
     """
 
     system_id: int = 255
@@ -104,6 +112,10 @@ class GroundConfig:
     disarm_warn_after: int = 3
     disarm_timeout_s: float = 60.0
     log_min_free_mb: float = 100.0
+    vehicle_clock_tolerance_s: float = 0.5
+    max_velocity_inconsistency_m: float = 0.15
+    max_rejected_fraction: float = 0.3
+    blind_descent_max_s: float = 15.0
 
 
 def ground_config_from_node(node: ConfigNode) -> GroundConfig:
@@ -156,6 +168,14 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
         disarm_timeout_s=node.number("disarm_timeout_s", d.disarm_timeout_s, minimum=1.0, maximum=3600.0,
                                      unit="s"),
         log_min_free_mb=node.number("log_min_free_mb", d.log_min_free_mb, minimum=0.0, unit="MB"),
+        vehicle_clock_tolerance_s=node.number("vehicle_clock_tolerance_s", d.vehicle_clock_tolerance_s,
+                                              minimum=0.01, maximum=60.0, unit="s"),
+        max_velocity_inconsistency_m=node.number("max_velocity_inconsistency_m", d.max_velocity_inconsistency_m,
+                                                 minimum=0.01, maximum=100.0, unit="m"),
+        max_rejected_fraction=node.number("max_rejected_fraction", d.max_rejected_fraction, minimum=0.01,
+                                          maximum=1.0),
+        blind_descent_max_s=node.number("blind_descent_max_s", d.blind_descent_max_s, minimum=1.0, maximum=120.0,
+                                        unit="s"),
     )
     if cfg.vehicle_system_id == cfg.system_id:
         raise node.error("vehicle_system_id", cfg.vehicle_system_id,

@@ -4,12 +4,12 @@ Feed it every decoded frame (:meth:`FlightDirector.on_frame`) and call
 :meth:`FlightDirector.poll` often; both return the messages to send. ``now`` is
 the ground's monotonic wall clock (s) and drives the protocol timeouts; the
 position controller runs on the **vehicle's** telemetry timestamps, one update
-per LOCAL_POSITION_NED sample, each answered by one SET_ATTITUDE_TARGET.
+per accepted LOCAL_POSITION_NED sample, each answered by one SET_ATTITUDE_TARGET.
 
-Phases (each step has a timeout and a message when it fails)::
+Phases (the legal changes are one table, :data:`quadii.ground.phases.TRANSITIONS`)::
 
     CONNECT    wait for the vehicle's HEARTBEAT, pick the profile, ask for telemetry rates
-    PREFLIGHT  telemetry rates, valid position, battery, link budget
+    PREFLIGHT  telemetry rates, valid position, battery, link budget, round trip, the plan
     STREAM     idle setpoints (level, zero thrust) for > 1 s: PX4 needs them before OFFBOARD
     ARM        arm, confirmed from HEARTBEAT
     OFFBOARD   switch mode, confirmed from HEARTBEAT (not from the ACK)
@@ -19,179 +19,80 @@ Phases (each step has a timeout and a message when it fails)::
     DISARM     disarm, confirmed from HEARTBEAT
     DONE / FAILED
 
-Ground-side failsafes (each one an event): stale telemetry -> level, slowly
-descending attitude until telemetry returns, then land; the link device failing
-(:meth:`FlightDirector.link_lost`, from the runner) -> the same, and land once it is
-reopened (the trajectory is never resumed); geofence -> land; a non-finite value or
-the adaptive estimate leaving its bounds -> the nominal law (eq. 47) or land; the
-user's abort -> land and disarm; a second abort -> disarm now. A refused disarm
-after touchdown is asked again after 1, 2, 4, 8, 8, ... s while zero thrust is
-streamed; after ``disarm_warn_after`` refusals the operator is told to disarm by RC
-or the kill switch, and after ``disarm_timeout_s`` the director stops (REFUSED).
+The parts: the position samples pass :mod:`~quadii.ground.telemetry_gate` (clock, order,
+glitches, consistency); the law runs in :mod:`~quadii.ground.control_step` (shared with replay
+and simulate); the failsafes are the objects of :mod:`~quadii.ground.failsafes` in priority
+order; the state between frames is one :class:`~quadii.ground.flight_state.FlightState`.
+
+Once the vehicle may be armed, every way out goes through DISARM: a refusal after arming
+(say, an OFFBOARD that never shows) disarms, sees the disarm confirmed, then ends with the
+refusal's outcome; a disarm that is never confirmed ends ``LEFT_ARMED`` (exit code 10) with one
+line saying so. Only a lost link ends without it, saying the vehicle may still be armed.
+A refused disarm after touchdown is asked again after 1, 2, 4, 8, 8, ... s while zero thrust
+is streamed; after ``disarm_warn_after`` refusals the operator is told to disarm by RC or the
+kill switch, and after ``disarm_timeout_s`` the director stops.
 """
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
-from dataclasses import dataclass, field
 
-from link.budget import LinkBudget, link_budget
-from link.commands import CommandSender, CommandStatus, set_message_interval
-from link.heartbeat import HeartbeatSupervisor, gcs_heartbeat, is_vehicle_heartbeat
+from link.budget import LinkBudget
 from link.messages import (
-    AttitudeQuaternion,
-    ExtendedSysState,
     LandedState,
     LocalPosition,
     Message,
     Received,
     SetAttitudeTarget,
-    StatusText,
-    SysStatus,
 )
-from link.modes import ModeChanger, VehicleProfile, detect_profile, profile_by_name
-from link.statustext import StatusTextAssembler
-from link.timesync import TimeSync
+from link.modes import VehicleProfile, profile_by_name
 from quadii.control.base import PositionCommand
-from quadii.control.factory import PositionController, make_position_controller
+from quadii.control.factory import PositionController
 from quadii.control.gains import ControllerConfig
-from quadii.control.ii_position import IIAdaptivePositionController
-from quadii.control.nominal_position import NominalPositionController
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ControlError
+from quadii.ground import preflight
 from quadii.ground.config import GroundConfig
+from quadii.ground.control_step import ControlStep
+from quadii.ground.failsafes import (
+    PER_SAMPLE,
+    PERIODIC,
+    Action,
+    FailsafeAction,
+    FailsafeKind,
+    FlightContext,
+    first_fired,
+)
+from quadii.ground.flight_plan import landing_plan, takeoff_plan
+from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
+from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
+from quadii.ground.summary import flight_summary
+from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
+from quadii.ground.vehicle_link import VehicleLink
 from quadii.model.params import VehicleParams
 from quadii.rotation import euler_from_quat, quat_from_euler
-from quadii.trajectory import Concat, GoTo, StartFromState, Trajectory
-from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, Vec3, VehicleState
+from quadii.trajectory import Trajectory
+from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, VehicleState
+
+__all__ = ["FLYING", "FlightDirector", "FlightEvent", "FlightRecord", "FlightStats", "Outcome", "Phase",
+           "TrackingScore"]
 
 log = logging.getLogger(__name__)
 
 #: time_boot_ms is a uint32 of ms: a setpoint cannot be stamped later than this, s
 MAX_TIME_BOOT_S = (2**32 - 1) / 1000.0
-MSG_LOCAL_POSITION_NED = 32
-MSG_ATTITUDE_QUATERNION = 31
-MSG_SET_ATTITUDE_TARGET = 82
-MSG_HEARTBEAT = 0
-MSG_SYS_STATUS = 1
-MSG_EXTENDED_SYS_STATE = 245
-MSG_TIMESYNC = 111
 #: a refused disarm is asked again after 1 s, doubling up to this, s (a refusal comes back
 #: within one round trip: asking at once would flood the vehicle with commands it refuses)
 DISARM_RETRY_MAX_S = 8.0
-
-
-class Phase(str, enum.Enum):
-    CONNECT = "connect"
-    PREFLIGHT = "preflight"
-    STREAM = "stream"
-    ARM = "arm"
-    OFFBOARD = "offboard"
-    TAKEOFF = "takeoff"
-    TRAJECTORY = "trajectory"
-    LAND = "land"
-    DISARM = "disarm"
-    DONE = "done"
-    FAILED = "failed"
-
-
-FLYING = (Phase.TAKEOFF, Phase.TRAJECTORY, Phase.LAND)
-
-
-class Outcome(enum.IntEnum):
-    """How a flight ended; the value is ``quadii fly``'s exit code (see the README)."""
-
-    COMPLETED = 0
-    FAILED = 1
-    LINK_LOST = 3
-    NO_VEHICLE = 4
-    PREFLIGHT_FAILED = 5
-    REFUSED = 6
-    FAILSAFE_LANDED = 7
-    ABORTED_LANDED = 8
-    KILLED = 9
-
-
-@dataclass(frozen=True, slots=True)
-class FlightEvent:
-    """Something the operator must see and the log must keep.
-
-    Attributes:
-        t_wall: ground monotonic time, s. t_vehicle: vehicle time, s (None before telemetry).
-        kind: "phase", "failsafe", "info", "warning", "error" or "statustext".
-        text: one line for the screen.
-    """
-
-    t_wall: float
-    t_vehicle: float | None
-    kind: str
-    text: str
-
-
-@dataclass
-class FlightStats:
-    telemetry_samples: int = 0
-    telemetry_rejected: int = 0
-    setpoints_sent: int = 0
-    stale_descent_setpoints: int = 0
-    telemetry_glitches: int = 0
-    foreign_frames: int = 0
-    disarm_refusals: int = 0
-    link_losses: int = 0
-
-
-@dataclass
-class TrackingScore:
-    """Running RMS and max of the position error per axis (world ENU, m), in constant memory.
-
-    A flight of any length keeps four numbers per axis here instead of every sample, so a
-    30-minute flight's memory stays flat (the samples themselves are in the MCAP log).
-    """
-
-    count: int = 0
-    sum_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    max_abs: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-    def add(self, e: Vec3) -> None:
-        """One error sample e_P = xi - xi_d, m."""
-        self.count += 1
-        for i in range(3):
-            v = e[i]
-            self.sum_sq[i] += v * v
-            if abs(v) > self.max_abs[i]:
-                self.max_abs[i] = abs(v)
-
-    def rms(self) -> list[float]:
-        """RMS per axis, m (NaN before the first sample)."""
-        return [math.sqrt(q / self.count) if self.count else math.nan for q in self.sum_sq]
-
-    def max(self) -> list[float]:
-        """Largest |error| per axis, m (NaN before the first sample)."""
-        return list(self.max_abs) if self.count else [math.nan] * 3
-
-
-@dataclass
-class FlightRecord:
-    """What the director did, for the summary and the log (times in s).
-
-    ``keep_samples``: also keep every trajectory-phase (t, xi_d) and (t, e_P) in ``references``
-    and ``errors`` (tests and benchmarks that compare against the truth; memory grows with the
-    flight, ~0.5 kB per control step). Off in ``quadii fly``: the log has them.
-    """
-
-    phases: list[tuple[str, float, float | None]] = field(default_factory=list)   # (phase, wall, vehicle)
-    failsafes: list[tuple[str, str, float | None]] = field(default_factory=list)   # (kind, reason, vehicle t)
-    #: vehicle time the trajectory phase began (scores count from here + score_after_s)
-    trajectory_t0: float | None = None
-    #: the score of the trajectory phase from trajectory_t0 + the director's score_after_s
-    score: TrackingScore = field(default_factory=TrackingScore)
-    #: control steps of the trajectory phase (scored or not)
-    trajectory_steps: int = 0
-    keep_samples: bool = False
-    errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
-    references: list[tuple[float, Vec3]] = field(default_factory=list)           # (vehicle t, xi_d)
+#: an EXTENDED_SYS_STATE older than this (wall s) does not say the vehicle is on the ground
+LANDED_STATE_FRESH_S = 1.0
+#: the level, slowly descending setpoints of a blind descent go out this often, wall s
+BLIND_SEND_PERIOD_S = 0.02
+#: a fault landing holds the horizontal position measured when it began; a measurement farther
+#: than this from it moves the hold point there instead (the position that tripped the fault may
+#: have been a bogus one: never steer back to it from afar), m
+HOLD_RELATCH_M = 1.0
 
 
 class FlightDirector:
@@ -216,8 +117,6 @@ class FlightDirector:
         self.trajectory = trajectory
         self.baud = baud
         self.signed = signed
-        self._profile_name = profile
-        self.profile: VehicleProfile | None = profile_by_name(profile) if profile else None
         self.phase = Phase.CONNECT
         self.outcome: Outcome | None = None
         self.events: list[FlightEvent] = []
@@ -225,90 +124,122 @@ class FlightDirector:
         #: the trajectory phase is scored from this long after it began, vehicle s
         self.score_after_s = 10.0
         self.stats = FlightStats()
-        own = config.system_id
-        # vehicle_system_id 0: the first flight controller heard becomes the vehicle
-        self._hb = HeartbeatSupervisor(gcs_heartbeat(), own_sysid=own, peer_sysid=config.vehicle_system_id or None)
-        #: flight controllers heard other than the one flown: system id -> when first heard, wall s
-        self.other_vehicles: dict[int, float] = {}
-        self._commands = CommandSender(own_system=own, own_component=config.component_id,
-                                       timeout=config.command_timeout_s, tries=config.command_tries)
-        self._modes: ModeChanger | None = None
-        self._timesync = TimeSync(own_sysid=own, period=config.timesync_period_s)
-        self._statustext = StatusTextAssembler()
-        self.vehicle: tuple[int, int] | None = None
-        self.position_controller: PositionController = make_position_controller(
-            controller.position_law, nominal, controller.position)
-        self.law = controller.position_law
-        self.mapper = ThrustAttitudeMapper(nominal, controller.setpoint)
+        self.state = FlightState()
+        self.link = VehicleLink(config, profile_by_name(profile) if profile else None)
+        self._gate = PositionGate(GateLimits(
+            clock_tolerance_s=config.vehicle_clock_tolerance_s, max_position_jump_m=config.max_position_jump_m,
+            glitch_accept_after=config.glitch_accept_after,
+            max_inconsistency_m=config.max_velocity_inconsistency_m,
+            max_rejected_fraction=config.max_rejected_fraction), self.link.clock)
+        self.step = ControlStep(nominal, controller)
         # telemetry
         self.last_state: VehicleState | None = None
-        self.last_attitude: Quat | None = None
         self.last_telemetry_wall: float | None = None
-        self._last_vehicle_frame_wall: float | None = None     # wall s of the flight controller's latest frame
-        self.battery_v: float | None = None
-        self.landed_state: int | None = None
+        self._height_at_blind: float | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
-        # flight state
-        self._phase_since = 0.0
         self._plan: Trajectory | None = None
-        self._plan_t0 = 0.0
-        self._land_started_t: float | None = None
-        self._touchdown_since: float | None = None
-        self._aborting = False          # stop at the next opportunity (operator or link loss)
-        self._operator_abort = False    # ... and it was the operator's (exit code 8)
-        self._failsafe_landing = False
-        self._stale = False
-        self._stale_why = "after stale telemetry"
-        self._stale_next_send = 0.0
-        self._killed = False
+        self._started = False
         self.last_setpoint: AttitudeThrustSetpoint | None = None
         self.last_command: PositionCommand | None = None
         self.last_reference: ReferenceSample | None = None
         self._out: list[Message] = []
-        self._streamed_since: float | None = None
-        self._started = False
-        self._glitches_in_a_row = 0
-        self._outside_count = 0
-        self._land_in_place = False
-        self._vehicle_in_charge = False     # it left offboard in flight (its failsafe, the pilot)
-        self._disarm_retry_at: float | None = None
-        self._disarm_first_at: float | None = None
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
         self.mb_true: float | None = None
 
-    # ================================================================== helpers
+    # ================================================================== what it shows
     @property
     def finished(self) -> bool:
         return self.phase in (Phase.DONE, Phase.FAILED)
 
     @property
+    def position_controller(self) -> PositionController:
+        """The position law in use (it changes when the I&I law faults)."""
+        return self.step.controller
+
+    @property
+    def law(self) -> str:
+        return self.step.law
+
+    @property
+    def mapper(self) -> ThrustAttitudeMapper:
+        return self.step.mapper
+
+    @property
+    def profile(self) -> VehicleProfile | None:
+        return self.link.profile
+
+    @property
+    def vehicle(self) -> tuple[int, int] | None:
+        """The flight controller flown (system, component), None until its HEARTBEAT."""
+        return self.link.vehicle
+
+    @property
+    def other_vehicles(self) -> dict[int, float]:
+        """Flight controllers heard other than the one flown: system id -> first heard, wall s."""
+        return self.link.other_vehicles
+
+    @property
+    def last_attitude(self) -> Quat | None:
+        return self.link.last_attitude
+
+    @property
+    def battery_v(self) -> float | None:
+        return self.link.battery_v
+
+    @property
+    def landed_state(self) -> int | None:
+        return self.link.landed_state
+
+    @property
     def mode_name(self) -> str | None:
         """The vehicle's mode from its latest HEARTBEAT."""
-        return self._modes.current_mode() if self._modes is not None else None
+        return self.link.mode_name
 
     @property
     def armed(self) -> bool | None:
-        hb = self._modes.last_heartbeat if self._modes is not None else None
-        return None if hb is None else hb.armed
+        """The vehicle's latest HEARTBEAT's armed flag (None before one)."""
+        return self.link.armed
 
     @property
     def rtt_s(self) -> float | None:
         """Round-trip time of the link from TIMESYNC (minimum-RTT filter), s."""
-        rtt = self._timesync.rtt_ns
-        return None if rtt is None else rtt / 1e9
+        return self.link.rtt_s
 
     @property
     def recent_rtt_s(self) -> float | None:
         """The link's round trip now (median of the latest 3 TIMESYNC exchanges), s; None before any."""
-        rtt = self._timesync.recent_rtt_ns(3)
-        return None if rtt is None else rtt / 1e9
+        return self.link.recent_rtt_s
 
     @property
     def vehicle_time(self) -> float | None:
         return self.last_state.t if self.last_state else None
 
+    @property
+    def telemetry_trusted(self) -> bool:
+        """False once the position stream is untrusted (too many rejections, or the law failed)."""
+        return not self._gate.untrusted
+
+    @property
+    def rejections(self) -> dict[str, int]:
+        """Position samples rejected by the gate, by reason."""
+        return {k.value: n for k, n in self._gate.counts.items()}
+
+    def take_events(self) -> list[FlightEvent]:
+        out = self.events
+        self.events = []
+        return out
+
+    def summary(self, score_after_s: float | None = None) -> dict[str, object]:
+        """Scores and what happened (the ``--json`` of ``quadii fly``; see :func:`flight_summary`)."""
+        return flight_summary(self, score_after_s)
+
+    def link_budget(self) -> LinkBudget | None:
+        """The serial link budget at the configured rates (None on network links)."""
+        return preflight.serial_link_budget(self.baud, self.config, self.signed)
+
+    # ================================================================== events and phases
     def _event(self, now: float, kind: str, text: str) -> None:
         ev = FlightEvent(now, self.vehicle_time, kind, text)
         self.events.append(ev)
@@ -316,58 +247,46 @@ class FlightDirector:
             kind, logging.INFO)
         log.log(level, "%s: %s", kind, text)
 
-    def _enter(self, phase: Phase, now: float, why: str = "") -> None:
+    def _go(self, trigger: Trigger, now: float, why: str = "") -> None:
+        """Change phase through the table (an illegal change raises ProtocolError: a bug here)."""
+        phase = next_phase(self.phase, trigger)
         self.phase = phase
-        self._phase_since = now
+        self.state.phase_since = now
         self.record.phases.append((phase.value, now, self.vehicle_time))
         self._event(now, "phase", f"{phase.value}" + (f": {why}" if why else ""))
 
     def _fail(self, outcome: Outcome, now: float, text: str) -> None:
+        """End the flight now with ``outcome`` (nothing more can be sent, or nothing was armed)."""
+        if self.phase in ARMED_PHASES and outcome is not Outcome.LEFT_ARMED and self.armed is not False:
+            text += "; the vehicle may still be ARMED: disarm it by RC or its kill switch"
         self._event(now, "error", text)
         self.outcome = outcome
-        self._enter(Phase.FAILED, now, text)
+        self._go(Trigger.FAIL, now, text)
 
-    def _failsafe(self, now: float, kind: str, reason: str, action: str) -> None:
-        self.record.failsafes.append((kind, reason, self.vehicle_time))
-        self._event(now, "failsafe", f"{kind}: {reason} -> {action}")
+    def _refuse_armed(self, outcome: Outcome, now: float, text: str) -> None:
+        """A refusal after arming: disarm (confirmed) first, then end with ``outcome``."""
+        self._event(now, "error", text)
+        self.state.pending_outcome = int(outcome)
+        self.state.pending_text = text
+        self._go(Trigger.DISARM, now, "disarming after: " + text)
+        self._request_disarm(now)
 
-    def take_events(self) -> list[FlightEvent]:
-        out = self.events
-        self.events = []
-        return out
+    def _failsafe(self, now: float, kind: FailsafeKind, reason: str, action: str) -> None:
+        self.record.failsafes.append((kind.value, reason, self.vehicle_time))
+        self._event(now, "failsafe", f"{kind.value}: {reason} -> {action}")
 
     # ================================================================== input
     def on_frame(self, rx: Received, now: float) -> list[Message]:
         """One decoded frame from the link; returns what to send now."""
         if not self._started:
             self._start(now)
-        if rx.sysid not in self.other_vehicles and is_vehicle_heartbeat(rx):
-            self._note_other_vehicle(rx, now)
-        if self.vehicle is not None and rx.sysid != self.vehicle[0]:
-            self.stats.foreign_frames += 1      # another system on the link: never flown by it
-            return self._take_out()
-        self._hb.on_message(rx, now)
-        if self._hb.peer == (rx.sysid, rx.compid):
-            # any frame of the flight controller flown proves it is alive (not a companion
-            # computer's on the same system: the autopilot could be dead while it talks on)
-            self._last_vehicle_frame_wall = now
-        self._commands.on_message(rx, now)
-        if self._modes is not None:
-            self._modes.on_message(rx, now)
-        self._out += self._timesync.on_message(rx, now)
-        m = rx.message
-        if isinstance(m, LocalPosition):
-            self._on_position(m, rx.nonfinite, now)
-        elif isinstance(m, AttitudeQuaternion):
-            if not rx.nonfinite:
-                self.last_attitude = m.attitude
-        elif isinstance(m, SysStatus):
-            self.battery_v = m.battery_voltage
-        elif isinstance(m, ExtendedSysState):
-            self.landed_state = m.landed_state
-        elif isinstance(m, StatusText):
-            for ev in self._statustext.on_message(rx):
-                self._event(now, "statustext", f"vehicle: {ev.line}")
+        out, news = self.link.on_frame(rx, now)
+        self._out += out
+        self.stats.foreign_frames = self.link.foreign_frames
+        for kind, text in news.notes:
+            self._event(now, kind, text)
+        if news.position is not None:
+            self._on_position(news.position, news.nonfinite, now)
         return self._take_out()
 
     def _take_out(self) -> list[Message]:
@@ -377,20 +296,29 @@ class FlightDirector:
 
     def _start(self, now: float) -> None:
         self._started = True
-        self._enter(Phase.CONNECT, now, "waiting for the vehicle's HEARTBEAT")
+        self.phase = Phase.CONNECT
+        self.state.phase_since = now
+        self.record.phases.append((Phase.CONNECT.value, now, None))
+        self._event(now, "phase", "connect: waiting for the vehicle's HEARTBEAT")
 
     # ================================================================== telemetry and control
     def _on_position(self, m: LocalPosition, nonfinite: bool, now: float) -> None:
-        if nonfinite or not all(math.isfinite(v) for v in (*m.position, *m.velocity, m.t)):
+        if nonfinite:
             self.stats.telemetry_rejected += 1
             return
-        if self.last_state is not None and m.t <= self.last_state.t:
-            self.stats.telemetry_rejected += 1      # old or duplicated sample: time must advance
+        verdict = self._gate.judge(m.t, m.position, m.velocity, now, predicting=self.last_setpoint is not None)
+        if verdict.message:
+            self._event(now, "warning", verdict.message)
+        if verdict.rejected is not None:
+            if verdict.rejected in (Rejection.GLITCH, Rejection.INCONSISTENT):
+                self.stats.telemetry_glitches += 1
+                if self.last_setpoint is not None and self.phase in FLYING and not self.state.stale:
+                    self._send_setpoint(self.last_setpoint)     # keep the stream going, trust nothing new
+            else:
+                self.stats.telemetry_rejected += 1
             return
-        if self._glitch(m, now):
-            if self.last_setpoint is not None and self.phase in FLYING:
-                self._send_setpoint(self.last_setpoint)     # keep the stream going, trust nothing new
-            return
+        if verdict.untrusted:
+            return      # accepted by itself, but the stream is not trusted: the ground flies blind
         att = self.last_attitude or (1.0, 0.0, 0.0, 0.0)
         state = VehicleState(t=m.t, position=m.position, velocity=m.velocity, attitude=att)
         self.last_state = state
@@ -398,43 +326,22 @@ class FlightDirector:
         self.last_telemetry_wall = now
         if self.phase is Phase.PREFLIGHT:
             self._rate_window.append(now)       # only the preflight rate check reads it
-        if self._stale:
-            self._stale = False
-            self._event(now, "info", "telemetry back")
-            if self.phase in FLYING:
-                self._begin_land(now, from_state=True, why=self._stale_why)
+        if self.state.stale:
+            self._telemetry_back(now)
         if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM, Phase.DONE):
             self._send_idle(state)
-        elif self.phase in FLYING:
+        elif self.phase in FLYING and not self.state.stale:
             self._control(state, now)
 
-    def _glitch(self, m: LocalPosition, now: float) -> bool:
-        """A position sample far from where the last one predicts (an estimator glitch): reject it.
-
-        After ``glitch_accept_after`` rejections in a row the vehicle really is there (an estimator
-        reset): accept it and say so.
-        """
-        last = self.last_state
-        if last is None or m.t - last.t > 0.5 or self.last_setpoint is None:
-            # nothing to predict from (or nothing to keep sending meanwhile): take the sample
-            self._glitches_in_a_row = 0
-            return False
-        dt = m.t - last.t
-        jump = math.dist(m.position, tuple(last.position[i] + last.velocity[i] * dt for i in range(3)))
-        if jump <= self.config.max_position_jump_m:
-            self._glitches_in_a_row = 0
-            return False
-        self._glitches_in_a_row += 1
-        if self._glitches_in_a_row > self.config.glitch_accept_after:
-            self._event(now, "warning", f"position jumped {jump:.2f} m and stayed: accepted after "
-                        f"{self.config.glitch_accept_after} rejected samples")
-            self._glitches_in_a_row = 0
-            return False
-        self.stats.telemetry_glitches += 1
-        if self._glitches_in_a_row == 1:
-            self._event(now, "warning", f"position sample {_fmt(m.position)} m is {jump:.2f} m from the "
-                        "prediction: rejected as a glitch")
-        return True
+    def _telemetry_back(self, now: float) -> None:
+        """Position samples flow again after a blind stretch: land from where the vehicle is."""
+        st = self.state
+        st.stale = False
+        st.blind_since = None
+        self._height_at_blind = None
+        self._event(now, "info", "telemetry back")
+        if self.phase in FLYING:
+            self._begin_land(now, why=st.stale_why)
 
     def _send_idle(self, state: VehicleState) -> None:
         yaw = euler_from_quat(state.attitude)[2]
@@ -443,238 +350,207 @@ class FlightDirector:
 
     def _streamed_for(self) -> float:
         """Vehicle seconds of setpoint streaming so far (PX4 counts in its own time)."""
-        if self._streamed_since is None or self.last_state is None:
+        if self.state.streamed_since is None or self.last_state is None:
             return 0.0
-        return self.last_state.t - self._streamed_since
+        return self.last_state.t - self.state.streamed_since
 
     def _send_setpoint(self, sp: AttitudeThrustSetpoint) -> None:
         assert self.vehicle is not None
-        if self._streamed_since is None:
-            self._streamed_since = sp.t
+        if self.state.streamed_since is None:
+            self.state.streamed_since = sp.t
         self.last_setpoint = sp
         self.stats.setpoints_sent += 1
         self._out.append(SetAttitudeTarget.from_setpoint(sp, self.vehicle[0], self.vehicle[1]))
 
+    def _context(self, now: float) -> FlightContext:
+        s = self.last_state
+        return FlightContext(
+            now=now, phase=self.phase, state=self.state, config=self.config,
+            last_frame_wall=self.link.last_frame_wall, last_telemetry_wall=self.last_telemetry_wall,
+            position=s.position if s is not None else None, height_at_blind=self._height_at_blind,
+            landed=self.link.on_ground(now), untrusted=self._gate.untrusted,
+            rtt_problem=preflight.rtt_problem(self.recent_rtt_s, self.config),
+            left_offboard=self.link.left_offboard(), mode_name=self.mode_name)
+
     def _control(self, state: VehicleState, now: float) -> None:
+        """One control step on an accepted sample in flight: failsafes, the law, touchdown, the setpoint."""
         assert self._plan is not None
-        if not self._vehicle_in_charge and self._vehicle_left_offboard():
-            # its own failsafe (offboard loss) or the pilot flies it now and our setpoints are
-            # ignored: never go on with the trajectory (we do not ask for offboard again). The law
-            # is not switched here: if the ignored setpoints wind the I&I estimate up to its
-            # bounds, the controller failsafe switches to eq. (47), as replay knows to redo
-            self._vehicle_in_charge = True
-            self._failsafe(now, "mode", f"the vehicle left offboard (mode {self.mode_name})",
-                           "land (the vehicle flies itself until it is back in offboard)")
-            if self.phase is not Phase.LAND:
-                self._begin_land(now, from_state=True, why="the vehicle left offboard")
+        st = self.state
+        st.outside_count = st.outside_count + 1 if preflight.outside_fence(state.position, self.config) else 0
+        fired = first_fired(PER_SAMPLE, self._context(now))
+        if fired is not None:
+            self._apply(fired, now)
         t = state.t
-        ref = self._plan.sample(t - self._plan_t0)
-        if self._land_in_place:
-            # after a fault, do not steer toward any horizontal target (the position that tripped
-            # the fault may be a bogus one): hold still where the vehicle is and descend
+        ref = self._plan.sample(t - st.plan_t0)
+        hold = self._hold_point(state, now)
+        if hold is not None:
+            # a fault landing: hold the measured point horizontally (no drift outward), descend
             p, v, a, j = ref.position, ref.velocity, ref.acceleration, ref.jerk
-            ref = ReferenceSample(t, (state.position[0], state.position[1], p[2]), (0.0, 0.0, v[2]),
-                                  (0.0, 0.0, a[2]), (0.0, 0.0, j[2]), ref.yaw, 0.0, 0.0)
+            ref = ReferenceSample(t, (hold[0], hold[1], p[2]), (0.0, 0.0, v[2]), (0.0, 0.0, a[2]), (0.0, 0.0, j[2]),
+                                  ref.yaw, 0.0, 0.0)
         else:
             ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
                                   ref.yaw_rate, ref.yaw_accel)
         self.last_reference = ref
-        self._outside_count = self._outside_count + 1 if self._outside_fence(state.position) else 0
-        if self._outside_count >= self.config.geofence_samples and not self._failsafe_landing:
-            self._failsafe(now, "geofence", f"position {_fmt(state.position)} m outside the box", "land")
-            self._failsafe_landing = True
-            self._begin_land(now, from_state=True, why="geofence")
-            return self._control(state, now)
         try:
-            cmd = self.position_controller.update(t, state, ref)
-            fault = self._estimator_fault()
-            if fault:
-                raise ControlError(fault)
-            sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
-        except ControlError as err:
-            self._controller_fault(now, str(err))
-            cmd = self.position_controller.update(t, state, ref)
-            sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
-        self.last_command = cmd
+            out = self.step.update(t, state, ref)
+            sp = out.setpoint
+            if not all(math.isfinite(x) for x in (*sp.attitude, *sp.body_rates, sp.thrust)):
+                raise ControlError(f"non-finite setpoint (thrust {sp.thrust}, q {sp.attitude})")
+        except (ControlError, ArithmeticError, ValueError) as err:
+            self._law_failed(now, str(err))
+            return
+        if out.fault:
+            self._controller_fault(now, out.fault)
+        self.last_command = out.command
         if self.phase is Phase.TRAJECTORY:
             self._score(t, state.position, ref.position)
-        if self.phase is Phase.LAND and self._touchdown(state, now):
-            self._event(now, "info", f"touchdown at {_fmt(state.position)} m")
-            self._enter(Phase.DISARM, now, "touchdown")
+        if self.phase is Phase.LAND and self._touchdown(state):
+            self._event(now, "info", f"touchdown at {preflight.fmt_vec(state.position)} m")
+            self._go(Trigger.TOUCHDOWN, now, "touchdown")
             self._request_disarm(now)
             self._send_idle(state)
             return
         self._send_setpoint(sp)
 
-    def _vehicle_left_offboard(self) -> bool:
-        """The vehicle's latest HEARTBEAT shows a mode other than offboard (we fly it only in offboard)."""
-        hb = self._modes.last_heartbeat if self._modes is not None else None
-        return hb is not None and self.profile is not None and not self.profile.is_offboard(hb)
+    def _apply(self, fired: FailsafeAction, now: float) -> None:
+        """Carry out a failsafe's action (see :class:`quadii.ground.failsafes.Action`)."""
+        st = self.state
+        kind, reason, action = fired.kind, fired.reason, fired.action
+        if action is Action.END:
+            self._fail(Outcome.LINK_LOST, now, f"vehicle lost: {reason}; its own failsafe must land it")
+        elif action is Action.BLIND_DESCENT:
+            self._failsafe(now, kind, reason, action.value)
+            self._go_blind(now, "after the position stream was untrusted" if kind is FailsafeKind.TELEMETRY_UNTRUSTED
+                           else "after stale telemetry")
+        elif action is Action.DISARM:
+            self._failsafe(now, kind, reason, "take it as landed and disarm")
+            self._go(Trigger.DISARM, now, "blind descent over")
+            self._request_disarm(now)
+        elif action is Action.LAND_HERE:
+            self._failsafe(now, kind, reason, "land")
+            st.failsafe_landing = True
+            self._begin_land(now, why={FailsafeKind.GEOFENCE: "geofence", FailsafeKind.LATENCY: "link latency"}.get(
+                kind, kind.value))
+        elif action is Action.LAND_VEHICLE_IN_CHARGE:
+            # its own failsafe (offboard loss) or the pilot flies it now and our setpoints are
+            # ignored: never go on with the trajectory (we do not ask for offboard again). The law
+            # is not switched here: if the ignored setpoints wind the I&I estimate up to its
+            # bounds, the controller failsafe switches to eq. (47), and replay does the same
+            st.vehicle_in_charge = True
+            self._failsafe(now, kind, reason, action.value)
+            if self.phase is not Phase.LAND:
+                self._begin_land(now, why="the vehicle left offboard")
 
-    def _switch_to_nominal(self) -> None:
-        """The nominal law (eq. 47) from now on, bumpless: its integral starts from the I&I's."""
-        if self.law == "nominal":
-            return
-        old = self.position_controller
-        new = NominalPositionController(self.nominal, self.controller_config.position)
-        if isinstance(old, IIAdaptivePositionController):
-            new.e_I = list(old.e_I)
-        self.position_controller = new
-        self.law = "nominal"
+    def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
+        """The horizontal point a fault landing holds (world ENU, m), moved if the vehicle is far from it."""
+        hold = self.state.land_hold
+        if hold is None:
+            return None
+        if math.hypot(state.position[0] - hold[0], state.position[1] - hold[1]) > HOLD_RELATCH_M:
+            hold = (state.position[0], state.position[1])
+            self.state.land_hold = hold
+            self._event(now, "warning", f"the landing's hold point moved to ({hold[0]:.2f}, {hold[1]:.2f}) m: "
+                        f"the vehicle was measured over {HOLD_RELATCH_M:g} m from it")
+        return hold
 
-    def _estimator_fault(self) -> str:
-        c = self.position_controller
-        if isinstance(c, IIAdaptivePositionController) and c.projection_active:
-            return c.projection_active
-        return ""
+    def _go_blind(self, now: float, why: str) -> None:
+        """Level, slowly descending setpoints from now on, until telemetry is back or the bound."""
+        st = self.state
+        st.stale = True
+        st.stale_why = why
+        st.stale_next_send = now
+        if st.blind_since is None:
+            st.blind_since = now
+            self._height_at_blind = self.last_state.position[2] if self.last_state is not None else None
 
     def _controller_fault(self, now: float, why: str) -> None:
-        """Switch to the nominal law (bumpless: its integral starts from the I&I's), or land."""
-        if self.config.on_estimator_fault == "nominal" and self.law != "nominal":
-            self._failsafe(now, "controller", why, "switch to the nominal controller (eq. 47)")
-            self._switch_to_nominal()
-        else:
-            self._failsafe(now, "controller", why, "land with the nominal controller")
-            self.position_controller = make_position_controller("nominal", self.nominal,
-                                                                self.controller_config.position)
-            self.law = "nominal"
-            if self.phase is not Phase.LAND:
-                self._failsafe_landing = True
-                self._begin_land(now, from_state=True, why="controller fault")
+        """The I&I law faulted and the step switched to eq. (47) (bumpless); land if so configured."""
+        if self.config.on_estimator_fault == "nominal":
+            self._failsafe(now, FailsafeKind.CONTROLLER, why, "switch to the nominal controller (eq. 47)")
+            return
+        self._failsafe(now, FailsafeKind.CONTROLLER, why, "land with the nominal controller")
+        if self.phase is not Phase.LAND:
+            self.state.failsafe_landing = True
+            self._begin_land(now, why="controller fault")
 
-    def _outside_fence(self, p: Vec3) -> bool:
-        lo, hi = self.config.geofence_min_m, self.config.geofence_max_m
-        return any(not lo[i] <= p[i] <= hi[i] for i in range(3))
+    def _law_failed(self, now: float, why: str) -> None:
+        """Even eq. (47) gives no usable setpoint (e.g. absurd gains): level, descend blind, disarm."""
+        self._failsafe(now, FailsafeKind.CONTROLLER, f"no usable setpoint: {why}", Action.BLIND_DESCENT.value)
+        self._gate.untrusted = True     # never fly on the law again this flight
+        self._go_blind(now, "after the controller failed")
+        if self.last_state is not None:
+            self._send_stale_descent(self.last_state, 0.0)
 
-    def _touchdown(self, state: VehicleState, now: float) -> bool:
+    def _touchdown(self, state: VehicleState) -> bool:
         cfg = self.config
+        st = self.state
         if self.landed_state == int(LandedState.ON_GROUND) and state.position[2] < 0.1:
             return True
         low = state.position[2] < cfg.touchdown_height_m and abs(state.velocity[2]) < cfg.touchdown_speed_mps
         if not low:
-            self._touchdown_since = None
+            st.touchdown_since = None
             return False
-        if self._touchdown_since is None:
-            self._touchdown_since = state.t
-        return state.t - self._touchdown_since >= cfg.touchdown_hold_s
+        if st.touchdown_since is None:
+            st.touchdown_since = state.t
+        return state.t - st.touchdown_since >= cfg.touchdown_hold_s
 
     # ================================================================== the plan
     def _begin_takeoff(self, now: float) -> None:
         assert self.last_state is not None
         s = self.last_state
-        start = self.trajectory.sample(0.0)
-        climb = math.dist(s.position, start.position)
-        t_climb = max(2.0, climb / self.config.takeoff_speed_mps)
-        yaw0 = euler_from_quat(s.attitude)[2]
-        takeoff = GoTo(s.position, start.position, t_climb, yaw=yaw0)
-        # a finite trajectory is flown to its end and its end point held for the rest of
-        # flight_duration_s (the paper's case 2 holds (1, 1, 1)); an endless one is cut there
-        duration = self.config.trajectory_duration_s
-        if math.isfinite(self.trajectory.duration) and self.flight_duration_s is None:
-            duration = self.trajectory.duration
-        self._trajectory_duration = duration
-        path = StartFromState(self.trajectory, start.position, (0.0, 0.0, 0.0), yaw0, blend_s=3.0)
-        self._plan = Concat([takeoff, path])
-        self._plan_t0 = s.t
-        self._takeoff_s = t_climb
-        self.position_controller.reset()
-        self.mapper.reset()
-        self._enter(Phase.TAKEOFF, now, f"climbing {climb:.2f} m in {t_climb:.1f} s")
+        plan = takeoff_plan(s, self.trajectory, self.config, self.flight_duration_s)
+        st = self.state
+        self._plan = plan.plan
+        st.plan_t0 = s.t
+        st.takeoff_s, st.trajectory_s = plan.takeoff_s, plan.trajectory_s
+        self.step.reset()
+        self._go(Trigger.OFFBOARD, now, f"climbing {plan.climb_m:.2f} m in {plan.takeoff_s:.1f} s")
 
-    def _begin_land(self, now: float, *, from_state: bool, why: str) -> None:
-        """Descend from the reference (or, after a fault, from the measured state) to the ground."""
+    def _begin_land(self, now: float, *, why: str, from_reference: bool = False) -> None:
+        """Descend to the ground: from the measured state (a fault), or from the reference (the plan's end)."""
         s = self.last_state
         if s is None:
             return
-        if from_state or self.last_reference is None:
-            p0, v0 = s.position, s.velocity
-        else:
+        if from_reference and self.last_reference is not None:
             p0, v0 = self.last_reference.position, self.last_reference.velocity
-        height = max(p0[2], 0.0) + 0.1
-        # a minimum-jerk descent peaks at 1.875x its mean speed: time it so the peak is land_speed
-        t_down = max(3.0, 1.875 * height / self.config.land_speed_mps)
-        target = (p0[0], p0[1], -0.1)      # below the ground so the vehicle is pressed onto it
-        yaw = euler_from_quat(s.attitude)[2]
-        descent = GoTo(p0, target, t_down, yaw=yaw)
-        # the blend takes over the velocity the vehicle (or the reference) had: 3 s keeps the
-        # braking gentle (a 1 s blend from 0.35 m/s asked for ~2 m/s^2, 16 deg of tilt)
-        self._plan = StartFromState(descent, p0, v0, yaw, blend_s=3.0)
-        self._plan_t0 = s.t
-        self._land_in_place = from_state
-        self._land_started_t = s.t
-        self._touchdown_since = None
-        self._enter(Phase.LAND, now, why)
+        else:
+            p0, v0 = s.position, s.velocity
+        st = self.state
+        self._plan = landing_plan(p0, v0, euler_from_quat(s.attitude)[2], self.config.land_speed_mps)
+        st.plan_t0 = s.t
+        st.land_started_t = s.t
+        st.touchdown_since = None
+        st.land_hold = None if from_reference else (p0[0], p0[1])
+        self._go(Trigger.LAND, now, why)
 
     # ================================================================== time
     def poll(self, now: float) -> list[Message]:
         """Timeouts, phase transitions and periodic messages; returns what to send now."""
         if not self._started:
             self._start(now)
-        self._out += self._hb.poll(now)
-        self._out += self._commands.poll(now)
-        if self._modes is not None:
-            self._out += self._modes.poll(now)
-        if self.vehicle is not None:
-            self._out += self._timesync.poll(now)
-        for ev in self._hb.events():
-            self._event(now, "warning" if ev.kind.value != "found" else "info", f"vehicle {ev.kind.value}")
-        for r in self._commands.results():
-            if r.status not in (CommandStatus.ACCEPTED, CommandStatus.IN_PROGRESS):
-                self._event(now, "warning", f"command {r.command}: {r.status.value}")
+        out, notes = self.link.poll(now)
+        self._out += out
+        for kind, text in notes:
+            self._event(now, kind, text)
         self._step(now)
         return self._take_out()
 
-    def _note_other_vehicle(self, rx: Received, now: float) -> None:
-        """Remember a flight controller's HEARTBEAT from a system other than the one flown (or to be)."""
-        if rx.sysid == self.config.system_id:
-            return
-        if self.vehicle is not None:
-            ours: int | None = self.vehicle[0]
-        elif self.config.vehicle_system_id:
-            ours = self.config.vehicle_system_id
-        else:
-            peer = self._hb.peer
-            ours = peer[0] if peer is not None else None     # None: this one becomes the vehicle
-        if ours is None or rx.sysid == ours:
-            return
-        self.other_vehicles[rx.sysid] = now
-        self._event(now, "warning", f"another vehicle (system {rx.sysid}) on the link: its frames are ignored")
-
     def _step(self, now: float) -> None:
-        cfg = self.config
         phase = self.phase
         if phase is Phase.CONNECT:
-            peer = self._hb.peer
-            if peer is not None:
-                self._identify(peer, now)
-            elif now - self._phase_since > cfg.heartbeat_timeout_s:
-                if cfg.vehicle_system_id:
-                    heard = ", ".join(str(i) for i in sorted(self.other_vehicles)) or "none"
-                    self._fail(Outcome.NO_VEHICLE, now,
-                               f"no HEARTBEAT from vehicle system {cfg.vehicle_system_id} (vehicle_system_id) "
-                               f"within {cfg.heartbeat_timeout_s:g} s; other flight controllers heard: {heard}")
-                else:
-                    self._fail(Outcome.NO_VEHICLE, now,
-                               f"no vehicle HEARTBEAT within {cfg.heartbeat_timeout_s:g} s: check --connect, "
-                               "the cable or radio, and that the vehicle is powered")
+            self._connect_step(now)
         elif phase is Phase.PREFLIGHT:
-            if now - self._phase_since >= cfg.preflight_window_s:
+            if now - self.state.phase_since >= self.config.preflight_window_s:
                 problems = self._preflight_problems(now)
                 if problems:
                     self._fail(Outcome.PREFLIGHT_FAILED, now, "preflight failed: " + "; ".join(problems))
                 else:
                     self._event(now, "info", "preflight checks passed")
-                    self._streamed_since = None
-                    self._enter(Phase.STREAM, now, "streaming setpoints before OFFBOARD")
+                    self.state.streamed_since = None
+                    self._go(Trigger.CHECKS_PASSED, now, "streaming setpoints before OFFBOARD")
         elif phase is Phase.STREAM:
-            if self._aborting:
-                self._finish_abort(now)
-            elif self._streamed_for() >= cfg.stream_before_offboard_s and self.stats.setpoints_sent >= 2:
-                assert self._modes is not None
-                self._modes.request_arm(now, arm=True)
-                self._enter(Phase.ARM, now)
-            elif self.stats.setpoints_sent == 0 and now - self._phase_since > cfg.mode_timeout_s:
-                self._fail(Outcome.FAILED, now, "no position telemetry to answer with setpoints")
+            self._stream_step(now)
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
             self._change_results(now)
             if self.phase is Phase.DISARM:
@@ -682,148 +558,131 @@ class FlightDirector:
         if self.phase in FLYING:
             self._flight_checks(now)
 
+    def _connect_step(self, now: float) -> None:
+        cfg = self.config
+        peer = self.link.heartbeats.peer
+        if peer is not None:
+            self._identify(peer, now)
+        elif now - self.state.phase_since > cfg.heartbeat_timeout_s:
+            if cfg.vehicle_system_id:
+                heard = ", ".join(str(i) for i in sorted(self.other_vehicles)) or "none"
+                self._fail(Outcome.NO_VEHICLE, now,
+                           f"no HEARTBEAT from vehicle system {cfg.vehicle_system_id} (vehicle_system_id) "
+                           f"within {cfg.heartbeat_timeout_s:g} s; other flight controllers heard: {heard}")
+            else:
+                self._fail(Outcome.NO_VEHICLE, now,
+                           f"no vehicle HEARTBEAT within {cfg.heartbeat_timeout_s:g} s: check --connect, "
+                           "the cable or radio, and that the vehicle is powered")
+
+    def _stream_step(self, now: float) -> None:
+        cfg = self.config
+        if self.state.aborting:
+            self._finish_abort(now)
+        elif self._streamed_for() >= cfg.stream_before_offboard_s and self.stats.setpoints_sent >= 2:
+            assert self.link.modes is not None
+            self.link.modes.request_arm(now, arm=True)
+            self._go(Trigger.STREAMED, now)
+        elif self.stats.setpoints_sent == 0 and now - self.state.phase_since > cfg.mode_timeout_s:
+            self._fail(Outcome.FAILED, now, "no position telemetry to answer with setpoints")
+
     def _identify(self, peer: tuple[int, int], now: float) -> None:
-        self.vehicle = peer
-        hb = self._hb.peer_heartbeat
-        if self.profile is None:
-            self.profile = detect_profile(hb) if hb is not None else None
-            if self.profile is None:
-                self._fail(Outcome.REFUSED, now, f"vehicle {peer[0]}: unknown autopilot "
-                           f"{hb.autopilot if hb else '?'}; pass --profile px4|ardupilot|quadii")
-                return
-        self._modes = ModeChanger(self.profile, peer[0], peer[1], own_system=self.config.system_id,
-                                  own_component=self.config.component_id, timeout=self.config.mode_timeout_s,
-                                  ack_timeout=self.config.command_timeout_s, tries=self.config.command_tries)
-        if hb is not None:
-            self._modes.on_message(Received(hb, peer[0], peer[1], 0, 0, 2, False, None, b""), now)
+        why = self.link.identify(peer, now)
+        if why:
+            self._fail(Outcome.REFUSED, now, why)
+            return
+        assert self.profile is not None
         self._event(now, "info", f"vehicle {peer[0]}/{peer[1]} found, profile {self.profile.name}")
-        for msg_id, hz in ((MSG_LOCAL_POSITION_NED, self.config.telemetry_hz),
-                           (MSG_ATTITUDE_QUATERNION, self.config.telemetry_hz),
-                           (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0)):
-            self._commands.submit(set_message_interval(peer[0], peer[1], msg_id, hz))
         self._rate_window.clear()
-        self._enter(Phase.PREFLIGHT, now, "checking telemetry, battery and link")
+        self._go(Trigger.VEHICLE_FOUND, now, "checking telemetry, battery and link")
 
     def _preflight_problems(self, now: float) -> list[str]:
         cfg = self.config
-        problems = []
-        window = [t for t in self._rate_window if now - t <= cfg.preflight_window_s]
-        rate = len(window) / cfg.preflight_window_s
-        if rate < cfg.min_rate_fraction * cfg.telemetry_hz:
-            problems.append(f"position telemetry at {rate:.0f} Hz, expected {cfg.telemetry_hz:.0f} Hz "
-                            f"(at least {cfg.min_rate_fraction:.0%})")
+        problems = [preflight.telemetry_rate_problem(self._rate_window, now, cfg)]
         if self.other_vehicles and not cfg.vehicle_system_id and self.vehicle is not None:
             others = ", ".join(str(i) for i in sorted(self.other_vehicles))
             problems.append(f"more than one vehicle on the link (systems {self.vehicle[0]} and {others}): set "
                             "vehicle_system_id in the ground config (or --vehicle-sysid) to say which to fly")
-        s = self.last_state
-        if s is None:
+        if self.last_state is None:
             problems.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
-        if cfg.require_battery and self.battery_v is None:
-            problems.append("the vehicle reports no battery state (SYS_STATUS)")
-        elif self.battery_v is not None and self.battery_v < cfg.battery_min_v:
-            problems.append(f"battery {self.battery_v:.2f} V below {cfg.battery_min_v:.2f} V")
-        outside = self._plan_outside_fence()
-        if outside:
-            problems.append(outside)
-        if self.baud is not None:
-            budget = self.link_budget()
-            if budget is not None and not budget.fits:
-                problems.append(budget.message)
-        slow = self._rtt_over_limit()
+        if self._gate.untrusted:
+            problems.append(f"the position stream is not trusted (rejected samples: {self.rejections})")
+        problems.append(preflight.battery_problem(self.battery_v, cfg))
+        problems.append(preflight.plan_fence_problem(self.trajectory, cfg, self.flight_duration_s))
+        budget = self.link_budget()
+        if budget is not None and not budget.fits:
+            problems.append(budget.message)
+        slow = preflight.rtt_problem(self.recent_rtt_s, cfg)
         if slow:
             problems.append(f"{slow}: the position loop does not fly with that delay")
         elif cfg.max_rtt_s > 0.0 and self.recent_rtt_s is None:
             self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
-        return problems
-
-    def _rtt_over_limit(self) -> str:
-        """What is wrong when the link's recent round trip is above ``max_rtt_s``, '' when it is not (or unknown)."""
-        limit, rtt = self.config.max_rtt_s, self.recent_rtt_s
-        if limit > 0.0 and rtt is not None and rtt > limit:
-            return f"link round trip {1000 * rtt:.0f} ms (TIMESYNC) above max_rtt_s {1000 * limit:.0f} ms"
-        return ""
-
-    def _plan_outside_fence(self) -> str:
-        """Where the trajectory leaves the geofence (sampled at 10 Hz), '' if it stays inside."""
-        if not self.config.check_plan_in_fence:
-            return ""
-        duration = self.flight_duration_s or (self.trajectory.duration if math.isfinite(self.trajectory.duration)
-                                              else self.config.trajectory_duration_s)
-        n = max(1, int(duration * 10))
-        for k in range(n + 1):
-            t = duration * k / n
-            p = self.trajectory.sample(t).position
-            if self._outside_fence(p):
-                return (f"the trajectory leaves the geofence at t = {t:.1f} s, position {_fmt(p)} m "
-                        f"(box {list(self.config.geofence_min_m)} .. {list(self.config.geofence_max_m)} m)")
-        return ""
-
-    def link_budget(self) -> LinkBudget | None:
-        """The serial link budget at the configured rates (None on network links)."""
-        if self.baud is None:
-            return None
-        hz = self.config.telemetry_hz
-        sync_hz = 1.0 / self.config.timesync_period_s        # our requests up, the answers down
-        uplink = [(MSG_SET_ATTITUDE_TARGET, hz), (MSG_HEARTBEAT, 1.0), (MSG_TIMESYNC, sync_hz)]
-        downlink = [(MSG_LOCAL_POSITION_NED, hz), (MSG_ATTITUDE_QUATERNION, hz), (MSG_HEARTBEAT, 1.0),
-                    (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0), (MSG_TIMESYNC, sync_hz)]
-        return link_budget(self.baud, uplink, downlink, signed=self.signed, margin=self.config.link_budget_margin)
+        return [p for p in problems if p]
 
     def _change_results(self, now: float) -> None:
-        assert self._modes is not None
-        for r in self._modes.results():
+        assert self.link.modes is not None
+        for r in self.link.modes.results():
             if self.phase is Phase.ARM:
                 if r.confirmed:
                     self._event(now, "info", "armed (confirmed by HEARTBEAT)")
-                    if self._aborting:
+                    if self.state.aborting:
                         self._finish_abort(now)
                         return
-                    self._modes.request_offboard(now)
-                    self._enter(Phase.OFFBOARD, now)
-                else:
-                    self._fail(Outcome.REFUSED, now, f"arming failed: {r.detail}")
+                    self.link.modes.request_offboard(now)
+                    self._go(Trigger.ARMED, now)
+                elif self.armed is False:
+                    self._fail(Outcome.REFUSED, now, f"arming failed: {r.detail}; the vehicle is not armed")
+                else:       # it may have armed after all (a late ACK, a lost HEARTBEAT): disarm to be sure
+                    self._refuse_armed(Outcome.REFUSED, now, f"arming failed: {r.detail}")
             elif self.phase is Phase.OFFBOARD:
                 if r.confirmed:
                     self._event(now, "info", f"{self.profile.offboard_mode if self.profile else 'offboard'} "
                                 "confirmed by HEARTBEAT")
-                    if self._aborting:
+                    if self.state.aborting:
                         self._finish_abort(now)
                         return
                     self._begin_takeoff(now)
                 else:
-                    self._fail(Outcome.REFUSED, now, f"offboard mode failed: {r.detail}")
-                    self._modes.request_arm(now, arm=False)
+                    self._refuse_armed(Outcome.REFUSED, now, f"offboard mode failed: {r.detail}")
             elif self.phase is Phase.DISARM:
-                if r.confirmed and r.what == "disarm":
-                    self._event(now, "info", "disarmed (confirmed by HEARTBEAT)")
-                    self.outcome = self._landed_outcome()
-                    self._enter(Phase.DONE, now, "landed and disarmed")
-                elif self._killed:
-                    self._modes.request_arm(now, arm=False, force=True)
-                elif r.what != "disarm":
-                    # an arm or mode change that was still running when the disarm was decided
-                    self._request_disarm(now)
-                else:
-                    self._disarm_refused(now, r.detail)
+                self._disarm_result(now, r.confirmed, r.what, r.detail)
 
     # ================================================================== disarm
+    def _disarm_result(self, now: float, confirmed: bool, what: str, detail: str) -> None:
+        assert self.link.modes is not None
+        if confirmed and what == "disarm":
+            self._event(now, "info", "disarmed (confirmed by HEARTBEAT)")
+            self._end_disarmed(now)
+        elif self.state.killed:
+            self.link.modes.request_arm(now, arm=False, force=True)
+        elif what != "disarm":
+            # an arm or mode change that was still running when the disarm was decided
+            self._request_disarm(now)
+        else:
+            self._disarm_refused(now, detail)
+
+    def _end_disarmed(self, now: float) -> None:
+        pending = self.state.pending_outcome
+        self.outcome = Outcome(pending) if pending is not None else self._landed_outcome()
+        self._go(Trigger.DISARMED, now, "disarmed after: " + self.state.pending_text if pending is not None
+                 else "landed and disarmed")
+
     def _request_disarm(self, now: float) -> None:
         """Ask for a disarm (the first request starts the ``disarm_timeout_s`` clock)."""
-        assert self._modes is not None
-        if self._disarm_first_at is None:
-            self._disarm_first_at = now
-        self._disarm_retry_at = None
-        if self._modes.busy:
+        assert self.link.modes is not None
+        st = self.state
+        if st.disarm_first_at is None:
+            st.disarm_first_at = now
+        st.disarm_retry_at = None
+        if self.link.modes.busy:
             return      # the running change's result asks again (see _change_results)
-        self._modes.request_arm(now, arm=False)
+        self.link.modes.request_arm(now, arm=False)
 
     def _disarm_refused(self, now: float, detail: str) -> None:
         """The vehicle does not think it has landed: ask again later, with back-off, and say so."""
         self.stats.disarm_refusals += 1
         n = self.stats.disarm_refusals
         delay = min(2.0 ** (n - 1), DISARM_RETRY_MAX_S)
-        self._disarm_retry_at = now + delay
+        self.state.disarm_retry_at = now + delay
         if n == self.config.disarm_warn_after:
             # the operator has to act: an error, so that --quiet shows it too
             self._event(now, "error", f"the vehicle refused to disarm {n} times ({detail}); it is landed at zero "
@@ -835,73 +694,66 @@ class FlightDirector:
 
     def _disarm_wait(self, now: float) -> None:
         """Between refused disarm requests: notice a disarm by RC, retry when due, give up in the end."""
-        if self._disarm_retry_at is None or self._modes is None or self._killed:
+        st = self.state
+        if st.disarm_retry_at is None or self.link.modes is None or st.killed:
             return      # a request is running (its result decides)
         if self.armed is False:
             self._event(now, "info", "disarmed (HEARTBEAT shows it: by RC, or by the vehicle itself)")
-            self.outcome = self._landed_outcome()
-            self._enter(Phase.DONE, now, "landed and disarmed")
+            self._end_disarmed(now)
             return
-        first = self._disarm_first_at if self._disarm_first_at is not None else now
+        first = st.disarm_first_at if st.disarm_first_at is not None else now
         if now - first >= self.config.disarm_timeout_s:
-            self._fail(Outcome.REFUSED, now, f"the vehicle is still armed {now - first:.0f} s after the first disarm "
-                       f"request ({self.stats.disarm_refusals} refusals); quadii stops streaming: disarm it by RC "
-                       "or its kill switch")
+            self._fail(Outcome.LEFT_ARMED, now, f"the vehicle is still ARMED {now - first:.0f} s after the first "
+                       f"disarm request ({self.stats.disarm_refusals} refusals); quadii stops streaming: disarm it "
+                       "by RC or its kill switch")
             return
-        if now >= self._disarm_retry_at:
+        if now >= st.disarm_retry_at:
             self._request_disarm(now)
 
     def _landed_outcome(self) -> Outcome:
-        if self._killed:
+        st = self.state
+        if st.killed:
             return Outcome.KILLED
-        if self._operator_abort:
+        if st.operator_abort:
             return Outcome.ABORTED_LANDED
         if self.record.failsafes:
             return Outcome.FAILSAFE_LANDED
         return Outcome.COMPLETED
 
     def _flight_checks(self, now: float) -> None:
-        cfg = self.config
+        """The periodic failsafes in priority order, the blind descent, then the plan's progress."""
         s = self.last_state
         if s is None:
             return
-        # Any frame counts, not only HEARTBEATs: on a lossy radio (50 % loss) ten heartbeats in a
-        # row can be lost while positions keep arriving, and the vehicle is plainly still there.
-        seen = self._last_vehicle_frame_wall
-        if seen is not None and now - seen > cfg.vehicle_lost_s:
-            self._fail(Outcome.LINK_LOST, now, f"vehicle lost: nothing heard for {now - seen:.1f} s; "
-                       "its own failsafe must land it")
+        fired = first_fired(PERIODIC, self._context(now))
+        if fired is not None:
+            self._apply(fired, now)
+            if self.phase not in FLYING:
+                return
+        st = self.state
+        if st.stale:
+            if now >= st.stale_next_send and self.last_telemetry_wall is not None:
+                st.stale_next_send = now + BLIND_SEND_PERIOD_S
+                self._send_stale_descent(s, now - self.last_telemetry_wall)
             return
-        last = self.last_telemetry_wall
-        # _stale already set: the link was lost (link_lost), so no need to wait for the timeout
-        if last is not None and (self._stale or now - last > cfg.telemetry_stale_s):
-            if not self._stale:
-                self._stale = True
-                self._failsafe(now, "telemetry_stale", f"no position for {now - last:.2f} s",
-                               "level attitude, slow descent")
-            if now >= self._stale_next_send:
-                self._stale_next_send = now + 0.02
-                self._send_stale_descent(s, now - last)
+        if fired is not None:
             return
-        slow = self._rtt_over_limit() if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY) else ""
-        if slow:
-            self._failsafe(now, "latency", slow, "land")
-            self._failsafe_landing = True
-            self._begin_land(now, from_state=True, why="link latency")
-            return
-        if self.phase is Phase.TRAJECTORY and s.t - self._plan_t0 >= self._takeoff_s + self._trajectory_duration:
-            self._begin_land(now, from_state=False, why="trajectory complete")
-        elif self.phase is Phase.TAKEOFF and s.t - self._plan_t0 >= self._takeoff_s:
+        cfg = self.config
+        if self.phase is Phase.TRAJECTORY and s.t - st.plan_t0 >= st.takeoff_s + st.trajectory_s:
+            self._begin_land(now, why="trajectory complete", from_reference=True)
+        elif self.phase is Phase.TAKEOFF and s.t - st.plan_t0 >= st.takeoff_s:
             self.record.trajectory_t0 = s.t
-            self._enter(Phase.TRAJECTORY, now, f"flying for {self._trajectory_duration:.1f} s")
-        elif self.phase is Phase.LAND and self._land_started_t is not None and \
-                s.t - self._land_started_t > cfg.land_timeout_s:
+            self._go(Trigger.CLIMBED, now, f"flying for {st.trajectory_s:.1f} s")
+        elif self.phase is Phase.LAND and st.land_started_t is not None and \
+                s.t - st.land_started_t > cfg.land_timeout_s:
             self._event(now, "warning", f"no touchdown within {cfg.land_timeout_s:g} s; disarming")
-            self._enter(Phase.DISARM, now, "land timeout")
+            self._go(Trigger.TOUCHDOWN, now, "land timeout")
             self._request_disarm(now)
 
     def _send_stale_descent(self, s: VehicleState, silence: float) -> None:
         mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
+        if not (math.isfinite(mb) and mb > 0.0):
+            mb = self.nominal.mass_over_thrust
         hover = mb * self.nominal.gravity_mps2 / self.nominal.max_collective
         lim = self.controller_config.setpoint
         thrust = min(max(self.config.stale_descent_thrust_ratio * hover, lim.thrust_min), lim.thrust_max)
@@ -914,36 +766,43 @@ class FlightDirector:
     # ================================================================== the operator
     def abort(self, now: float, why: str = "operator abort") -> None:
         """Abort the flight: land if flying, disarm if armed on the ground, else stop."""
-        if self.finished or self._operator_abort:
+        st = self.state
+        if self.finished or st.operator_abort:
             return
-        self._aborting = True
-        self._operator_abort = True
-        self._failsafe(now, "abort", why, "land and disarm")
+        st.aborting = True
+        st.operator_abort = True
+        self._failsafe(now, FailsafeKind.ABORT, why, "land and disarm")
         if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
-            self._begin_land(now, from_state=False, why=why)
+            self._begin_land(now, why=why, from_reference=True)
         elif self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
             self.outcome = Outcome.ABORTED_LANDED
-            self._enter(Phase.DONE, now, "aborted before arming")
+            self._go(Trigger.ENDED, now, "aborted before arming")
 
     def _finish_abort(self, now: float) -> None:
-        if self._modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
-            self._enter(Phase.DISARM, now, "aborted on the ground")
+        if self.link.modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
+            self._go(Trigger.DISARM, now, "aborted on the ground")
             self._request_disarm(now)
         else:
             self.outcome = self._landed_outcome()
-            self._enter(Phase.DONE, now, "aborted before arming")
+            self._go(Trigger.ENDED, now, "aborted before arming")
 
     def kill(self, now: float) -> None:
         """Disarm immediately, in the air too (the kill switch)."""
-        if self._killed or self._modes is None:
+        st = self.state
+        if st.killed or self.link.modes is None or self.finished:
             return
-        self._killed = True
-        self._failsafe(now, "kill", "second abort", "disarm now (force)")
-        self._disarm_retry_at = None
-        if not self._modes.busy:
-            self._modes.request_arm(now, arm=False, force=True)
+        if self.phase not in ARMED_PHASES:
+            self.abort(now, "kill before arming")
+            if not self.finished:
+                self._finish_abort(now)
+            return
+        st.killed = True
+        self._failsafe(now, FailsafeKind.KILL, "second abort", "disarm now (force)")
+        st.disarm_retry_at = None
+        if not self.link.modes.busy:
+            self.link.modes.request_arm(now, arm=False, force=True)
         # else: the running change's result sends the forced disarm (see _change_results)
-        self._enter(Phase.DISARM, now, "kill switch")
+        self._go(Trigger.DISARM, now, "kill switch")
 
     # ================================================================== the link (from the runner)
     def link_lost(self, now: float, reason: str, reopen_for_s: float) -> None:
@@ -967,14 +826,12 @@ class FlightDirector:
         if self.phase in (Phase.CONNECT, Phase.PREFLIGHT, Phase.STREAM):
             self._fail(Outcome.LINK_LOST, now, f"link lost before arming: {reason}; nothing was armed")
         elif self.phase in FLYING:
-            self._failsafe(now, "link", reason, f"{trying}; level slow descent, land when the link is back")
-            self._stale = True          # no telemetry can arrive: treat it as stale from now on
-            self._stale_next_send = now
-            self._stale_why = "after the link was lost"
+            self._failsafe(now, FailsafeKind.LINK, reason, f"{trying}; level slow descent, land when the link is back")
+            self._go_blind(now, "after the link was lost")   # no telemetry can arrive: stale from now on
         else:
-            self._failsafe(now, "link", reason, f"{trying}; disarm when the link is back")
+            self._failsafe(now, FailsafeKind.LINK, reason, f"{trying}; disarm when the link is back")
             if self.phase is not Phase.DISARM:
-                self._aborting = True   # ARM / OFFBOARD: their results end the flight on the ground
+                self.state.aborting = True   # ARM / OFFBOARD: their results end the flight on the ground
 
     def link_restored(self, now: float, after_s: float, description: str) -> None:
         """The runner reopened the link after ``after_s`` wall seconds (``description`` names it)."""
@@ -987,10 +844,8 @@ class FlightDirector:
         """The runner gave up reopening the link: the flight ends (LINK_LOST, exit code 3)."""
         if self.finished:
             return
-        if self.phase in FLYING:
-            fate = "the vehicle's own offboard-loss failsafe must land it"
-        else:
-            fate = "the vehicle may still be armed on the ground: disarm it by RC or its kill switch"
+        fate = "the vehicle's own offboard-loss failsafe must land it" if self.phase in FLYING else \
+            "nothing more can be sent"
         self._fail(Outcome.LINK_LOST, now, f"link lost: {reason}; {fate}")
 
     def report(self, now: float, kind: str, text: str) -> None:
@@ -1003,7 +858,7 @@ class FlightDirector:
             raise ValueError(f"report kind {kind!r}: expected 'info', 'warning' or 'error'")
         self._event(now, kind, text)
 
-    def _score(self, t: float, position: Vec3, reference: Vec3) -> None:
+    def _score(self, t: float, position: tuple[float, float, float], reference: tuple[float, float, float]) -> None:
         """One trajectory-phase sample: into the running score once score_after_s has passed."""
         rec = self.record
         rec.trajectory_steps += 1
@@ -1013,57 +868,3 @@ class FlightDirector:
         if rec.keep_samples:
             rec.references.append((t, reference))
             rec.errors.append((t, e))
-
-    # ================================================================== summary
-    def summary(self, score_after_s: float | None = None) -> dict[str, object]:
-        """Scores and what happened (the ``--json`` of ``quadii fly``).
-
-        Errors are measured position minus reference (world ENU, m) during the trajectory
-        phase, from ``score_after_s`` (default: the director's ``score_after_s``, 10 s) after it
-        began (take-off and landing are not scored). Another ``score_after_s`` than the
-        director's needs ``record.keep_samples``.
-        """
-        after = self.score_after_s if score_after_s is None else score_after_s
-        if after == self.score_after_s:
-            score = self.record.score
-        elif self.record.keep_samples:
-            t0 = self.record.trajectory_t0
-            score = TrackingScore()
-            for t, e in self.record.errors:
-                if t0 is not None and t - t0 >= after:
-                    score.add(e)
-        else:
-            raise ValueError(f"summary(score_after_s={after}): the director scored from {self.score_after_s} s "
-                             "and kept no samples (set record.keep_samples = True before the flight)")
-        rms, mx = score.rms(), score.max()
-        wall0 = self.record.phases[0][1] if self.record.phases else 0.0
-        mb = self.last_command.mb_estimate if self.last_command else math.nan
-        vt = [v for _, _, v in self.record.phases if v is not None]
-        sim_seconds = (vt[-1] - vt[0]) if len(vt) >= 2 else 0.0
-        wall_seconds = (self.record.phases[-1][1] - wall0) if self.record.phases else 0.0
-        diverged = any(k in ("geofence", "controller") for k, _, _ in self.record.failsafes)
-        return {
-            "outcome": self.outcome.name.lower() if self.outcome is not None else None,
-            "exit_code": int(self.outcome) if self.outcome is not None else None,
-            "rms_error_m": rms, "max_error_m": mx, "mb_estimate": mb, "score_after_s": after,
-            "mb_true": self.mb_true if self.mb_true is not None else math.nan,
-            "sim_seconds": sim_seconds, "wall_seconds": wall_seconds,
-            "realtime_factor": sim_seconds / wall_seconds if wall_seconds > 0 else math.nan,
-            "diverged": diverged,
-            "phases": [{"phase": p, "t_wall_s": w - wall0, "t_vehicle_s": v} for p, w, v in self.record.phases],
-            "failsafes": [{"kind": k, "reason": r, "t_vehicle_s": t} for k, r, t in self.record.failsafes],
-            "landed": self.outcome in (Outcome.COMPLETED, Outcome.FAILSAFE_LANDED, Outcome.ABORTED_LANDED),
-            "disarmed": self.phase is Phase.DONE,
-            "position_law": self.law,
-            "setpoints_sent": self.stats.setpoints_sent,
-            "telemetry_samples": self.stats.telemetry_samples,
-            "disarm_refusals": self.stats.disarm_refusals,
-            "link_losses": self.stats.link_losses,
-            "vehicle_system_id": self.vehicle[0] if self.vehicle is not None else None,
-            "link_rtt_s": {"min": self.rtt_s, "recent": self.recent_rtt_s},
-            "other_vehicles": sorted(self.other_vehicles),
-        }
-
-
-def _fmt(v: Vec3) -> str:
-    return "(" + ", ".join(f"{x:.2f}" for x in v) + ")"

@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadii.control.factory import PositionController, make_position_controller
-from quadii.control.setpoint import ThrustAttitudeMapper
+from quadii.control.factory import PositionController
+from quadii.ground.control_step import ControlStep
 from quadii.model.dynamics import RigidBodyState
 from quadii.sim.scenario import Scenario
 from quadii.sim.world import SimulatedWorld
@@ -112,18 +112,21 @@ class ClosedLoopSim:
         self.world = SimulatedWorld(scenario)
         self.world.motors_enabled = True    # in-process: the vehicle is armed from t = 0
         self.onboard = self.world.onboard
-        self.position_controller: PositionController = make_position_controller(
-            c.position_law, scenario.nominal, c.position)
-        self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
+        # the law itself is studied here: a fault is not switched away (the score shows it)
+        self.step = ControlStep(scenario.nominal, c, switch_on_fault=False)
         self._last_mb = math.nan
+
+    @property
+    def position_controller(self) -> PositionController:
+        """The position law in use (it changes if the I&I law faults: see ControlStep)."""
+        return self.step.controller
 
     def ground_step(self, meas: VehicleState) -> ReferenceSample:
         """The ground's position loop on one telemetry sample; hands the setpoint onboard."""
         ref = self.scenario.trajectory.sample(meas.t)
-        cmd = self.position_controller.update(meas.t, meas, ref)
-        self._last_mb = cmd.mb_estimate
-        sp = self.mapper.update(meas.t, cmd.u, ref.yaw, ref.yaw_rate)
-        self.onboard.set_setpoint(sp)
+        out = self.step.update(meas.t, meas, ref)
+        self._last_mb = out.command.mb_estimate
+        self.onboard.set_setpoint(out.setpoint)
         return ref
 
     def run(self, duration_s: float | None = None) -> SimResult:

@@ -28,18 +28,14 @@ from typing import Any
 import yaml
 
 from quadii.configio import ConfigNode
-from quadii.control.base import PositionCommand
-from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.gains import controller_config_from_config
-from quadii.control.ii_position import IIAdaptivePositionController
-from quadii.control.nominal_position import NominalPositionController
-from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
 from quadii.flightlog import payloads as pl
 from quadii.flightlog.fastread import gc_paused, read_topics
 from quadii.flightlog.float32 import restore_float32
 from quadii.flightlog.topics import FULL_PRECISION_KEY
+from quadii.ground.control_step import ControlStep
 from quadii.model.params import VehicleParams, vehicle_from_config
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
@@ -247,8 +243,8 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
             check_internals: bool) -> ReplayResult:
     t_read = time.perf_counter()
     meta: dict[str, dict[str, str]] = {}
-    wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
-              "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
+    wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase"] + (
+        ["/ground/controller"] if check_internals else [])
     # the Euler angles of the logged setpoints are not compared (they follow from q_wxyz): not decoded
     # the positions' float32 digits are rounded by _state, which makes their tuples anyway
     float32: dict[str, tuple[str, ...]] = {}
@@ -264,8 +260,6 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     logged_refs = topics.get("/ground/reference", [])
     takeoffs = [m["t_s"] for _, m in topics.get("/ground/phase", ())
                 if m.get("phase") == "takeoff" and m.get("t_s") is not None]
-    switches = [m["t_s"] for _, m in topics.get("/ground/failsafe", ())
-                if m.get("kind") == "controller" and m.get("t_s") is not None]
     logged_u: dict[float, Any] = {m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())}
     del topics
     read_s = time.perf_counter() - t_read
@@ -279,45 +273,30 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     if not logged_refs:
         raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
 
-    law = config.position_law
-    controller: PositionController = make_position_controller(law, nominal, config.position)
-    mapper = ThrustAttitudeMapper(nominal, config.setpoint)
+    step = ControlStep(nominal, config)
     result = ReplayResult(read_s=read_s, what_if=what_if)
     reset_at = sorted(takeoffs)
-    switch_at = sorted(switches)
     keep = keep_outputs or check_internals
-    # the loop runs 100 times per flight second: bound methods and counters in locals
-    update, map_update = controller.update, mapper.update
+    # the loop runs 100 times per flight second: the bound method and counters in locals
+    update = step.update
     frames = compared = 0
     t0 = time.perf_counter()
     for log_ns, ref_payload in logged_refs:
         t = ref_payload["t_s"]
         while reset_at and t >= reset_at[0]:
             reset_at.pop(0)
-            controller.reset()
-            mapper.reset()
+            step.reset()
         pos = positions.get(t)
         if pos is None:
             continue
         state, ref = _state(pos, round_positions), _reference(ref_payload)
-        cmd: PositionCommand | None
         try:
-            cmd = update(t, state, ref)
-        except ControlError:
-            cmd = None
-        if switch_at and t >= switch_at[0]:
-            # the flight switched to eq. (47) here (a failsafe): bumpless, from the I&I's e_I
-            switch_at.pop(0)
-            if law != "nominal":
-                new = NominalPositionController(nominal, config.position)
-                if isinstance(controller, IIAdaptivePositionController):
-                    new.e_I = list(controller.e_I)
-                controller, law = new, "nominal"
-                update = controller.update
-                cmd = update(t, state, ref)
-        if cmd is None:
-            raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s")
-        sp = map_update(t, cmd.u, ref.yaw, ref.yaw_rate)
+            # the same step as the flight's: the law switch to eq. (47) is redone where the law faults
+            out = update(t, state, ref)
+        except ControlError as err:
+            raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s ({err})") from err
+        sp, law = out.setpoint, out.law
+        controller = step.controller
         frames += 1
         if keep:
             result.outputs.append((t, law, controller.internals(), sp))

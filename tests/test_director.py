@@ -1,0 +1,145 @@
+"""The flight director on scripted frames and a fake clock (no sockets): its parts and its exits.
+
+The vehicle is :class:`tests.scripted_vehicle.ScriptedPx4`, a third party's PX4-like behaviour,
+not quadii's simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from link.messages import LocalPosition, Message
+from quadii.errors import ProtocolError
+from quadii.ground.config import GroundConfig
+from quadii.ground.failsafes import (
+    PERIODIC,
+    Action,
+    FailsafeKind,
+    FlightContext,
+    blind_descent_bound_s,
+    first_fired,
+)
+from quadii.ground.flight import FlightDirector, Outcome, Phase
+from quadii.ground.flight_state import FlightState
+from quadii.ground.phases import TRANSITIONS, Trigger, next_phase
+from quadii.trajectory import Hover
+
+from .mavlink_harness import default_parts
+from .scripted_vehicle import ScriptedPx4, fly_scripted
+
+FAST = GroundConfig(heartbeat_timeout_s=3.0, mode_timeout_s=2.0, command_timeout_s=0.3, command_tries=2,
+                    trajectory_duration_s=4.0, disarm_timeout_s=6.0)
+
+
+def _director(config: GroundConfig = FAST) -> FlightDirector:
+    nominal, controller = default_parts()
+    return FlightDirector(config, nominal, controller, Hover((0.0, 0.0, 1.0)))
+
+
+def _texts(director: FlightDirector) -> list[str]:
+    return [f"{e.kind}: {e.text}" for e in director.take_events()]
+
+
+# ---------------------------------------------------------------------------- the phase table
+def test_every_armed_phase_can_only_end_through_disarm_or_a_failure() -> None:
+    armed = (Phase.ARM, Phase.OFFBOARD, Phase.TAKEOFF, Phase.TRAJECTORY, Phase.LAND, Phase.DISARM)
+    for (phase, trigger), target in TRANSITIONS.items():
+        if phase in armed and target is Phase.DONE:
+            assert phase is Phase.DISARM and trigger is Trigger.DISARMED, (phase, trigger)
+
+
+def test_an_illegal_phase_change_raises() -> None:
+    assert next_phase(Phase.LAND, Trigger.TOUCHDOWN) is Phase.DISARM
+    with pytest.raises(ProtocolError, match="no phase change from 'trajectory' on 'disarmed'"):
+        next_phase(Phase.TRAJECTORY, Trigger.DISARMED)
+    with pytest.raises(ProtocolError):
+        next_phase(Phase.OFFBOARD, Trigger.ENDED)       # armed: ending needs a disarm first
+
+
+# ---------------------------------------------------------------------------- failsafe priority
+def _ctx(**kw: object) -> FlightContext:
+    base: dict[str, object] = dict(now=100.0, phase=Phase.TRAJECTORY, state=FlightState(), config=FAST,
+                                   last_frame_wall=99.9, last_telemetry_wall=99.9, position=(0.0, 0.0, 1.0),
+                                   height_at_blind=None, landed=False, untrusted=False, rtt_problem="",
+                                   left_offboard=False, mode_name="OFFBOARD")
+    base.update(kw)
+    return FlightContext(**base)  # type: ignore[arg-type]
+
+
+def test_losing_the_vehicle_beats_stale_telemetry_and_latency() -> None:
+    ctx = _ctx(last_frame_wall=80.0, last_telemetry_wall=80.0, rtt_problem="slow")
+    fired = first_fired(PERIODIC, ctx)
+    assert fired is not None and fired.kind is FailsafeKind.VEHICLE_LOST and fired.action is Action.END
+
+
+def test_stale_telemetry_beats_latency() -> None:
+    fired = first_fired(PERIODIC, _ctx(last_telemetry_wall=99.0, rtt_problem="slow"))
+    assert fired is not None and fired.kind is FailsafeKind.TELEMETRY_STALE and fired.action is Action.BLIND_DESCENT
+
+
+def test_blind_descent_bound_grows_with_height_and_is_capped() -> None:
+    low, high = blind_descent_bound_s(0.2, FAST), blind_descent_bound_s(2.0, FAST)
+    assert 2.0 < low < high <= FAST.blind_descent_max_s
+    assert blind_descent_bound_s(1000.0, FAST) == FAST.blind_descent_max_s
+
+
+# ---------------------------------------------------------------------------- exits after arming
+def test_offboard_never_shown_is_disarmed_and_confirmed_before_ending() -> None:
+    """#12.1: a PX4-like vehicle ACKs OFFBOARD but never shows it: quadii disarms it, then exits 6."""
+    director, vehicle = _director(), ScriptedPx4(never_offboard=True)
+    fly_scripted(director, vehicle, max_s=60.0)
+    texts = _texts(director)
+    assert director.outcome is Outcome.REFUSED and int(director.outcome) == 6, texts
+    assert any("offboard mode failed" in t for t in texts), texts
+    assert vehicle.disarm_requests >= 1 and not vehicle.armed, vehicle.commands
+    assert director.phase is Phase.DONE and director.summary()["armed_at_end"] is False
+
+
+def test_a_disarm_never_confirmed_ends_left_armed_in_one_line() -> None:
+    director, vehicle = _director(), ScriptedPx4(never_offboard=True, refuse_disarm=True)
+    fly_scripted(director, vehicle, max_s=60.0)
+    texts = _texts(director)
+    assert director.outcome is Outcome.LEFT_ARMED and int(director.outcome) == 10, texts
+    assert vehicle.armed
+    assert sum("still ARMED" in t for t in texts if t.startswith("error")) >= 1, texts
+
+
+def test_a_completed_hover_lands_and_disarms() -> None:
+    """The scripted vehicle does not move: take-off never climbs, but every phase is visited."""
+    director, vehicle = _director(replace(FAST, land_timeout_s=3.0)), ScriptedPx4()
+    fly_scripted(director, vehicle, max_s=90.0)
+    phases = [p for p, _, _ in director.record.phases]
+    assert phases[:6] == ["connect", "preflight", "stream", "arm", "offboard", "takeoff"], phases
+    assert phases[-2:] == ["disarm", "done"], phases
+    assert not vehicle.armed
+
+
+# ---------------------------------------------------------------------------- the vehicle's clock
+def _spoof_at(when: float, t_stamp: float) -> object:
+    sent = [False]
+
+    def inject(t: float) -> list[Message] | None:
+        if t >= when and not sent[0]:
+            sent[0] = True
+            return [LocalPosition(t=t_stamp, position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0))]
+        return None
+    return inject
+
+
+def test_one_sample_stamped_far_ahead_is_rejected_and_never_becomes_the_reference() -> None:
+    """#12.2: time_boot_ms = 4e9 from the vehicle's system id, after TIMESYNC has answered."""
+    director, vehicle = _director(), ScriptedPx4(never_offboard=True)
+    fly_scripted(director, vehicle, max_s=60.0, before_tick=_spoof_at(1.5, 4e6))  # type: ignore[arg-type]
+    assert director.rejections["vehicle clock"] == 1
+    assert director.last_state is not None and director.last_state.t < 100.0
+    assert director.record.phases[2][0] == "stream", director.record.phases     # the preflight still passed
+
+
+def test_a_sample_far_ahead_before_timesync_is_rejected_by_the_wall_clock() -> None:
+    director, vehicle = _director(), ScriptedPx4(never_offboard=True)
+    # 0.2 s in: positions flow, TIMESYNC has not answered yet (the vehicle is found at the first HEARTBEAT)
+    fly_scripted(director, vehicle, max_s=60.0, before_tick=_spoof_at(0.03, 4e6))  # type: ignore[arg-type]
+    assert director.rejections["vehicle clock"] == 1
+    assert director.last_state is not None and director.last_state.t < 100.0
