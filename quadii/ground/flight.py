@@ -6,18 +6,7 @@ the ground's monotonic wall clock (s) and drives the protocol timeouts; the
 position controller runs on the **vehicle's** telemetry timestamps, one update
 per accepted LOCAL_POSITION_NED sample, each answered by one SET_ATTITUDE_TARGET.
 
-Phases (the legal changes are one table, :data:`quadii.ground.phases.TRANSITIONS`)::
-
-    CONNECT    wait for the vehicle's HEARTBEAT, pick the profile, ask for telemetry rates
-    PREFLIGHT  telemetry rates, valid position, battery, link budget, round trip, the plan
-    STREAM     idle setpoints (level, zero thrust) for > 1 s: PX4 needs them before OFFBOARD
-    ARM        arm, confirmed from HEARTBEAT
-    OFFBOARD   switch mode, confirmed from HEARTBEAT (not from the ACK)
-    TAKEOFF    smooth climb from where the vehicle is to the trajectory's start
-    TRAJECTORY the trajectory, started from the vehicle's state
-    LAND       descend at land_speed_mps until touchdown (EXTENDED_SYS_STATE or height/speed)
-    DISARM     disarm, confirmed from HEARTBEAT
-    DONE / FAILED
+Phases: see :mod:`quadii.ground.phases` (their legal changes are one table there).
 
 The parts: the position samples pass :mod:`~quadii.ground.telemetry_gate` (clock, order,
 glitches, consistency); the law runs in :mod:`~quadii.ground.control_step` (shared with replay
@@ -38,9 +27,7 @@ from __future__ import annotations
 import logging
 import math
 
-from link.budget import LinkBudget
 from link.messages import (
-    LandedState,
     LocalPosition,
     Message,
     Received,
@@ -50,11 +37,11 @@ from link.modes import VehicleProfile, profile_by_name
 from quadii.control.base import PositionCommand
 from quadii.control.factory import PositionController
 from quadii.control.gains import ControllerConfig
-from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ControlError
 from quadii.ground import preflight
 from quadii.ground.config import GroundConfig
 from quadii.ground.control_step import ControlStep
+from quadii.ground.disarm import DisarmNews, DisarmSequence, DisarmState
 from quadii.ground.failsafes import (
     PER_SAMPLE,
     PERIODIC,
@@ -64,7 +51,7 @@ from quadii.ground.failsafes import (
     FlightContext,
     first_fired,
 )
-from quadii.ground.flight_plan import landing_plan, takeoff_plan
+from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
 from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
 from quadii.ground.summary import flight_summary
@@ -80,13 +67,6 @@ __all__ = ["FLYING", "FlightDirector", "FlightEvent", "FlightRecord", "FlightSta
 
 log = logging.getLogger(__name__)
 
-#: time_boot_ms is a uint32 of ms: a setpoint cannot be stamped later than this, s
-MAX_TIME_BOOT_S = (2**32 - 1) / 1000.0
-#: a refused disarm is asked again after 1 s, doubling up to this, s (a refusal comes back
-#: within one round trip: asking at once would flood the vehicle with commands it refuses)
-DISARM_RETRY_MAX_S = 8.0
-#: an EXTENDED_SYS_STATE older than this (wall s) does not say the vehicle is on the ground
-LANDED_STATE_FRESH_S = 1.0
 #: the level, slowly descending setpoints of a blind descent go out this often, wall s
 BLIND_SEND_PERIOD_S = 0.02
 #: a fault landing holds the horizontal position measured when it began; a measurement farther
@@ -137,6 +117,7 @@ class FlightDirector:
         self.last_telemetry_wall: float | None = None
         self._height_at_blind: float | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
+        self._disarm = DisarmSequence(config)
         self._plan: Trajectory | None = None
         self._started = False
         self.last_setpoint: AttitudeThrustSetpoint | None = None
@@ -163,10 +144,6 @@ class FlightDirector:
         return self.step.law
 
     @property
-    def mapper(self) -> ThrustAttitudeMapper:
-        return self.step.mapper
-
-    @property
     def profile(self) -> VehicleProfile | None:
         return self.link.profile
 
@@ -183,14 +160,6 @@ class FlightDirector:
     @property
     def last_attitude(self) -> Quat | None:
         return self.link.last_attitude
-
-    @property
-    def battery_v(self) -> float | None:
-        return self.link.battery_v
-
-    @property
-    def landed_state(self) -> int | None:
-        return self.link.landed_state
 
     @property
     def mode_name(self) -> str | None:
@@ -234,10 +203,6 @@ class FlightDirector:
     def summary(self, score_after_s: float | None = None) -> dict[str, object]:
         """Scores and what happened (the ``--json`` of ``quadii fly``; see :func:`flight_summary`)."""
         return flight_summary(self, score_after_s)
-
-    def link_budget(self) -> LinkBudget | None:
-        """The serial link budget at the configured rates (None on network links)."""
-        return preflight.serial_link_budget(self.baud, self.config, self.signed)
 
     # ================================================================== events and phases
     def _event(self, now: float, kind: str, text: str) -> None:
@@ -404,8 +369,8 @@ class FlightDirector:
             self._controller_fault(now, out.fault)
         self.last_command = out.command
         if self.phase is Phase.TRAJECTORY:
-            self._score(t, state.position, ref.position)
-        if self.phase is Phase.LAND and self._touchdown(state):
+            self.record.add_sample(t, state.position, ref.position, self.score_after_s)
+        if self.phase is Phase.LAND and self._touched_down(state):
             self._event(now, "info", f"touchdown at {preflight.fmt_vec(state.position)} m")
             self._go(Trigger.TOUCHDOWN, now, "touchdown")
             self._request_disarm(now)
@@ -441,6 +406,11 @@ class FlightDirector:
             self._failsafe(now, kind, reason, action.value)
             if self.phase is not Phase.LAND:
                 self._begin_land(now, why="the vehicle left offboard")
+
+    def _touched_down(self, state: VehicleState) -> bool:
+        done, self.state.touchdown_since = touchdown(state, self.link.landed_state, self.state.touchdown_since,
+                                                     self.config)
+        return done
 
     def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
         """The horizontal point a fault landing holds (world ENU, m), moved if the vehicle is far from it."""
@@ -481,19 +451,6 @@ class FlightDirector:
         self._go_blind(now, "after the controller failed")
         if self.last_state is not None:
             self._send_stale_descent(self.last_state, 0.0)
-
-    def _touchdown(self, state: VehicleState) -> bool:
-        cfg = self.config
-        st = self.state
-        if self.landed_state == int(LandedState.ON_GROUND) and state.position[2] < 0.1:
-            return True
-        low = state.position[2] < cfg.touchdown_height_m and abs(state.velocity[2]) < cfg.touchdown_speed_mps
-        if not low:
-            st.touchdown_since = None
-            return False
-        if st.touchdown_since is None:
-            st.touchdown_since = state.t
-        return state.t - st.touchdown_since >= cfg.touchdown_hold_s
 
     # ================================================================== the plan
     def _begin_takeoff(self, now: float) -> None:
@@ -553,8 +510,8 @@ class FlightDirector:
             self._stream_step(now)
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
             self._change_results(now)
-            if self.phase is Phase.DISARM:
-                self._disarm_wait(now)
+            if self.phase is Phase.DISARM and self.link.modes is not None:
+                self._disarm_news(now, self._disarm.wait(self.link.modes, now, self.armed))
         if self.phase in FLYING:
             self._flight_checks(now)
 
@@ -597,26 +554,16 @@ class FlightDirector:
 
     def _preflight_problems(self, now: float) -> list[str]:
         cfg = self.config
-        problems = [preflight.telemetry_rate_problem(self._rate_window, now, cfg)]
-        if self.other_vehicles and not cfg.vehicle_system_id and self.vehicle is not None:
-            others = ", ".join(str(i) for i in sorted(self.other_vehicles))
-            problems.append(f"more than one vehicle on the link (systems {self.vehicle[0]} and {others}): set "
-                            "vehicle_system_id in the ground config (or --vehicle-sysid) to say which to fly")
-        if self.last_state is None:
-            problems.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
-        if self._gate.untrusted:
-            problems.append(f"the position stream is not trusted (rejected samples: {self.rejections})")
-        problems.append(preflight.battery_problem(self.battery_v, cfg))
-        problems.append(preflight.plan_fence_problem(self.trajectory, cfg, self.flight_duration_s))
-        budget = self.link_budget()
-        if budget is not None and not budget.fits:
-            problems.append(budget.message)
-        slow = preflight.rtt_problem(self.recent_rtt_s, cfg)
-        if slow:
-            problems.append(f"{slow}: the position loop does not fly with that delay")
-        elif cfg.max_rtt_s > 0.0 and self.recent_rtt_s is None:
+        if cfg.max_rtt_s > 0.0 and self.recent_rtt_s is None:
             self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
-        return [p for p in problems if p]
+        untrusted = "" if self.telemetry_trusted else \
+            f"the position stream is not trusted (rejected samples: {self.rejections})"
+        return preflight.problems(
+            preflight.PreflightFacts(
+                now=now, arrivals=self._rate_window, vehicle=self.vehicle, other_vehicles=sorted(self.other_vehicles),
+                has_position=self.last_state is not None, untrusted=untrusted, battery_v=self.link.battery_v,
+                recent_rtt_s=self.recent_rtt_s, baud=self.baud, signed=self.signed),
+            self.trajectory, self.flight_duration_s, cfg)
 
     def _change_results(self, now: float) -> None:
         assert self.link.modes is not None
@@ -644,22 +591,9 @@ class FlightDirector:
                 else:
                     self._refuse_armed(Outcome.REFUSED, now, f"offboard mode failed: {r.detail}")
             elif self.phase is Phase.DISARM:
-                self._disarm_result(now, r.confirmed, r.what, r.detail)
+                self._disarm_news(now, self._disarm.on_result(self.link.modes, now, r.confirmed, r.what, r.detail))
 
     # ================================================================== disarm
-    def _disarm_result(self, now: float, confirmed: bool, what: str, detail: str) -> None:
-        assert self.link.modes is not None
-        if confirmed and what == "disarm":
-            self._event(now, "info", "disarmed (confirmed by HEARTBEAT)")
-            self._end_disarmed(now)
-        elif self.state.killed:
-            self.link.modes.request_arm(now, arm=False, force=True)
-        elif what != "disarm":
-            # an arm or mode change that was still running when the disarm was decided
-            self._request_disarm(now)
-        else:
-            self._disarm_refused(now, detail)
-
     def _end_disarmed(self, now: float) -> None:
         pending = self.state.pending_outcome
         self.outcome = Outcome(pending) if pending is not None else self._landed_outcome()
@@ -667,48 +601,19 @@ class FlightDirector:
                  else "landed and disarmed")
 
     def _request_disarm(self, now: float) -> None:
-        """Ask for a disarm (the first request starts the ``disarm_timeout_s`` clock)."""
         assert self.link.modes is not None
-        st = self.state
-        if st.disarm_first_at is None:
-            st.disarm_first_at = now
-        st.disarm_retry_at = None
-        if self.link.modes.busy:
-            return      # the running change's result asks again (see _change_results)
-        self.link.modes.request_arm(now, arm=False)
+        self._disarm.request(self.link.modes, now)
 
-    def _disarm_refused(self, now: float, detail: str) -> None:
-        """The vehicle does not think it has landed: ask again later, with back-off, and say so."""
-        self.stats.disarm_refusals += 1
-        n = self.stats.disarm_refusals
-        delay = min(2.0 ** (n - 1), DISARM_RETRY_MAX_S)
-        self.state.disarm_retry_at = now + delay
-        if n == self.config.disarm_warn_after:
-            # the operator has to act: an error, so that --quiet shows it too
-            self._event(now, "error", f"the vehicle refused to disarm {n} times ({detail}); it is landed at zero "
-                        "thrust: disarm it by RC or its kill switch, or press Ctrl-C twice to force a disarm. "
-                        f"quadii keeps asking every {DISARM_RETRY_MAX_S:g} s for up to "
-                        f"{self.config.disarm_timeout_s:g} s")
-        elif n < self.config.disarm_warn_after:
-            self._event(now, "warning", f"disarm not confirmed ({detail}); asking again in {delay:g} s")
-
-    def _disarm_wait(self, now: float) -> None:
-        """Between refused disarm requests: notice a disarm by RC, retry when due, give up in the end."""
-        st = self.state
-        if st.disarm_retry_at is None or self.link.modes is None or st.killed:
-            return      # a request is running (its result decides)
-        if self.armed is False:
-            self._event(now, "info", "disarmed (HEARTBEAT shows it: by RC, or by the vehicle itself)")
+    def _disarm_news(self, now: float, news: DisarmNews) -> None:
+        """Carry out what the disarm sequence found (see :mod:`quadii.ground.disarm`)."""
+        self.stats.disarm_refusals = self._disarm.refusals
+        if news.state is DisarmState.GAVE_UP:
+            self._fail(Outcome.LEFT_ARMED, now, news.text)
+            return
+        if news.kind:
+            self._event(now, news.kind, news.text)
+        if news.state is DisarmState.DISARMED:
             self._end_disarmed(now)
-            return
-        first = st.disarm_first_at if st.disarm_first_at is not None else now
-        if now - first >= self.config.disarm_timeout_s:
-            self._fail(Outcome.LEFT_ARMED, now, f"the vehicle is still ARMED {now - first:.0f} s after the first "
-                       f"disarm request ({self.stats.disarm_refusals} refusals); quadii stops streaming: disarm it "
-                       "by RC or its kill switch")
-            return
-        if now >= st.disarm_retry_at:
-            self._request_disarm(now)
 
     def _landed_outcome(self) -> Outcome:
         st = self.state
@@ -752,16 +657,9 @@ class FlightDirector:
 
     def _send_stale_descent(self, s: VehicleState, silence: float) -> None:
         mb = self.last_command.mb_estimate if self.last_command else self.nominal.mass_over_thrust
-        if not (math.isfinite(mb) and mb > 0.0):
-            mb = self.nominal.mass_over_thrust
-        hover = mb * self.nominal.gravity_mps2 / self.nominal.max_collective
-        lim = self.controller_config.setpoint
-        thrust = min(max(self.config.stale_descent_thrust_ratio * hover, lim.thrust_min), lim.thrust_max)
         self.stats.stale_descent_setpoints += 1
-        yaw = euler_from_quat(s.attitude)[2]
-        self._send_setpoint(AttitudeThrustSetpoint(
-            t=min(s.t + silence, MAX_TIME_BOOT_S), attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),
-            thrust=thrust, collective=self.nominal.normalized_to_collective(thrust)))
+        self._send_setpoint(level_descent_setpoint(s, silence, mb, self.nominal, self.controller_config.setpoint,
+                                                   self.config.stale_descent_thrust_ratio))
 
     # ================================================================== the operator
     def abort(self, now: float, why: str = "operator abort") -> None:
@@ -798,10 +696,8 @@ class FlightDirector:
             return
         st.killed = True
         self._failsafe(now, FailsafeKind.KILL, "second abort", "disarm now (force)")
-        st.disarm_retry_at = None
-        if not self.link.modes.busy:
-            self.link.modes.request_arm(now, arm=False, force=True)
-        # else: the running change's result sends the forced disarm (see _change_results)
+        # a running change's result sends the forced disarm (DisarmSequence.on_result)
+        self._disarm.kill(self.link.modes, now)
         self._go(Trigger.DISARM, now, "kill switch")
 
     # ================================================================== the link (from the runner)
@@ -857,14 +753,3 @@ class FlightDirector:
         if kind not in ("info", "warning", "error"):
             raise ValueError(f"report kind {kind!r}: expected 'info', 'warning' or 'error'")
         self._event(now, kind, text)
-
-    def _score(self, t: float, position: tuple[float, float, float], reference: tuple[float, float, float]) -> None:
-        """One trajectory-phase sample: into the running score once score_after_s has passed."""
-        rec = self.record
-        rec.trajectory_steps += 1
-        e = (position[0] - reference[0], position[1] - reference[1], position[2] - reference[2])
-        if rec.trajectory_t0 is not None and t - rec.trajectory_t0 >= self.score_after_s:
-            rec.score.add(e)
-        if rec.keep_samples:
-            rec.references.append((t, reference))
-            rec.errors.append((t, e))

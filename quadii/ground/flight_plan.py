@@ -10,10 +10,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from link.messages import LandedState
+from quadii.control.gains import SetpointLimits
 from quadii.ground.config import GroundConfig
-from quadii.rotation import euler_from_quat
+from quadii.model.params import VehicleParams
+from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.trajectory import Concat, GoTo, StartFromState, Trajectory
-from quadii.types import Vec3, VehicleState
+from quadii.types import AttitudeThrustSetpoint, Vec3, VehicleState
+
+#: time_boot_ms is a uint32 of ms: a setpoint cannot be stamped later than this, s
+MAX_TIME_BOOT_S = (2**32 - 1) / 1000.0
 
 #: the blend from the measured velocity into a plan, s: 3 s keeps the braking gentle (a 1 s
 #: blend from 0.35 m/s asked for ~2 m/s^2, 16 deg of tilt)
@@ -70,3 +76,36 @@ def landing_plan(p0: Vec3, v0: Vec3, yaw: float, land_speed_mps: float) -> Traje
     target = (p0[0], p0[1], -0.1)      # below the ground so the vehicle is pressed onto it
     descent = GoTo(p0, target, t_down, yaw=yaw)
     return StartFromState(descent, p0, v0, yaw, blend_s=BLEND_S)
+
+
+def touchdown(state: VehicleState, landed_state: int | None, low_since: float | None,
+              config: GroundConfig) -> tuple[bool, float | None]:
+    """Has the vehicle landed? (done, since when it has looked landed, vehicle s).
+
+    Landed: the vehicle says ON_GROUND below 0.1 m, or it has stayed below ``touchdown_height_m``
+    slower than ``touchdown_speed_mps`` for ``touchdown_hold_s``.
+    """
+    if landed_state == int(LandedState.ON_GROUND) and state.position[2] < 0.1:
+        return True, low_since
+    low = state.position[2] < config.touchdown_height_m and abs(state.velocity[2]) < config.touchdown_speed_mps
+    if not low:
+        return False, None
+    since = state.t if low_since is None else low_since
+    return state.t - since >= config.touchdown_hold_s, since
+
+
+def level_descent_setpoint(state: VehicleState, silence_s: float, mb_estimate: float, nominal: VehicleParams,
+                           limits: SetpointLimits, thrust_ratio: float) -> AttitudeThrustSetpoint:
+    """Level attitude (the last yaw) and ``thrust_ratio`` of the hover thrust: a slow blind descent.
+
+    The hover thrust comes from the law's m/b estimate (the nominal one if it is not a positive
+    number), the thrust is kept within the setpoint limits, and the stamp is the last sample's
+    time plus the silence since (capped at what time_boot_ms can carry).
+    """
+    mb = mb_estimate if math.isfinite(mb_estimate) and mb_estimate > 0.0 else nominal.mass_over_thrust
+    hover = mb * nominal.gravity_mps2 / nominal.max_collective
+    thrust = min(max(thrust_ratio * hover, limits.thrust_min), limits.thrust_max)
+    yaw = euler_from_quat(state.attitude)[2]
+    return AttitudeThrustSetpoint(t=min(state.t + silence_s, MAX_TIME_BOOT_S), attitude=quat_from_euler(0.0, 0.0, yaw),
+                                  body_rates=(0.0, 0.0, 0.0), thrust=thrust,
+                                  collective=nominal.normalized_to_collective(thrust))

@@ -50,9 +50,6 @@ class FlightState:
     land_hold: tuple[float, float] | None = None
     #: consecutive position samples outside the geofence
     outside_count: int = 0
-    #: the disarm: next retry (wall s; None while a request runs) and the first request (wall s)
-    disarm_retry_at: float | None = None
-    disarm_first_at: float | None = None
     #: the plan's start (vehicle s), the take-off's length and the trajectory's (s)
     plan_t0: float = 0.0
     takeoff_s: float = 0.0
@@ -121,3 +118,13 @@ class FlightRecord:
     keep_samples: bool = False
     errors: list[tuple[float, Vec3]] = field(default_factory=list)               # (vehicle t, e_P)
     references: list[tuple[float, Vec3]] = field(default_factory=list)           # (vehicle t, xi_d)
+
+    def add_sample(self, t: float, position: Vec3, reference: Vec3, score_after_s: float) -> None:
+        """One trajectory-phase sample (vehicle s, world ENU m): scored once ``score_after_s`` has passed."""
+        self.trajectory_steps += 1
+        e = (position[0] - reference[0], position[1] - reference[1], position[2] - reference[2])
+        if self.trajectory_t0 is not None and t - self.trajectory_t0 >= score_after_s:
+            self.score.add(e)
+        if self.keep_samples:
+            self.references.append((t, reference))
+            self.errors.append((t, e))

@@ -1,5 +1,18 @@
 """The flight's phases, how a flight can end, and the one table of legal phase changes.
 
+Phases (each step has a timeout and a message when it fails)::
+
+    CONNECT    wait for the vehicle's HEARTBEAT, pick the profile, ask for telemetry rates
+    PREFLIGHT  telemetry rates, valid position, battery, link budget, round trip, the plan
+    STREAM     idle setpoints (level, zero thrust) for > 1 s: PX4 needs them before OFFBOARD
+    ARM        arm, confirmed from HEARTBEAT
+    OFFBOARD   switch mode, confirmed from HEARTBEAT (not from the ACK)
+    TAKEOFF    smooth climb from where the vehicle is to the trajectory's start
+    TRAJECTORY the trajectory, started from the vehicle's state
+    LAND       descend at land_speed_mps until touchdown (EXTENDED_SYS_STATE or height/speed)
+    DISARM     disarm, confirmed from HEARTBEAT
+    DONE / FAILED
+
 Every phase change of :class:`~quadii.ground.flight.FlightDirector` goes through
 :func:`next_phase` with a :class:`Trigger`; a change the table does not list is a bug in the
 director and raises :class:`~quadii.errors.ProtocolError` (h11 style: the legal transitions

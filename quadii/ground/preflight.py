@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from link.budget import LinkBudget, link_budget
 from quadii.ground.config import GroundConfig
@@ -85,3 +86,51 @@ def serial_link_budget(baud: int | None, config: GroundConfig, signed: bool) -> 
     downlink = [(MSG_LOCAL_POSITION_NED, hz), (MSG_ATTITUDE_QUATERNION, hz), (MSG_HEARTBEAT, 1.0),
                 (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_SYS_STATUS, 2.0), (MSG_TIMESYNC, sync_hz)]
     return link_budget(baud, uplink, downlink, signed=signed, margin=config.link_budget_margin)
+
+
+@dataclass(frozen=True, slots=True)
+class PreflightFacts:
+    """What the preflight judges (wall times in s).
+
+    Attributes:
+        now: the check's time. arrivals: wall times of the position samples received.
+        vehicle: the flight controller flown (system, component), None if none yet.
+        other_vehicles: system ids of other flight controllers heard.
+        has_position: a valid position sample was accepted.
+        untrusted: why the position stream is not trusted ('' when it is).
+        battery_v: the battery voltage (V), None if never reported.
+        recent_rtt_s: the link's recent round trip (s), None before TIMESYNC answered.
+        baud: the serial baud rate (None on network links). signed: frames are signed.
+    """
+
+    now: float
+    arrivals: Sequence[float]
+    vehicle: tuple[int, int] | None
+    other_vehicles: Sequence[int]
+    has_position: bool
+    untrusted: str
+    battery_v: float | None
+    recent_rtt_s: float | None
+    baud: int | None
+    signed: bool
+
+
+def problems(facts: PreflightFacts, trajectory: Trajectory, flight_duration_s: float | None,
+             config: GroundConfig) -> list[str]:
+    """Every reason not to arm, one line each (empty: arm)."""
+    out = [telemetry_rate_problem(facts.arrivals, facts.now, config)]
+    if facts.other_vehicles and not config.vehicle_system_id and facts.vehicle is not None:
+        others = ", ".join(str(i) for i in facts.other_vehicles)
+        out.append(f"more than one vehicle on the link (systems {facts.vehicle[0]} and {others}): set "
+                   "vehicle_system_id in the ground config (or --vehicle-sysid) to say which to fly")
+    if not facts.has_position:
+        out.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
+    out += [facts.untrusted, battery_problem(facts.battery_v, config),
+            plan_fence_problem(trajectory, config, flight_duration_s)]
+    budget = serial_link_budget(facts.baud, config, facts.signed)
+    if budget is not None and not budget.fits:
+        out.append(budget.message)
+    slow = rtt_problem(facts.recent_rtt_s, config)
+    if slow:
+        out.append(f"{slow}: the position loop does not fly with that delay")
+    return [p for p in out if p]
