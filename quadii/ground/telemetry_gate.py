@@ -38,10 +38,12 @@ _WALL_RATE_SLACK_S = 0.5
 #: until TIMESYNC has measured it, the vehicle clock may run this many times faster than the
 #: ground's (lockstep simulation runs ~10x real time); afterwards twice the measured rate
 _RATE_BEFORE_SYNC = 50.0
-#: measured clock rates (vehicle s per ground s) taken as a real-time clock
+#: measured clock rates (vehicle s per ground s) taken as a real-time clock ...
 _REAL_TIME_RATES = (0.5, 2.0)
 #: ... over at least this much of the ground's time, s
 _REAL_TIME_SPAN_S = 1.75
+#: how fast a real-time clock's prediction may drift off between TIMESYNC exchanges, s/s
+_DRIFT = 0.05
 #: samples kept for the position/velocity consistency check, vehicle s
 _CONSISTENCY_WINDOW_S = 0.5
 #: verdicts kept for the integrity check, and how many before it judges
@@ -133,14 +135,12 @@ class VehicleClock:
         return v + (self.rate() or 1.0) * (now - t)
 
     def tolerance(self, now: float, base_s: float) -> float:
-        """How far (vehicle s) a sample's time may be from :meth:`predict` (0 before TIMESYNC)."""
+        """How far (vehicle s) a sample's time may be from :meth:`predict`: the base, the round trip,
+        and a 5 % drift of the clock since the last exchange (0 before TIMESYNC)."""
         if not self._samples:
             return 0.0
         t, _, rtt = self._samples[-1]
-        # a rate other than 1 (lockstep) is not steady: allow the drift its bound allows since the
-        # last exchange, and the round trip's worth of vehicle time
-        bound = self.rate_bound()
-        return base_s + rtt * bound + (bound - 1.0) * max(now - t, 0.0)
+        return base_s + rtt * (self.rate() or 1.0) + _DRIFT * max(now - t, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
