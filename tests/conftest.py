@@ -1,13 +1,27 @@
-"""Shared fixtures: paths to the shipped configs and the nominal vehicle.
+"""Shared fixtures (paths to the shipped configs, the nominal vehicle) and the test tiers.
 
 Before the first test, the simulated world's compiled loop (quadii.sim.kernel) is built once
-(about 15 s on a fresh checkout; numba caches it beside the source), so that no test that
-starts a vehicle process has the compilation inside its own time limits.
+(numba caches it beside the source), so that no test that starts a vehicle process has the
+compilation inside its own time limits.
+
+Tiers: a test that opens a socket, starts a process, opens a pseudo-terminal, talks to a
+third-party client or runs for more than about 2 s is marked ``@pytest.mark.integration``.
+``python -m pytest -q -m "not integration"`` is the fast tier; ``python -m pytest -q`` (CI) runs
+both. A test without the marker that opens a socket, a process or a pty fails with a message
+saying so, so the fast tier stays free of them (``QUADII_TEST_GUARD=0`` switches the guard off).
 """
 
 from __future__ import annotations
 
+import os
+import pty
+import socket
+import subprocess
+import threading
+from collections.abc import Generator, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -16,6 +30,69 @@ from quadii.model.params import VehicleParams, load_vehicle
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 SCENARIOS = CONFIGS / "scenarios"
+
+_VIOLATIONS = pytest.StashKey[list[str]]()
+
+
+class UnmarkedIntegrationError(RuntimeError):
+    """A test without the ``integration`` marker used a socket, a process or a pty."""
+
+
+@contextmanager
+def _resources_refused(item: pytest.Item) -> Iterator[None]:
+    """Make socket, process and pty creation raise (and be recorded) while ``item`` runs."""
+    violations = item.stash.setdefault(_VIOLATIONS, [])
+    saved: list[tuple[Any, str, Any]] = []
+    # threads left running by an earlier test (a daemon of an integration test) are not this test's
+    leftover = {t.ident for t in threading.enumerate()} - {threading.main_thread().ident}
+
+    def refuse(owner: Any, name: str, what: str) -> None:
+        original = getattr(owner, name)
+
+        def refused(*args: Any, **kwargs: Any) -> Any:
+            if threading.get_ident() in leftover:
+                return original(*args, **kwargs)
+            message = (f"{item.nodeid} {what} without @pytest.mark.integration; mark it "
+                       "(the fast tier, -m 'not integration', runs no sockets, processes or ptys)")
+            violations.append(message)
+            raise UnmarkedIntegrationError(message)
+
+        saved.append((owner, name, original))
+        setattr(owner, name, refused)
+
+    refuse(socket.socket, "__init__", "opened a socket")
+    refuse(subprocess.Popen, "__init__", "started a process")
+    refuse(os, "openpty", "opened a pseudo-terminal")
+    refuse(pty, "openpty", "opened a pseudo-terminal")
+    try:
+        yield
+    finally:
+        for owner, name, original in reversed(saved):
+            setattr(owner, name, original)
+
+
+def _guarded(item: pytest.Item) -> bool:
+    return item.get_closest_marker("integration") is None and os.environ.get("QUADII_TEST_GUARD", "1") != "0"
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator[None, object, object]:
+    if not _guarded(item):
+        return (yield)
+    with _resources_refused(item):
+        return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Generator[
+        None, pytest.TestReport, pytest.TestReport]:
+    """A test that swallowed the guard's exception still fails: the violation was recorded."""
+    report = yield
+    violations = item.stash.get(_VIOLATIONS, [])
+    if violations and report.when == "call" and report.passed:
+        report.outcome = "failed"
+        report.longrepr = violations[0]
+    return report
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -29,3 +106,5 @@ def compiled_world_loop() -> None:
 @pytest.fixture(scope="session")
 def nominal() -> VehicleParams:
     return load_vehicle(CONFIGS / "vehicles" / "paper-table1.yaml")
+
+

@@ -6,12 +6,15 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from .conftest import SCENARIOS
 
 KEYS = {"rms_error_m", "max_error_m", "mb_estimate", "mb_true", "sim_seconds", "wall_seconds",
         "realtime_factor", "diverged"}
 
 
+@pytest.mark.integration
 def test_simulate_json_subprocess() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "quadii.cli", "simulate", str(SCENARIOS / "paper-case2.yaml"),

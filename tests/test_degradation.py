@@ -120,6 +120,7 @@ def _cut_start(r: FlightResult) -> float:
     return onset + CUT_AT_S
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("name", [c.name for c in CASES if c.name != LOCKSTEP_DUPLICATE])
 def test_degradation_row(matrix: dict[str, FlightResult], name: str) -> None:
     r = matrix[name]
@@ -176,6 +177,7 @@ def _check_cut(r: FlightResult, kinds: list[str]) -> None:
         assert disarm and disarm[0] < cut + 5.0, why
 
 
+@pytest.mark.integration
 def test_lockstep_duplication_flies_through(matrix: dict[str, FlightResult]) -> None:
     """A duplicated setpoint must not answer the next telemetry frame in lockstep (the vehicle
     matches answers by their time stamp): otherwise each duplicate leaves it one more step behind
@@ -186,6 +188,7 @@ def test_lockstep_duplication_flies_through(matrix: dict[str, FlightResult]) -> 
     assert r.outcome == "completed" and r.rms_cm - base.rms_cm <= SMALL_EXTRA_CM, _describe(r)
 
 
+@pytest.mark.integration
 def test_ground_leaves_the_trajectory_when_the_vehicle_fails_safe(matrix: dict[str, FlightResult]) -> None:
     """After an uplink-only cut the vehicle's own failsafe lands it (AUTO.LAND in its HEARTBEAT); the
     ground must see the mode change ('mode' failsafe) and leave the trajectory, not fly on to the end."""

@@ -390,6 +390,7 @@ while True:
 """
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
 def test_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
@@ -431,6 +432,7 @@ def test_sigkill_loses_at_most_the_flush_interval(tmp_path: Path) -> None:
     assert again.metadata["recovery"]["source_clean"] == "false"
 
 
+@pytest.mark.integration
 def test_interpreter_exit_without_close_still_closes_the_file(tmp_path: Path) -> None:
     path = tmp_path / "exit.mcap"
     code = ("import sys; from quadii.flightlog import FlightLogWriter\n"

@@ -27,6 +27,7 @@ float32_bits = st.integers(min_value=0, max_value=2**32 - 1).map(
     lambda b: struct.unpack("<f", struct.pack("<I", b))[0]).filter(math.isfinite)
 
 
+@pytest.mark.integration
 @given(float32_bits)
 @settings(max_examples=3000, deadline=None)
 def test_float32_text_reads_back_through_float32_exactly(x: float) -> None:

@@ -14,6 +14,8 @@ import pytest
 
 from .conftest import SCENARIOS
 
+pytestmark = pytest.mark.integration
+
 SIMULATE_KEYS = {"rms_error_m", "max_error_m", "mb_estimate", "mb_true", "sim_seconds", "wall_seconds",
                  "realtime_factor", "diverged"}
 FLY_KEYS = SIMULATE_KEYS | {"log_path", "phases", "failsafes", "landed", "disarmed"}

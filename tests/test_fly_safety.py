@@ -85,6 +85,7 @@ def _run(sim_config: SimVehicleConfig | None = None, ground: GroundConfig = FAST
     return outcome, director, handle, [f"{e.kind}: {e.text}" for e in events]
 
 
+@pytest.mark.integration
 def test_vehicle_that_never_acks_arming_is_not_flown() -> None:
     outcome, _director, handle, events = _run(SimVehicleConfig(ignore_commands=frozenset({400})))
     assert outcome is Outcome.REFUSED and int(outcome) == 6
@@ -92,6 +93,7 @@ def test_vehicle_that_never_acks_arming_is_not_flown() -> None:
     assert not handle.autopilot.armed                       # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_mode_change_acked_but_never_shown_is_refused_and_disarmed() -> None:
     outcome, _director, handle, events = _run(SimVehicleConfig(fake_mode_change=True))
     assert outcome is Outcome.REFUSED
@@ -101,6 +103,7 @@ def test_mode_change_acked_but_never_shown_is_refused_and_disarmed() -> None:
     assert handle.autopilot.world.state.position[2] == 0.0  # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_no_position_telemetry_fails_preflight_without_arming() -> None:
     outcome, _director, handle, events = _run(SimVehicleConfig(disabled_streams=frozenset({32})))
     assert outcome is Outcome.PREFLIGHT_FAILED and int(outcome) == 5
@@ -110,6 +113,7 @@ def test_no_position_telemetry_fails_preflight_without_arming() -> None:
     assert handle.autopilot.counters.commands <= 4               # type: ignore[attr-defined]  (rate requests only)
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_link_budget_that_does_not_fit_fails_preflight() -> None:
     master, slave = os.openpty()
@@ -124,6 +128,7 @@ def test_link_budget_that_does_not_fit_fails_preflight() -> None:
     assert not handle.autopilot.armed
 
 
+@pytest.mark.integration
 def test_link_cut_mid_flight_both_failsafes_fire() -> None:
     vehicle, ground_t = _udp_pair()
     cuttable = CuttableTransport(vehicle)
@@ -163,6 +168,7 @@ def _interrupt_at(vehicle_t: float, times: int = 1):  # type: ignore[no-untyped-
     return hook
 
 
+@pytest.mark.integration
 def test_operator_abort_lands_and_disarms() -> None:
     outcome, director, handle, events = _run(runner_hook=_interrupt_at(9.0),
                                              ground=replace(FAST, trajectory_duration_s=30.0))
@@ -173,6 +179,7 @@ def test_operator_abort_lands_and_disarms() -> None:
     assert not handle.autopilot.armed and handle.autopilot.landed      # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_second_interrupt_disarms_in_the_air() -> None:
     outcome, _director, handle, events = _run(runner_hook=_interrupt_at(9.0, times=2),
                                              ground=replace(FAST, trajectory_duration_s=30.0))
@@ -181,6 +188,7 @@ def test_second_interrupt_disarms_in_the_air() -> None:
     assert any("kill" in e for e in events)
 
 
+@pytest.mark.integration
 def test_trajectory_outside_the_geofence_is_refused_before_arming() -> None:
     outcome, _director, handle, events = _run(trajectory=Hover((5.0, 0.0, 1.0)))
     assert outcome is Outcome.PREFLIGHT_FAILED
@@ -188,6 +196,7 @@ def test_trajectory_outside_the_geofence_is_refused_before_arming() -> None:
     assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_geofence_breach_lands() -> None:
     far = Hover((5.0, 0.0, 1.0))          # outside the default 3 m box (preflight plan check off)
     outcome, _director, handle, events = _run(trajectory=far, ground=replace(FAST, takeoff_speed_mps=1.0,
@@ -197,6 +206,7 @@ def test_geofence_breach_lands() -> None:
     assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_estimate_out_of_bounds_switches_to_nominal() -> None:
     nominal, controller = default_parts()
     # the realistic vehicle's m/b is 1.53x nominal: a 0.9-1.1x bound must trip
@@ -277,6 +287,7 @@ class HeartbeatEater(Transport):
         self.inner.close()
 
 
+@pytest.mark.integration
 def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
     """vehicle_lost_s counts silence of *any* frame: on a lossy radio many heartbeats in a row
     can go while positions keep coming (CI saw ten in a row at 50 % loss), and the vehicle
@@ -296,6 +307,7 @@ def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
     assert not handle.autopilot.armed and handle.autopilot.landed
 
 
+@pytest.mark.integration
 def test_silence_of_every_frame_loses_the_vehicle() -> None:
     """The other side of it: nothing at all from the vehicle for vehicle_lost_s in flight ends
     the ground's part (exit 3), after the stale-telemetry failsafe (that the vehicle then lands

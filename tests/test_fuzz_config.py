@@ -20,8 +20,7 @@ properties:
 * values that are still valid load fine: a float nudged by 0.1 %, a number written as a
   string, an integral float written as an int, the file re-serialised as is.
 
-Bugs found (regression tests at the end; the ``*_BUG`` flags, now False, let the general
-properties step around a bug while it is open): extreme trajectory numbers (huge, or tiny but
+Bugs found (regression tests at the end): extreme trajectory numbers (huge, or tiny but
 positive) crashed the trajectory builders or gave an error that did not name the key (now
 every trajectory number has physical bounds, :mod:`quadii.trajectory.limits`); a waypoint
 ``file:`` with a NUL raised ValueError and a missing one was not traced to the scenario and
@@ -31,7 +30,6 @@ the scenario's ``vehicle:`` / ``controller:`` references (missing file, NUL).
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import math
 import shutil
@@ -41,7 +39,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quadii.control.gains import load_controller_config
@@ -75,23 +73,6 @@ BASES: dict[str, tuple[Callable[[Path], object], dict[str, Any]]] = {
     "case2-realistic": (load_scenario, _scenario("paper-case2-realistic.yaml")),
     **{f"case1-{t.stem}": (load_scenario, _scenario("paper-case1.yaml", t)) for t in TRAJECTORIES},
 }
-
-#: known bug (xfail test at the end): the error for a missing or unreadable waypoint ``file:``
-#: names only that file, neither the scenario nor the key; set to False once fixed
-FILE_REFERENCE_MESSAGE_BUG = False
-#: the keys that name another file
-FILE_KEYS = {"vehicle", "controller", "file"}
-#: known bug (xfail tests at the end): extreme trajectory numbers (magnitude >= 1e15, or tiny
-#: but nonzero, <= 1e-15) crash the trajectory builders (OverflowError / ZeroDivisionError /
-#: ValueError) or give a ConfigError that does not name the key; inputs with one are left to
-#: those tests; set to False once fixed
-TRAJECTORY_EXTREME_BUG = False
-#: known bug (xfail test at the end): a waypoint ``file:`` with a NUL character raises
-#: ValueError ("embedded null byte"); such inputs are left to that test; set to False once fixed
-NUL_IN_WAYPOINT_FILE_BUG = False
-#: known bug (xfail test at the end): a bare-list inline waypoint [x, y, z] takes no numeric
-#: strings (YAML 1.1's 1e-3), unlike every other vector; set to False once fixed
-WAYPOINT_NUMERIC_STRING_BUG = False
 
 
 @pytest.fixture(scope="module")
@@ -131,42 +112,6 @@ def key_names(path: Path_) -> list[str]:
     return [str(p) for p in path if not isinstance(p, int)]
 
 
-def _numbers(node: object) -> Iterator[float]:
-    if isinstance(node, dict):
-        for v in node.values():
-            yield from _numbers(v)
-    elif isinstance(node, list):
-        for v in node:
-            yield from _numbers(v)
-    elif isinstance(node, (int, float)) and not isinstance(node, bool):
-        yield float(node)
-    elif isinstance(node, str):
-        with contextlib.suppress(ValueError):
-            yield float(node)
-
-
-def _file_references(node: object) -> Iterator[object]:
-    if isinstance(node, dict):
-        for k, v in node.items():
-            if k in FILE_KEYS:
-                yield v
-            yield from _file_references(v)
-    elif isinstance(node, list):
-        for v in node:
-            yield from _file_references(v)
-
-
-def hits_known_bug(data: object) -> bool:
-    """Inputs of the bugs recorded by the xfail tests at the end (kept out of the general properties)."""
-    if not isinstance(data, dict):
-        return False
-    extreme = (v for v in _numbers(data.get("trajectory")) if math.isfinite(v) and v != 0.0)
-    if TRAJECTORY_EXTREME_BUG and any(abs(v) >= 1e15 or abs(v) <= 1e-15 for v in extreme):
-        return True
-    return NUL_IN_WAYPOINT_FILE_BUG and any(isinstance(v, str) and "\0" in v
-                                            for v in _file_references(data.get("trajectory")))
-
-
 def write(workdir: Path, name: str, text: str | bytes) -> Path:
     path = workdir / f"{name}.yaml"
     if isinstance(text, bytes):
@@ -185,18 +130,10 @@ def load(name: str, path: Path) -> ConfigError | None:
     return None
 
 
-def is_file_reference_error(err: ConfigError) -> bool:
-    msg = str(err)
-    return msg.endswith("file not found") or ": cannot read: " in msg or "unknown waypoint file type" in msg
-
-
 def assert_names(err: ConfigError, path: Path, name: str, key: Path_ | None) -> None:
     """The message names the file, and every key on the mutated path (but ``scale``, the
     override operator of ``true_vehicle``: the error names the key it scales)."""
     msg = str(err)
-    waypoint_file = key is None or (key[0] == "trajectory" and key[-1] == "file")
-    if FILE_REFERENCE_MESSAGE_BUG and waypoint_file and is_file_reference_error(err) and str(path) not in msg:
-        return
     assert str(path) in msg, msg
     if key is not None:
         missing = [k for k in key_names(key) if k not in msg and k != "scale"]
@@ -246,12 +183,12 @@ def dump(data: object) -> str:
 
 # ---------------------------------------------------------------------- properties
 
+@pytest.mark.integration
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(key_mutation())
 def test_a_mutated_key_is_loaded_or_named_in_a_config_error(workdir: Path,
                                                              case: tuple[str, dict[str, Any], Path_, str]) -> None:
     name, data, key, kind = case
-    assume(not hits_known_bug(data))
     path = write(workdir, name, dump(data))
     err = load(name, path)
     if kind == "add":
@@ -299,11 +236,6 @@ def text_mutation(draw: st.DrawFn) -> tuple[str, bytes]:
 @given(text_mutation())
 def test_any_damaged_text_loads_or_raises_config_error(workdir: Path, case: tuple[str, bytes]) -> None:
     name, raw = case
-    try:
-        parsed = yaml.safe_load(raw.decode("utf-8"))
-    except (UnicodeDecodeError, yaml.YAMLError):
-        parsed = None
-    assume(not hits_known_bug(parsed))
     path = write(workdir, name, raw)
     err = load(name, path)
     if err is not None:
@@ -320,8 +252,6 @@ def test_values_that_are_still_valid_load_fine(workdir: Path, name: str, draw: s
         if how == "nudge":
             parent[p[-1]] = value * draw.draw(st.floats(0.999, 1.001))
         elif how == "string":       # YAML 1.1 reads 1e-7 as a string: numbers as strings are numbers
-            if WAYPOINT_NUMERIC_STRING_BUG and len(p) >= 3 and p[-3] == "points":
-                continue
             parent[p[-1]] = repr(value)
         elif value.is_integer():
             parent[p[-1]] = int(value)

@@ -205,6 +205,7 @@ def run_ops(flight: InProcessFlight, ops: list[tuple[Any, ...]]) -> None:
 
 # ------------------------------------------------------------------------ properties
 
+@pytest.mark.integration
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(st.sampled_from([Phase.TRAJECTORY, *SNAPSHOT_PHASES, Phase.TRAJECTORY, Phase.LAND]),
        st.lists(OP, min_size=3, max_size=40))

@@ -377,6 +377,7 @@ def damaged_stream(draw: st.DrawFn) -> tuple[list[bytes], bytes, int]:
     return intact, out + bytes(300), payload_flips
 
 
+@pytest.mark.integration
 @settings(max_examples=300, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(damaged_stream(), st.data())

@@ -151,6 +151,7 @@ def test_without_the_jerk_term_zeta_departs_from_eq23(nominal: VehicleParams) ->
     assert err_bad > 5.0 * err_good
 
 
+@pytest.mark.integration
 def test_mb_estimate_converges_to_truth_theorem4(nominal: VehicleParams) -> None:
     rec = _run(nominal, 60.0)
     mb_true = nominal.mass_over_thrust

@@ -20,7 +20,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from .interop_helpers import LOOPBACK, OutputWatcher, child, free_port, require_module, sim_argv, sim_env
+
+pytestmark = pytest.mark.integration
 
 #: MAVProxy prints ``ARMED`` / ``DISARMED`` on lines of their own, maybe after a ``MODE> `` prompt.
 ARMED = r"(^|> )ARMED$"

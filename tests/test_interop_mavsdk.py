@@ -175,6 +175,7 @@ def mavsdk_server_binary(mavsdk: Any) -> Path:
     return binary
 
 
+@pytest.mark.integration
 def test_mavsdk_flies_the_sim_in_offboard_attitude(tmp_path: Path) -> None:
     mavsdk = require_module("mavsdk_grpc", "MAVSDK-Python (gRPC) is a test dependency")
     server = mavsdk_server_binary(mavsdk)

@@ -474,6 +474,7 @@ def test_wrapper_delays_sends_on_the_wall_clock_and_flushes_them_in_recv() -> No
     link.close()
 
 
+@pytest.mark.integration
 def test_wrapper_with_only_loss_keeps_the_inner_descriptor() -> None:
     server = UdpIn("127.0.0.1", 0)
     client = FaultyTransport(UdpOut("127.0.0.1", server.local_address[1]), FaultConfig(loss=0.5),
@@ -597,6 +598,7 @@ def test_quadii_sim_bad_fault_is_a_one_line_error(capsys: pytest.CaptureFixture[
     assert len(lines) == 1 and "bad" in lines[0] and lines[0].startswith("quadii: config error:"), lines
 
 
+@pytest.mark.integration
 def test_quadii_sim_bad_fault_exit_code_as_a_process() -> None:
     out = subprocess.run([sys.executable, "-m", "quadii.cli", "sim", "--fault", "bad=1"], cwd=ROOT,
                          capture_output=True, text=True, timeout=60)
@@ -640,6 +642,7 @@ class Listener:
             self.positions += sum(isinstance(rx.message, LocalPosition) for rx in self.codec.feed(data))
 
 
+@pytest.mark.integration
 def test_two_process_udp_loss_reduces_the_telemetry_by_the_configured_fraction() -> None:
     runs: dict[str, tuple[Listener, subprocess.Popen[str]]] = {}
     for name, extra in (("clean", []), ("lossy", ["--fault", "loss=0.2"])):

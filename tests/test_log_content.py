@@ -15,6 +15,8 @@ from quadii.tools.log_command import export_csv, log_info
 from quadii.tools.plot_data import load_flight
 from quadii.tools.replay import replay
 
+pytestmark = pytest.mark.integration
+
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "logs" / "samples" / "paper-case1-sim.mcap"       # recorded with --log-content compact
 SAMPLE_GROUND = ROOT / "logs" / "samples" / "sample-ground.yaml"

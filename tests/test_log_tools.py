@@ -63,6 +63,7 @@ def _close(a: Sequence[float], b: Sequence[float], tol: float = 1e-6) -> bool:
 # ----------------------------------------------------------------------------- info and export
 
 
+@pytest.mark.integration
 def test_sample_log_is_shipped_small_and_clean() -> None:
     assert SAMPLE.is_file(), "logs/samples/paper-case1-sim.mcap is the sample users try first"
     assert SAMPLE.stat().st_size <= 400_000, "issue 5: a few hundred kB at most (logs/samples/README.md)"
@@ -193,6 +194,7 @@ def test_bad_inputs_are_one_line_log_errors(tmp_path: Path) -> None:
 # ----------------------------------------------------------------------------- recover
 
 
+@pytest.mark.integration
 def test_recover_a_sigkilled_flight_opens_in_the_plain_mcap_reader(tmp_path: Path,
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     log = tmp_path / "killed.mcap"

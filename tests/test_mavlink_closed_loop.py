@@ -19,6 +19,8 @@ from quadii.sim.closed_loop import ClosedLoopSim
 
 from .mavlink_harness import FdTransport, fly, scenario, sim_thread, true_errors
 
+pytestmark = pytest.mark.integration
+
 TRAJECTORY_S = 40.0
 SCORE_AFTER_S = 10.0
 #: the ground and the vehicle share this process (the vehicle in a thread): a pause of a few

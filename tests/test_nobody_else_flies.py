@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from link.messages import Heartbeat, LocalPosition, Received
 from link.signing import (
@@ -153,6 +154,7 @@ def _rms(director: FlightDirector, handle: SimHandle) -> np.ndarray:
     return np.sqrt(np.mean(np.array(errors) ** 2, axis=0))
 
 
+@pytest.mark.integration
 def test_nobody_else_flies_the_vehicle(tmp_path: Path) -> None:
     t0 = time.monotonic()
     base_outcome, base_director, base, _, base_events, _ = _flight(tmp_path, "alone", attacked=False)

@@ -67,6 +67,7 @@ def _check_svg(path: Path) -> None:
 # ------------------------------------------------------------------------------ real flights
 
 
+@pytest.mark.integration
 def test_command_line_plots_one_log_as_png(flight_logs: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "figs"
     res = subprocess.run([sys.executable, "-m", "quadii.cli", "plot", str(flight_logs["ii"]), "-o", str(out)],
@@ -80,6 +81,7 @@ def test_command_line_plots_one_log_as_png(flight_logs: dict[str, Path], tmp_pat
     assert "Traceback" not in res.stderr
 
 
+@pytest.mark.integration
 def test_one_log_as_svg_in_the_default_directory(flight_logs: dict[str, Path], tmp_path: Path) -> None:
     log = tmp_path / "flight.mcap"
     log.write_bytes(flight_logs["ii"].read_bytes())
@@ -89,6 +91,7 @@ def test_one_log_as_svg_in_the_default_directory(flight_logs: dict[str, Path], t
         _check_svg(path)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("fmt", ["png", "svg"])
 def test_two_logs_are_overlaid(flight_logs: dict[str, Path], tmp_path: Path, fmt: str) -> None:
     logs = [flight_logs["ii"], flight_logs["nominal"]]
@@ -99,6 +102,7 @@ def test_two_logs_are_overlaid(flight_logs: dict[str, Path], tmp_path: Path, fmt
     assert default_out_dir(logs) == logs[0].parent / "plots" / "case1-ii_vs_case1-nominal"
 
 
+@pytest.mark.integration
 def test_loaded_flight_matches_the_log(flight_logs: dict[str, Path]) -> None:
     f = load_flight(flight_logs["ii"])
     log = read_log(flight_logs["ii"])
@@ -118,6 +122,7 @@ def test_loaded_flight_matches_the_log(flight_logs: dict[str, Path]) -> None:
     assert load_flight(flight_logs["nominal"]).law == "nominal"
 
 
+@pytest.mark.integration
 def test_a_log_cut_short_is_plotted_with_a_note(flight_logs: dict[str, Path], tmp_path: Path) -> None:
     data = flight_logs["ii"].read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -171,6 +176,7 @@ def _synthetic_log(path: Path, *, fly: bool = True, with_phases: bool = True, n:
     return path
 
 
+@pytest.mark.integration
 def test_synthetic_log_with_failsafe_fan_and_an_unknown_topic(tmp_path: Path) -> None:
     log = _synthetic_log(tmp_path / "synthetic.mcap")
     f = load_flight(log)
@@ -241,6 +247,7 @@ def test_bad_input_is_one_line_and_exit_code_2(case: str, tmp_path: Path, capsys
     assert path.name in err and what in err
 
 
+@pytest.mark.integration
 def test_bad_input_from_the_command_line_has_no_traceback(tmp_path: Path) -> None:
     text = tmp_path / "notes.txt"
     text.write_text("hello\n")
@@ -287,6 +294,7 @@ def test_match_exact_pairs_equal_times_only() -> None:
     assert list(t) == [0.01, 0.03] and list(va[:, 0]) == [1.0, 3.0] and list(vb[:, 0]) == [10.0, 30.0]
 
 
+@pytest.mark.integration
 def test_the_command_line_does_not_load_matplotlib_until_a_plot_is_drawn() -> None:
     """Every quadii process (a flight, the simulated vehicle) builds the parser that registers
     ``plot``; importing matplotlib there cost each of them ~0.8 s of start-up."""

@@ -59,6 +59,7 @@ def _one_line(err: str) -> str:
 # ------------------------------------------------------------------------------ the link
 
 
+@pytest.mark.integration
 def test_udp_port_in_use_is_a_clear_error_before_anything(tmp_path: Path) -> None:
     holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)     # another ground station has the port
     holder.bind(("127.0.0.1", 0))
@@ -80,6 +81,7 @@ def test_udp_port_in_use_is_a_clear_error_before_anything(tmp_path: Path) -> Non
     assert took < 30.0
 
 
+@pytest.mark.integration
 def test_missing_serial_device_is_a_clear_error(tmp_path: Path) -> None:
     dev = tmp_path / "ttyUSB9"
     out = _quadii_fly("--connect", f"serial:{dev}:115200", "--no-log")
@@ -88,6 +90,7 @@ def test_missing_serial_device_is_a_clear_error(tmp_path: Path) -> None:
     assert str(dev) in line and "No such file or directory" in line, line
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_busy_serial_device_is_a_clear_error_and_nothing_is_sent() -> None:
     master, slave = os.openpty()
@@ -179,6 +182,7 @@ def _unwritable_dir(tmp_path: Path) -> Path:
     return ro
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("case", ["directory", "missing_parent", "read_only", "exists", "disk_full"])
 def test_unwritable_log_refuses_to_start_before_connecting(tmp_path: Path, case: str) -> None:
     cfg = tmp_path / "ground.yaml"
@@ -256,6 +260,7 @@ class _DiskFillsUp:
         self._f.close()
 
 
+@pytest.mark.integration
 def test_disk_full_in_flight_keeps_flying_warns_once_and_counts(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     log = tmp_path / "full.mcap"
@@ -342,6 +347,7 @@ def _udp_pair() -> tuple[Transport, Transport]:
     return vehicle, open_transport(f"udpout:127.0.0.1:{port}")
 
 
+@pytest.mark.integration
 def test_refused_disarm_backs_off_tells_the_operator_once_and_gives_up() -> None:
     config = replace(FAST, disarm_warn_after=3, disarm_timeout_s=8.0)
     vehicle, ground = _udp_pair()
@@ -366,6 +372,7 @@ def test_refused_disarm_backs_off_tells_the_operator_once_and_gives_up() -> None
     assert director.summary()["disarm_refusals"] == 4
 
 
+@pytest.mark.integration
 def test_disarm_by_rc_after_a_refusal_is_noticed_from_the_heartbeat() -> None:
     vehicle, ground = _udp_pair()
     with sim_thread(vehicle, scenario("paper-case1")) as handle:
@@ -445,6 +452,7 @@ def _fly_and_pull(reopen_for_s: float, *, reopen: bool) -> tuple[Outcome, Flight
     return outcome, director, seen, handle, len(reopened)
 
 
+@pytest.mark.integration
 def test_link_back_at_once_the_ground_lands_the_vehicle_itself() -> None:
     outcome, director, seen, handle, reopens = _fly_and_pull(2.0, reopen=True)
     assert reopens == 1
@@ -461,6 +469,7 @@ def test_link_back_at_once_the_ground_lands_the_vehicle_itself() -> None:
     assert not handle.autopilot.armed and handle.autopilot.landed
 
 
+@pytest.mark.integration
 def test_reopen_off_ends_at_once_with_link_lost() -> None:
     t0 = time.monotonic()
     outcome, director, seen, handle, reopens = _fly_and_pull(0.0, reopen=True)

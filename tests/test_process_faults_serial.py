@@ -160,6 +160,7 @@ def _logged(log: Path, topic: str) -> list[tuple[int, dict[str, object]]]:
     return list(data.messages.get(topic, []))
 
 
+@pytest.mark.integration
 def test_device_unplugged_and_back_lands_and_says_so(tmp_path: Path) -> None:
     with _vehicle_on_pty(tmp_path) as (pty, handle):
         proc, log = _start_fly(tmp_path, pty.link, reopen_for_s=3.0)
@@ -199,6 +200,7 @@ def test_device_unplugged_and_back_lands_and_says_so(tmp_path: Path) -> None:
     assert any("link" in t and "reopening it for 3 s" in t for t in texts), texts
 
 
+@pytest.mark.integration
 def test_device_that_stays_away_ends_after_reopen_for_s_with_exit_3(tmp_path: Path) -> None:
     reopen_for_s = 1.0
     with _vehicle_on_pty(tmp_path) as (pty, handle):

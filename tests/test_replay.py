@@ -12,6 +12,8 @@ from quadii.tools.replay import replay
 
 from .conftest import CONFIGS
 
+pytestmark = pytest.mark.integration
+
 
 def _quadii(*args: str, timeout: float = 180.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "quadii.cli", *args], capture_output=True, text=True,

@@ -225,6 +225,7 @@ def _timing_errors(got: list[tuple[float, bytes]], recs: list[tuple[float, bytes
             "max_ms": 1e3 * errs[-1], "drift_ms": 1e3 * drift, "span_s": arrival[-1] - arrival[0]}
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("speed", [1.0, 4.0])
 def test_serve_to_a_pymavlink_listener_keeps_order_and_timing(
         speed: float, slice_log: tuple[Path, list[tuple[float, bytes]]], mavutil_module: Any) -> None:
@@ -242,6 +243,7 @@ def test_serve_to_a_pymavlink_listener_keeps_order_and_timing(
     assert m["median_ms"] < 1.0 and m["p95_ms"] < 5.0
 
 
+@pytest.mark.integration
 def test_serve_ignores_and_counts_what_the_peer_sends(slice_log: tuple[Path, list[tuple[float, bytes]]]) -> None:
     path, recs = slice_log
     port = _free_udp_port()

@@ -210,6 +210,7 @@ def test_signing_survives_what_drops_it_in_mavutil() -> None:
         assert vehicle.feed(sent)[0].signed
 
 
+@pytest.mark.integration
 def test_no_module_imports_mavutil() -> None:
     code = ("import os, sys; import link.codec, link.signing, link.transport, quadii.ground.runner, "
             "quadii.simvehicle.runner, quadii.ground.fly_command, quadii.cli; "
@@ -297,6 +298,7 @@ def test_budget_adds_13_bytes_per_signed_frame() -> None:
 # ------------------------------------------------------------------ who the link answers
 
 
+@pytest.mark.integration
 def test_udpin_answers_only_a_sender_with_the_key() -> None:
     t = [time.time()]
     vehicle = open_transport("udpin:127.0.0.1:0")

@@ -24,6 +24,7 @@ from quadii.ground.fly_command import redacted_argv
 KEY = bytes(range(100, 132))
 
 
+@pytest.mark.integration
 def test_fly_sim_lockstep_signed_end_to_end(tmp_path: Path) -> None:
     key = tmp_path / "signing.key"
     key.write_text(KEY.hex() + "\n")
@@ -56,6 +57,7 @@ def _free_port() -> int:
         return port
 
 
+@pytest.mark.integration
 def test_sim_rejects_and_reports(tmp_path: Path) -> None:
     key = tmp_path / "k.bin"
     key.write_bytes(KEY)

@@ -19,6 +19,8 @@ from quadii.errors import LinkError
 from quadii.ground.fly_command import wait_until_listening
 from quadii.simvehicle import READY_BANNER
 
+pytestmark = pytest.mark.integration
+
 
 def child(tmp_path: Path, code: str) -> tuple[subprocess.Popen[bytes], IO[bytes], IO[bytes]]:
     out, err = (tmp_path / "out").open("w+b"), (tmp_path / "err").open("w+b")

@@ -158,6 +158,7 @@ def test_chunk_size_must_be_a_positive_number_of_steps() -> None:
         SimVehicleRunner(link, ap, clock=link.clock, realtime_chunk_steps=0)
 
 
+@pytest.mark.integration
 def test_sim_read_every_zero_is_a_one_line_error() -> None:
     res = subprocess.run([sys.executable, "-m", "quadii.cli", "sim", "--connect", "udpin:127.0.0.1:0",
                           "--read-every", "0", "--duration", "0.1"], cwd=SCENARIO.parents[2], capture_output=True,

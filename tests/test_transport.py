@@ -76,6 +76,7 @@ def closing_all(*transports: Transport) -> Iterator[None]:
 
 
 # -- UDP ----------------------------------------------------------------------------------
+@pytest.mark.integration
 def test_udpin_udpout_round_trip_both_ways() -> None:
     server = open_transport("udpin:127.0.0.1:0")
     assert isinstance(server, UdpIn)
@@ -110,6 +111,7 @@ def test_udpin_udpout_round_trip_both_ways() -> None:
         assert isinstance(server.fileno(), int) and isinstance(client.fileno(), int)
 
 
+@pytest.mark.integration
 def test_udpin_answers_the_peer_it_last_heard() -> None:
     server = UdpIn("127.0.0.1", 0)
     port = server.local_address[1]
@@ -130,6 +132,7 @@ def test_udpin_answers_the_peer_it_last_heard() -> None:
         assert second.recv(0.1) == b""
 
 
+@pytest.mark.integration
 def test_udp_oversized_datagram_raises_but_the_socket_survives() -> None:
     server = UdpIn("127.0.0.1", 0)
     client = UdpOut("127.0.0.1", server.local_address[1])
@@ -142,11 +145,13 @@ def test_udp_oversized_datagram_raises_but_the_socket_survives() -> None:
         assert server.recv(WAIT_S) == b"small"
 
 
+@pytest.mark.integration
 def test_udp_prefix_means_udpin() -> None:
     with open_transport("udp:127.0.0.1:0") as transport:
         assert isinstance(transport, UdpIn)
 
 
+@pytest.mark.integration
 def test_udp_recv_timeout_is_bounded() -> None:
     with UdpIn("127.0.0.1", 0) as server:
         start = time.monotonic()
@@ -158,6 +163,7 @@ def test_udp_recv_timeout_is_bounded() -> None:
         assert time.monotonic() - start < 0.5
 
 
+@pytest.mark.integration
 def test_udpin_address_in_use() -> None:
     holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -178,6 +184,7 @@ def test_udpout_unresolvable_host() -> None:
         UdpOut("no-such-host.invalid", 14550)
 
 
+@pytest.mark.integration
 def test_closed_transport_raises_and_close_is_idempotent() -> None:
     transport = UdpIn("127.0.0.1", 0)
     transport.close()
@@ -198,6 +205,7 @@ def connected_pair() -> tuple[TcpServer, TcpClient]:
     return server, client
 
 
+@pytest.mark.integration
 def test_tcp_round_trip_both_ways() -> None:
     server, client = connected_pair()
     with closing_all(server, client):
@@ -213,6 +221,7 @@ def test_tcp_round_trip_both_ways() -> None:
         assert server.fileno() == server._client.fileno()  # type: ignore[union-attr]
 
 
+@pytest.mark.integration
 def test_tcp_server_drops_before_any_client() -> None:
     with TcpServer("127.0.0.1", 0) as server:
         server.send(b"nobody")
@@ -222,6 +231,7 @@ def test_tcp_server_drops_before_any_client() -> None:
         assert server.fileno() is not None
 
 
+@pytest.mark.integration
 def test_tcp_peer_close_raises_on_the_client() -> None:
     server, client = connected_pair()
     with closing_all(server, client):
@@ -240,6 +250,7 @@ def test_tcp_peer_close_raises_on_the_client() -> None:
         assert client.stats.packets_sent == 1
 
 
+@pytest.mark.integration
 def test_tcp_client_close_is_reported_once_by_the_server_which_keeps_listening() -> None:
     server, client = connected_pair()
     with closing_all(server, client):
@@ -259,6 +270,7 @@ def test_tcp_client_close_is_reported_once_by_the_server_which_keeps_listening()
             assert recv_exact(again, 7) == b"welcome"
 
 
+@pytest.mark.integration
 def test_tcp_new_client_replaces_the_old_one() -> None:
     server, first = connected_pair()
     with closing_all(server, first):
@@ -274,6 +286,7 @@ def test_tcp_new_client_replaces_the_old_one() -> None:
             assert "closed by peer" in str(err)
 
 
+@pytest.mark.integration
 def test_tcp_unreachable_names_host_port_and_reason() -> None:
     # A bound socket that is not listening: connecting to it is refused.
     holder = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -289,6 +302,7 @@ def test_tcp_unreachable_names_host_port_and_reason() -> None:
         holder.close()
 
 
+@pytest.mark.integration
 def test_tcpin_address_in_use() -> None:
     holder = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     try:
@@ -316,6 +330,7 @@ def pty() -> Iterator[tuple[int, str]]:
             os.close(state["master"])
 
 
+@pytest.mark.integration
 @posix_only
 def test_serial_over_pty_both_ways(pty: tuple[int, str]) -> None:
     master, path = pty
@@ -337,6 +352,7 @@ def test_serial_over_pty_both_ways(pty: tuple[int, str]) -> None:
         assert transport.stats.packets_sent == 1
 
 
+@pytest.mark.integration
 @posix_only
 def test_serial_comma_form_and_baud_kwarg(pty: tuple[int, str]) -> None:
     _master, path = pty
@@ -350,6 +366,7 @@ def test_serial_comma_form_and_baud_kwarg(pty: tuple[int, str]) -> None:
         open_transport(f"{path}:57600", baud=9600)
 
 
+@pytest.mark.integration
 @posix_only
 def test_serial_pty_master_closed_makes_recv_raise(pty: tuple[int, str]) -> None:
     master, path = pty
@@ -369,6 +386,7 @@ def test_serial_pty_master_closed_makes_recv_raise(pty: tuple[int, str]) -> None
             transport.send(b"x")
 
 
+@pytest.mark.integration
 @posix_only
 def test_serial_pty_master_closed_makes_send_raise(pty: tuple[int, str]) -> None:
     master, path = pty
@@ -379,6 +397,7 @@ def test_serial_pty_master_closed_makes_send_raise(pty: tuple[int, str]) -> None
         assert transport.stats.send_errors == 1 and transport.stats.packets_sent == 0
 
 
+@pytest.mark.integration
 @posix_only
 def test_serial_device_opened_twice_is_busy(pty: tuple[int, str]) -> None:
     _master, path = pty

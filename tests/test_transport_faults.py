@@ -315,6 +315,7 @@ def test_faulty_wrapper_receive_loss_and_clean_send() -> None:
     assert drain(b) == [b"y"] * 5
 
 
+@pytest.mark.integration
 def test_faulty_wrapper_around_real_udp() -> None:
     server = UdpIn("127.0.0.1", 0)
     inner = UdpOut("127.0.0.1", server.local_address[1])

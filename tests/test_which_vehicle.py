@@ -79,6 +79,7 @@ def _fly_with_second_vehicle(config: GroundConfig, other: int = 2) -> tuple[Outc
     return outcome, director, handle, [f"{e.kind}: {e.text}" for e in events]
 
 
+@pytest.mark.integration
 def test_a_second_vehicle_on_the_link_is_refused_before_arming() -> None:
     outcome, director, handle, events = _fly_with_second_vehicle(FAST)
     assert outcome is Outcome.PREFLIGHT_FAILED and int(outcome) == 5
@@ -90,6 +91,7 @@ def test_a_second_vehicle_on_the_link_is_refused_before_arming() -> None:
     assert director.summary()["other_vehicles"] in ([1], [2])
 
 
+@pytest.mark.integration
 def test_with_its_system_id_the_ground_flies_that_vehicle_and_ignores_the_other() -> None:
     outcome, director, handle, events = _fly_with_second_vehicle(replace(FAST, vehicle_system_id=1))
     assert outcome is Outcome.COMPLETED, events
@@ -102,6 +104,7 @@ def test_with_its_system_id_the_ground_flies_that_vehicle_and_ignores_the_other(
     assert not handle.autopilot.armed and handle.autopilot.world.state.position[2] == 0.0  # type: ignore[attr-defined]
 
 
+@pytest.mark.integration
 def test_a_configured_vehicle_that_is_not_there_is_a_clear_error() -> None:
     outcome, director, handle, events = _fly_with_second_vehicle(
         replace(FAST, vehicle_system_id=7, heartbeat_timeout_s=1.0))
@@ -125,6 +128,7 @@ def test_a_bad_vehicle_system_id_in_the_config_names_the_key(tmp_path: Path, lin
         load_ground_config(path)
 
 
+@pytest.mark.integration
 def test_a_bad_vehicle_sysid_on_the_command_line_is_one_line_and_exit_2(tmp_path: Path) -> None:
     res = subprocess.run([sys.executable, "-m", "quadii.cli", "fly", "--connect", "udpout:127.0.0.1:9",
                           "--vehicle-sysid", "255", "--no-log"], cwd=ROOT, capture_output=True, text=True,
@@ -139,6 +143,7 @@ def test_the_shipped_ground_config_flies_the_first_vehicle_heard() -> None:
     assert GroundConfig().vehicle_system_id == 0
 
 
+@pytest.mark.integration
 def test_fly_sim_with_a_vehicle_sysid_starts_the_simulated_vehicle_with_it() -> None:
     res = subprocess.run([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--duration", "1",
                           "--vehicle-sysid", "42", "--no-log", "--json"], cwd=ROOT, capture_output=True, text=True,
