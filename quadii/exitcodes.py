@@ -1,4 +1,4 @@
-"""Exit codes of the ``quadii`` command (documented in the README).
+"""Exit codes of the ``quadii`` command (documented in docs/cli.md).
 
 ===== ==============================================================
 code  meaning

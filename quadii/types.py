@@ -6,8 +6,9 @@ and rotate body vectors into the world frame. Euler angles are the paper's
 Z-Y-X set ``(phi, theta, psi)``: ``R = Rz(psi) Ry(theta) Rx(phi)``, eq. (1).
 MAVLink's NED/FRD never appear here; :mod:`link.frames` converts at the wire.
 
-Hot paths use plain tuples of floats rather than numpy arrays: for 3-vectors
-CPython arithmetic on floats is several times faster than small-array numpy.
+Hot paths use plain tuples of floats rather than numpy arrays: the control laws run
+once per telemetry sample on 3-vectors, where numpy's per-call overhead dominates
+(the figure is in docs/benchmarks.md).
 """
 
 from __future__ import annotations
