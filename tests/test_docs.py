@@ -153,6 +153,23 @@ def test_every_link_fault_key_is_documented() -> None:
     assert not missing, f"docs/configuration.md does not document the link faults {missing}"
 
 
+#: names in docs/safety.md that are not ground settings: failsafe kinds, signing rejection
+#: reasons, ``fly --json`` keys, connection kinds, scenario keys
+_SAFETY_NAMES = {"abort", "kill", "link", "telemetry_stale", "latency", "mode", "geofence", "controller", "land",
+                 "unsigned", "bad_signature", "replayed", "foreign_frames", "udpin", "link_faults"}
+
+
+def test_the_ground_settings_named_in_the_safety_page_exist() -> None:
+    from dataclasses import fields
+
+    from quadii.ground.config import GroundConfig
+
+    settings = {f.name for f in fields(GroundConfig)}
+    named = set(re.findall(r"`([a-z][a-z0-9_]*)[`:]", (DOCS / "safety.md").read_text(encoding="utf-8")))
+    unknown = sorted(named - settings - _SAFETY_NAMES)
+    assert not unknown, f"docs/safety.md names settings that configs/ground.yaml does not have: {unknown}"
+
+
 if __name__ == "__main__":
     sys.path.insert(0, str(ROOT))
     write_topic_table()
