@@ -154,9 +154,9 @@ def test_every_link_fault_key_is_documented() -> None:
 
 
 #: names in docs/safety.md that are not ground settings: failsafe kinds, signing rejection
-#: reasons, ``fly --json`` keys, connection kinds, scenario keys
+#: reasons, ``fly --json`` keys, connection kinds, scenario and controller keys
 _SAFETY_NAMES = {"abort", "kill", "link", "telemetry_stale", "latency", "mode", "geofence", "controller", "land",
-                 "unsigned", "bad_signature", "replayed", "foreign_frames", "udpin", "link_faults"}
+                 "unsigned", "bad_signature", "replayed", "foreign_frames", "udpin", "link_faults", "mb_bounds_ratio"}
 
 
 def test_the_ground_settings_named_in_the_safety_page_exist() -> None:
