@@ -144,8 +144,8 @@ def test_a_wrong_quartic_coefficient_in_beta_2_breaks_eq23(nominal: VehicleParam
 
 def test_without_the_jerk_term_zeta_departs_from_eq23(nominal: VehicleParams) -> None:
     """Erratum 3 matters: dropping the xi_dddot_d term breaks the off-manifold dynamics."""
-    good = _run(nominal, 20.0)
-    bad = _run(nominal, 20.0, drop_jerk=True)
+    good = _run(nominal, 5.0)       # the departure peaks in the first second
+    bad = _run(nominal, 5.0, drop_jerk=True)
     err_good = np.max(np.abs(good["zeta2"] - _integrate_eq23(nominal, good)[1]))
     err_bad = np.max(np.abs(bad["zeta2"] - _integrate_eq23(nominal, bad)[1]))
     assert err_bad > 5.0 * err_good
