@@ -35,5 +35,9 @@ glitch_accept_after: 5         # ... unless it stays: accepted after 5 rejection
 reopen_for_s: 5.0              # the link device failed (serial unplugged): try to reopen it this long (wall
                                # clock; 0 = never); back within it -> the flight lands, else exit 3
 disarm_warn_after: 3           # disarm refused this many times after touchdown -> tell the operator (RC / kill switch)
-disarm_timeout_s: 60.0         # still armed this long after the first disarm request -> stop asking (exit 6)
+disarm_timeout_s: 60.0         # still armed this long after the first disarm request -> stop asking (exit 10)
 log_min_free_mb: 100.0         # refuse to start with less free space than this where the log goes (0 = no check)
+vehicle_clock_tolerance_s: 0.5 # a position sample this far (plus the round trip) from the TIMESYNC vehicle clock is rejected
+max_velocity_inconsistency_m: 0.15  # position change vs integrated velocity over ~0.5 s before a sample is rejected
+max_rejected_fraction: 0.3     # of the latest 100 position samples rejected -> the stream is untrusted (blind descent)
+blind_descent_max_s: 15.0      # a blind (no position) descent is taken as landed and disarmed after at most this, s

@@ -155,16 +155,17 @@ def test_every_link_fault_key_is_documented() -> None:
 
 #: names in docs/safety.md that are not ground settings: failsafe kinds, signing rejection
 #: reasons, ``fly --json`` keys, connection kinds, scenario and controller keys
-_SAFETY_NAMES = {"abort", "kill", "link", "telemetry_stale", "latency", "mode", "geofence", "controller", "land",
-                 "unsigned", "bad_signature", "replayed", "foreign_frames", "udpin", "link_faults", "mb_bounds_ratio"}
+_SAFETY_NAMES = {"land", "unsigned", "bad_signature", "replayed", "foreign_frames", "udpin", "link_faults",
+                 "mb_bounds_ratio", "armed_at_end", "telemetry_rejected"}
 
 
 def test_the_ground_settings_named_in_the_safety_page_exist() -> None:
     from dataclasses import fields
 
     from quadii.ground.config import GroundConfig
+    from quadii.ground.failsafes import FailsafeKind
 
-    settings = {f.name for f in fields(GroundConfig)}
+    settings = {f.name for f in fields(GroundConfig)} | {k.value for k in FailsafeKind}
     named = set(re.findall(r"`([a-z][a-z0-9_]*)[`:]", (DOCS / "safety.md").read_text(encoding="utf-8")))
     unknown = sorted(named - settings - _SAFETY_NAMES)
     assert not unknown, f"docs/safety.md names settings that configs/ground.yaml does not have: {unknown}"
