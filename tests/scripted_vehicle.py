@@ -165,7 +165,7 @@ class UdpScriptedVehicle:
         while not self._stop.is_set():
             try:
                 data, addr = self.sock.recvfrom(65536)
-            except (TimeoutError, socket.timeout):
+            except TimeoutError:
                 data = b""
             else:
                 self._peer = addr

@@ -252,13 +252,14 @@ def test_sim_refuses_offboard_before_a_second_of_setpoints() -> None:
     assert offboard() == MavResult.ACCEPTED
 
 
-class HeartbeatEater(Transport):
-    """Wraps the vehicle's transport; while ``eat`` is set, its HEARTBEAT frames (message id 0)
+class FrameEater(Transport):
+    """Wraps the vehicle's transport; while ``eat`` is set, its frames of message id ``msg_id``
     are cut out of what it sends, and every other frame goes through unchanged."""
 
-    def __init__(self, inner: Transport) -> None:
-        super().__init__(f"heartbeat-eater({inner.description})")
+    def __init__(self, inner: Transport, msg_id: int = 0) -> None:
+        super().__init__(f"eater-{msg_id}({inner.description})")
         self.inner = inner
+        self.msg_id = msg_id
         self.eat = threading.Event()
         self.eaten = 0
 
@@ -267,16 +268,16 @@ class HeartbeatEater(Transport):
 
     def _send(self, data: bytes) -> bool:
         if self.eat.is_set():
-            data = self._without_heartbeats(data)
+            data = self._without(data)
             if not data:
                 return True
         self.inner.send(data)
         return True
 
-    def _without_heartbeats(self, data: bytes) -> bytes:
+    def _without(self, data: bytes) -> bytes:
         frames = list(whole_v2_frames(data))
         assert sum(map(len, frames)) == len(data), "the simulated vehicle sends whole MAVLink 2 frames"
-        kept = [f for f in frames if int.from_bytes(f[7:10], "little") != 0]     # message id 0: HEARTBEAT
+        kept = [f for f in frames if int.from_bytes(f[7:10], "little") != self.msg_id]
         self.eaten += len(frames) - len(kept)
         return b"".join(kept)
 
@@ -293,7 +294,7 @@ def test_lost_heartbeats_alone_do_not_lose_the_vehicle() -> None:
     can go while positions keep coming (CI saw ten in a row at 50 % loss), and the vehicle
     is plainly there. Here its heartbeats are cut for twice vehicle_lost_s in the trajectory."""
     vehicle, ground_t = _udp_pair()
-    eater = HeartbeatEater(vehicle)
+    eater = FrameEater(vehicle, msg_id=0)      # HEARTBEAT
     with sim_thread(eater, scenario("paper-case1")) as handle:
         # in the trajectory, for 2 wall s: over vehicle_lost_s, under the 3 s heartbeat timeout
         th = _switch_in_flight(handle.world, eater.eat, at_t=9.0, for_s=2.0)

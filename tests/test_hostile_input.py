@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from link.transport import Transport, open_transport
+from link.transport import open_transport
 from quadii.ground.config import GroundConfig
 from quadii.ground.flight import FlightDirector, Outcome
 from quadii.ground.runner import GroundRunner
@@ -24,7 +24,7 @@ from quadii.trajectory import Hover, named_trajectory
 
 from .mavlink_harness import default_parts, fly, scenario, sim_thread
 from .scripted_vehicle import ScriptedPx4, UdpScriptedVehicle
-from .test_fly_safety import FAST, _switch_in_flight, _udp_pair
+from .test_fly_safety import FAST, FrameEater, _switch_in_flight, _udp_pair
 
 pytestmark = pytest.mark.integration
 
@@ -135,45 +135,10 @@ def test_a_drifting_spoofed_stream_is_caught_before_it_pushes_the_vehicle_out(mo
     assert worst < 1.5, (worst, director.rejections, events[-12:])
 
 
-class _PositionEater(Transport):
-    """Wraps the vehicle's transport: while ``eat`` is set, its LOCAL_POSITION_NED frames vanish."""
-
-    def __init__(self, inner: Transport) -> None:
-        super().__init__(f"position-eater({inner.description})")
-        self.inner = inner
-        self.eat = threading.Event()
-        self.eaten = 0
-
-    def fileno(self) -> int | None:
-        return self.inner.fileno()
-
-    def _send(self, data: bytes) -> bool:
-        if self.eat.is_set():
-            from link.codec import whole_v2_frames
-            kept = []
-            for frame in whole_v2_frames(data):
-                msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
-                if msg_id == 32:
-                    self.eaten += 1
-                else:
-                    kept.append(frame)
-            data = b"".join(kept)
-            if not data:
-                return True
-        self.inner.send(data)
-        return True
-
-    def _recv(self, timeout: float) -> bytes:
-        return self.inner.recv(timeout)
-
-    def _close(self) -> None:
-        self.inner.close()
-
-
 def test_a_blind_descent_ends_disarmed() -> None:
     """#12.3: positions stop in flight while HEARTBEATs go on: bounded blind descent, disarm, end."""
     vehicle, ground_t = _udp_pair()
-    eater = _PositionEater(vehicle)
+    eater = FrameEater(vehicle, msg_id=32)     # LOCAL_POSITION_NED
     with sim_thread(eater, scenario("paper-case1"), lockstep=False) as handle:
         th = _switch_in_flight(handle.world, eater.eat, at_t=9.0, for_s=None)
         watch = _PathWatch(handle.world)
@@ -216,7 +181,7 @@ def test_a_geofence_landing_holds_where_it_was_measured() -> None:
     config = replace(FAST, takeoff_speed_mps=1.0, check_plan_in_fence=False)
     with sim_thread(vehicle, scenario("paper-case1")) as handle:
         watch = _PathWatch(handle.world)
-        outcome, director, events = fly(ground_t, trajectory=far, config=config)
+        outcome, _director, events = fly(ground_t, trajectory=far, config=config)
         path = watch.stop()
     texts = [e.text for e in events]
     assert outcome is Outcome.FAILSAFE_LANDED and any("geofence" in t for t in texts), texts
