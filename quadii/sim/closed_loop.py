@@ -26,15 +26,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadii.control.factory import PositionController, make_position_controller
-from quadii.control.gains import delay_scaled_gains
-from quadii.control.predictor import StatePredictor
-from quadii.control.setpoint import ThrustAttitudeMapper
+from quadii.control.factory import PositionController
+from quadii.ground.control_step import ControlStep
 from quadii.model.dynamics import RigidBodyState
-from quadii.rotation import body_z_axis
 from quadii.sim.scenario import Scenario
 from quadii.sim.world import SimulatedWorld
-from quadii.types import ZERO3, AttitudeThrustSetpoint, ReferenceSample, Vec3, VehicleState
+from quadii.types import ZERO3, AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
 #: A flight counts as diverged past these (position error m, tilt rad).
 DIVERGED_POSITION_ERROR_M = 5.0
@@ -119,16 +116,12 @@ class ClosedLoopSim:
         self.world = SimulatedWorld(scenario)
         self.world.motors_enabled = True    # in-process: the vehicle is armed from t = 0
         self.onboard = self.world.onboard
-        # the round trip the ground would measure before take-off sets the delay-aware gains
+        # the law itself is studied here: a fault is not switched away (the score shows it)
+        self.step = ControlStep(scenario.nominal, c, switch_on_fault=False)
+        # take-off: the round trip the ground would measure then sets the delay-aware gains
         self.round_trip_s = scenario.sensing.delay_s + scenario.latency.uplink_s
-        self.position_controller: PositionController = make_position_controller(
-            c.position_law, scenario.nominal, delay_scaled_gains(c.position, self.round_trip_s))
-        self.mapper = ThrustAttitudeMapper(scenario.nominal, c.setpoint)
-        self.predictor = StatePredictor(scenario.nominal.gravity_mps2, c.predictor)
-        self._predict = c.predictor.enabled
+        self.step.reset(self.round_trip_s)
         self._last_mb = math.nan
-        self._mb_for_prediction = (c.position.theta_hat_2_initial if c.position_law == "ii"
-                                   else scenario.nominal.mass_over_thrust)
         lat = scenario.latency
         self._uplink_steps = round(lat.uplink_s * scenario.rates.physics_hz)
         self._jitter = lat.jitter_s
@@ -141,31 +134,22 @@ class ClosedLoopSim:
         self._next_draw = 0
         self._last_delivered = -1
 
+    @property
+    def position_controller(self) -> PositionController:
+        """The position law in use (it changes if the I&I law faults: see ControlStep)."""
+        return self.step.controller
+
     def ground_step(self, meas: VehicleState) -> ReferenceSample:
-        """The ground's position loop on one telemetry sample; sends the setpoint onboard."""
-        t_now = self.world.t
-        if self._predict:
-            uplink = self.scenario.latency.uplink_s
-            t_effect = meas.t + (t_now - meas.t) + uplink
-            t_f = meas.t + self.predictor.horizon(t_now - meas.t, uplink)
-            if t_f < t_effect:
-                t_effect = t_f
-            mb = self._last_mb if self._last_mb == self._last_mb else self._mb_for_prediction
-            state = self.predictor.predict(meas, t_f, mb, airborne=not self.world.state.on_ground)
-        else:
-            state = meas
-        t = state.t
+        """The ground's position loop on one telemetry sample; sends the setpoint onboard.
+
+        The sample's age is known exactly here; the uplink estimate is the scenario's
+        ``latency.uplink_s``; the vehicle's landed detector is the true ground contact.
+        """
+        t = self.step.target_time(meas.t, self.world.t - meas.t + self.scenario.latency.uplink_s)
         ref = self.scenario.trajectory.sample(t)
-        # adapt only while the vehicle can follow the setpoints: airborne (what a landed detector
-        # reports) and the previous setpoint not cut by the mapper's tilt or thrust limits
-        m = self.mapper
-        adapt = not (self.world.state.on_ground or m.tilt_limited or m.thrust_limited)
-        cmd = self.position_controller.update(t, state, ref, adapt=adapt)
-        self._last_mb = cmd.mb_estimate
-        sp = self.mapper.update(t, cmd.u, ref.yaw, ref.yaw_rate)
-        if self._predict:
-            self.predictor.record(t_effect, _u_of(sp))
-        self._send(sp)
+        out = self.step.update(t, meas, ref, airborne=not self.world.state.on_ground)
+        self._last_mb = out.command.mb_estimate
+        self._send(out.setpoint)
         return ref
 
     def _send(self, sp: AttitudeThrustSetpoint) -> None:
@@ -302,13 +286,6 @@ class ClosedLoopSim:
             mb_estimate=mb_final, mb_true=mb_true, sim_seconds=sim_seconds,
             wall_seconds=wall, diverged=diverged, diverged_reason=reason, trace=arrays,
         )
-
-
-def _u_of(sp: AttitudeThrustSetpoint) -> Vec3:
-    """The u = f_bar R_d e3 a setpoint asks for (after the mapper's limits), world ENU, rad^2/s^2."""
-    zx, zy, zz = body_z_axis(sp.attitude)
-    f = sp.collective
-    return (f * zx, f * zy, f * zz)
 
 
 def simulate(scenario: Scenario) -> SimResult:

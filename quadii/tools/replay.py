@@ -10,6 +10,16 @@ switched to the nominal law). :func:`replay` feeds the same inputs, in logged
 order, to a controller built from the configuration in the log's metadata and
 compares the outputs. Same software version, same config: bit for bit.
 
+Delay compensation (docs/latency.md): a step's time is when its setpoint acts onboard (the
+sample's time plus the predicted horizon). Then ``/ground/reference`` is logged at the step's
+time ``t_s`` with the sample's time ``t_sample_s`` (the key of ``/vehicle/local_position``)
+and the flags the director passed (``adapt``: offboard, ``airborne``), and ``/ground/phase``'s
+take-off with the round trip the gains were chosen for (``round_trip_s``); the replay feeds
+exactly those. A log without them replays as it was flown: the step's time is the sample's, the
+estimates adapt everywhere, no delay scaling; a log of a version without the predictor (no
+``predictor`` in its controller configuration) replays with the predictor, the delay scaling
+and the freeze at the mapper's limits off, as that version flew.
+
 With another configuration (``overrides``) it is a *what-if*: the telemetry is
 fixed (the vehicle is not re-simulated), so the outputs show what the other
 law would have commanded on the same inputs, not how the flight would have gone.
@@ -28,18 +38,14 @@ from typing import Any
 import yaml
 
 from quadii.configio import ConfigNode
-from quadii.control.base import PositionCommand
-from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.gains import controller_config_from_config
-from quadii.control.ii_position import IIAdaptivePositionController
-from quadii.control.nominal_position import NominalPositionController
-from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
 from quadii.flightlog import payloads as pl
 from quadii.flightlog.fastread import gc_paused, read_topics
 from quadii.flightlog.float32 import restore_float32
 from quadii.flightlog.topics import FULL_PRECISION_KEY
+from quadii.ground.control_step import ControlStep
 from quadii.model.params import VehicleParams, vehicle_from_config
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
@@ -247,8 +253,8 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
             check_internals: bool) -> ReplayResult:
     t_read = time.perf_counter()
     meta: dict[str, dict[str, str]] = {}
-    wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase",
-              "/ground/failsafe"] + (["/ground/controller"] if check_internals else [])
+    wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase"] + (
+        ["/ground/controller"] if check_internals else [])
     # the Euler angles of the logged setpoints are not compared (they follow from q_wxyz): not decoded
     # the positions' float32 digits are rounded by _state, which makes their tuples anyway
     float32: dict[str, tuple[str, ...]] = {}
@@ -262,10 +268,8 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
     setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
     logged_refs = topics.get("/ground/reference", [])
-    takeoffs = [m["t_s"] for _, m in topics.get("/ground/phase", ())
+    takeoffs = [(m["t_s"], float(m.get("round_trip_s") or 0.0)) for _, m in topics.get("/ground/phase", ())
                 if m.get("phase") == "takeoff" and m.get("t_s") is not None]
-    switches = [m["t_s"] for _, m in topics.get("/ground/failsafe", ())
-                if m.get("kind") == "controller" and m.get("t_s") is not None]
     logged_u: dict[float, Any] = {m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())}
     del topics
     read_s = time.perf_counter() - t_read
@@ -274,50 +278,40 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     if config_file is not None:
         node = ConfigNode.load(config_file)
         raw = {k: node.raw(k) for k in node}
+    legacy = "predictor" not in raw         # a version without delay compensation flew it
+    if legacy:
+        raw = {**raw, "predictor": {"enabled": False},
+               "position": {**(raw.get("position") or {}), "delay_scaling": 0.0}}
     raw = apply_sets(raw, overrides)
     config = controller_config_from_config(ConfigNode(raw, f"{p} [controller]" if not what_if else "what-if"))
     if not logged_refs:
         raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
 
-    law = config.position_law
-    controller: PositionController = make_position_controller(law, nominal, config.position)
-    mapper = ThrustAttitudeMapper(nominal, config.setpoint)
+    step = ControlStep(nominal, config, freeze_on_saturation=not legacy)
     result = ReplayResult(read_s=read_s, what_if=what_if)
     reset_at = sorted(takeoffs)
-    switch_at = sorted(switches)
     keep = keep_outputs or check_internals
-    # the loop runs 100 times per flight second: bound methods and counters in locals
-    update, map_update = controller.update, mapper.update
+    # the loop runs 100 times per flight second: the bound method and counters in locals
+    update = step.update
     frames = compared = 0
     t0 = time.perf_counter()
     for log_ns, ref_payload in logged_refs:
-        t = ref_payload["t_s"]
-        while reset_at and t >= reset_at[0]:
-            reset_at.pop(0)
-            controller.reset()
-            mapper.reset()
-        pos = positions.get(t)
+        t = ref_payload["t_s"]                          # the step's time (the sample's without prediction)
+        t_sample = ref_payload.get("t_sample_s", t)
+        while reset_at and t_sample >= reset_at[0][0]:
+            step.reset(reset_at.pop(0)[1])
+        pos = positions.get(t_sample)
         if pos is None:
             continue
         state, ref = _state(pos, round_positions), _reference(ref_payload)
-        cmd: PositionCommand | None
         try:
-            cmd = update(t, state, ref)
-        except ControlError:
-            cmd = None
-        if switch_at and t >= switch_at[0]:
-            # the flight switched to eq. (47) here (a failsafe): bumpless, from the I&I's e_I
-            switch_at.pop(0)
-            if law != "nominal":
-                new = NominalPositionController(nominal, config.position)
-                if isinstance(controller, IIAdaptivePositionController):
-                    new.e_I = list(controller.e_I)
-                controller, law = new, "nominal"
-                update = controller.update
-                cmd = update(t, state, ref)
-        if cmd is None:
-            raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s")
-        sp = map_update(t, cmd.u, ref.yaw, ref.yaw_rate)
+            # the same step as the flight's: the law switch to eq. (47) is redone where the law faults
+            out = update(t, state, ref, adapt=ref_payload.get("adapt", True),
+                         airborne=ref_payload.get("airborne", True))
+        except ControlError as err:
+            raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s ({err})") from err
+        sp, law = out.setpoint, out.law
+        controller = step.controller
         frames += 1
         if keep:
             result.outputs.append((t, law, controller.internals(), sp))
