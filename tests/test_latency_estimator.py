@@ -133,3 +133,18 @@ def test_untrusted_inputs_are_ignored_and_bad_settings_refused() -> None:
         DelayEstimator(window=1)
     with pytest.raises(ConfigError, match="low_quantile"):
         DelayEstimator(low_quantile=0.7)
+
+
+def test_a_vehicle_clock_not_in_real_time_turns_prediction_off() -> None:
+    """Lockstep: the vehicle's time runs 5x the ground's; ground-clock delays mean nothing there."""
+    est = DelayEstimator()
+    for k in range(600):
+        now = 0.002 * k                                # 500 Hz of samples on the ground's clock
+        if k % 100 == 0:
+            est.on_timesync(0.003, 0.0)
+        e = est.on_sample(0.01 * k, now)               # vehicle time: 10 ms per sample
+    assert not est.realtime and e.horizon_s == 0.0 and e.sample_age_s is None
+    link = Link(down=0.03, up=0.03, jitter=0.01, seed=3)   # a real link: stays on, pauses included
+    est = DelayEstimator()
+    _fly(link, est, 300, late={150: 0.3})
+    assert est.realtime and est.last.horizon_s > 0.0

@@ -137,8 +137,9 @@ class ControlStep:
 
         ``horizon_s``: the delay estimator's sample age + expected uplink, s. Adds the configured
         onboard hold; a fixed ``horizon_s`` in the configuration replaces the estimate; the
-        sample's own time with the predictor off. Never before the previous step's time (the
-        laws integrate forward only) nor before the sample.
+        sample's own time with the predictor off. Always after the previous step's time (the
+        laws integrate forward only, and a log keys a step's setpoint by it: a step that would
+        not move forward gets 1 us more) and never before the sample.
         """
         p = self.config.predictor
         if not p.enabled:
@@ -147,7 +148,7 @@ class ControlStep:
         if not h > 0.0:             # NaN or nothing known: no prediction
             h = 0.0
         t = t_sample + min(h, p.max_horizon_s)
-        return t if t > self._t_last else max(self._t_last, t_sample)
+        return t if t > self._t_last else max(self._t_last + 1e-6, t_sample)
 
     def switch_to_nominal(self) -> None:
         """Eq. (47) from now on, bumpless: its integral starts from the I&I's e_I (no-op if nominal already)."""

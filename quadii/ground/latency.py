@@ -27,6 +27,12 @@ Robustness:
 - Per-sample jitter: ``d_k - median(d)`` over the latest ``window`` samples, limited to
   ``[low quantile - median, max_extra_s]`` (a sample cannot come faster than the fastest
   path; a timestamp far in the past is not extrapolated indefinitely).
+- A vehicle clock that does not run at the ground's rate (a lockstep simulation, where the
+  vehicle's time waits for the ground): over the sample window, the vehicle time must advance
+  within ``rate_tolerance`` of the ground's (the steps between consecutive samples over ten
+  windows, leaving out a step that differs by more than ``jump_threshold_s``: a clock jump or
+  a scheduling pause of the ground is not a rate); else the delays measured on the ground's clock
+  say nothing about the vehicle's and the horizon is 0 (no prediction), ``realtime`` False.
 - Clock jumps (the vehicle's clock reset or stepped): ``jump_samples`` telemetry samples in
   a row, all more than ``jump_threshold_s`` from the median on the same side, restart the
   sample window from them; two TIMESYNC offsets in a row that far from the estimate restart
@@ -83,11 +89,12 @@ class DelayEstimator:
         max_extra_s: largest extra delay of one sample over the median that is used, s.
         jump_threshold_s: a delay (or offset) this far from the estimate counts toward a jump, s.
         jump_samples: telemetry samples in a row beyond the threshold that restart the window.
+        rate_tolerance: the vehicle clock's rate may differ from the ground's by this fraction.
     """
 
     def __init__(self, *, window: int = 50, rtt_window: int = 9, low_quantile: float = 0.1,
                  max_extra_s: float = 0.2, jump_threshold_s: float = 0.05,
-                 jump_samples: int = 5) -> None:
+                 jump_samples: int = 5, rate_tolerance: float = 0.25) -> None:
         if window < 3 or rtt_window < 1 or jump_samples < 2:
             raise ConfigError(f"delay estimator window {window}, rtt_window {rtt_window}, jump_samples "
                               f"{jump_samples}: expected >= 3, >= 1 and >= 2")
@@ -100,6 +107,14 @@ class DelayEstimator:
         self.max_extra_s = max_extra_s
         self.jump_threshold_s = jump_threshold_s
         self.jump_samples = jump_samples
+        self.rate_tolerance = rate_tolerance
+        #: (vehicle, ground) time steps between consecutive samples, for the clock rate
+        self._steps: deque[tuple[float, float]] = deque()
+        self._steps_max = 10 * window
+        self._sum_v = self._sum_n = 0.0
+        self._prev: tuple[float, float] | None = None
+        #: the vehicle clock runs at the ground's rate (False: lockstep; no prediction)
+        self.realtime = True
         self._d: deque[float] = deque(maxlen=window)            # now - t_vehicle, s
         self._rtt: deque[tuple[float, float]] = deque(maxlen=rtt_window)   # (rtt, offset), s
         self._suspect: list[float] = []                         # delays beyond the threshold
@@ -141,7 +156,8 @@ class DelayEstimator:
             return self.last
         extra = self._extra(d)
         rtt = self.rtt_s
-        if rtt is None:
+        self._rate_check(t_vehicle, now)
+        if rtt is None or not self.realtime:
             est = LatencyEstimate(0.0, None, None, None)
         else:
             horizon = max(0.0, rtt + extra)
@@ -150,6 +166,25 @@ class DelayEstimator:
             est = LatencyEstimate(horizon, age, uplink, rtt)
         self.last = est
         return est
+
+    def _rate_check(self, t_vehicle: float, now: float) -> None:
+        """Update ``realtime`` from the vehicle-to-ground rate of the sample steps."""
+        prev = self._prev
+        self._prev = (t_vehicle, now)
+        if prev is None:
+            return
+        dv, dn = t_vehicle - prev[0], now - prev[1]
+        if abs(dv - dn) <= self.jump_threshold_s:
+            steps = self._steps
+            steps.append((dv, dn))
+            self._sum_v += dv
+            self._sum_n += dn
+            if len(steps) > self._steps_max:
+                ov, on = steps.popleft()
+                self._sum_v -= ov
+                self._sum_n -= on
+        if self._sum_n > 0.5:
+            self.realtime = abs(self._sum_v / self._sum_n - 1.0) <= self.rate_tolerance
 
     def _extra(self, d: float) -> float:
         """This sample's delay over the window's median (limited), after the jump check, s."""

@@ -13,9 +13,8 @@ compares the outputs. Same software version, same config: bit for bit.
 Delay compensation (docs/latency.md): a step's time is when its setpoint acts onboard (the
 sample's time plus the predicted horizon). Then ``/ground/reference`` is logged at the step's
 time ``t_s`` with the sample's time ``t_sample_s`` (the key of ``/vehicle/local_position``)
-and the flags the director passed (``adapt``: offboard, ``airborne``), and ``/ground/phase``'s
-take-off with the round trip the gains were chosen for (``round_trip_s``); the replay feeds
-exactly those. A log without them replays as it was flown: the step's time is the sample's, the
+the flags the director passed (``adapt``: offboard, ``airborne``) and the round trip the
+take-off chose the gains for (``round_trip_s``); the replay feeds exactly those. A log without them replays as it was flown: the step's time is the sample's, the
 estimates adapt everywhere, no delay scaling; a log of a version without the predictor (no
 ``predictor`` in its controller configuration) replays with the predictor, the delay scaling
 and the freeze at the mapper's limits off, as that version flew.
@@ -268,7 +267,7 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
     setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
     logged_refs = topics.get("/ground/reference", [])
-    takeoffs = [(m["t_s"], float(m.get("round_trip_s") or 0.0)) for _, m in topics.get("/ground/phase", ())
+    takeoffs = [m["t_s"] for _, m in topics.get("/ground/phase", ())
                 if m.get("phase") == "takeoff" and m.get("t_s") is not None]
     logged_u: dict[float, Any] = {m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())}
     del topics
@@ -298,8 +297,9 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     for log_ns, ref_payload in logged_refs:
         t = ref_payload["t_s"]                          # the step's time (the sample's without prediction)
         t_sample = ref_payload.get("t_sample_s", t)
-        while reset_at and t_sample >= reset_at[0][0]:
-            step.reset(reset_at.pop(0)[1])
+        while reset_at and t_sample >= reset_at[0]:
+            reset_at.pop(0)
+            step.reset(float(ref_payload.get("round_trip_s") or 0.0))    # the take-off's gains
         pos = positions.get(t_sample)
         if pos is None:
             continue
