@@ -53,6 +53,7 @@ from quadii.ground.failsafes import (
 )
 from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
+from quadii.ground.latency import LatencyEstimate
 from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
 from quadii.ground.summary import flight_summary
 from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
@@ -123,6 +124,9 @@ class FlightDirector:
         self.last_setpoint: AttitudeThrustSetpoint | None = None
         self.last_command: PositionCommand | None = None
         self.last_reference: ReferenceSample | None = None
+        #: the last control step's delay facts for the log (/ground/reference): the sample's time
+        #: (the reference's own is the step's), the flags given to the law, the estimator's delays
+        self.last_step_log: dict[str, object] = {}
         self._out: list[Message] = []
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
         self.flight_duration_s: float | None = None
@@ -296,7 +300,9 @@ class FlightDirector:
         if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM, Phase.DONE):
             self._send_idle(state)
         elif self.phase in FLYING and not self.state.stale:
-            self._control(state, now)
+            self._control(state, now, self.link.delays.on_sample(m.t, now))
+        else:
+            self.link.delays.on_sample(m.t, now)
 
     def _telemetry_back(self, now: float) -> None:
         """Position samples flow again after a blind stretch: land from where the vehicle is."""
@@ -337,15 +343,20 @@ class FlightDirector:
             rtt_problem=preflight.rtt_problem(self.recent_rtt_s, self.config),
             left_offboard=self.link.left_offboard(), mode_name=self.mode_name)
 
-    def _control(self, state: VehicleState, now: float) -> None:
-        """One control step on an accepted sample in flight: failsafes, the law, touchdown, the setpoint."""
+    def _control(self, state: VehicleState, now: float, delays: LatencyEstimate) -> None:
+        """One control step on an accepted sample in flight: failsafes, the law, touchdown, the setpoint.
+
+        The law runs at the vehicle time its setpoint will act (the sample's time plus the delay
+        estimate's horizon: docs/latency.md), on the sample predicted there; the score compares
+        the sample with the reference at the sample's own time.
+        """
         assert self._plan is not None
         st = self.state
         st.outside_count = st.outside_count + 1 if preflight.outside_fence(state.position, self.config) else 0
         fired = first_fired(PER_SAMPLE, self._context(now))
         if fired is not None:
             self._apply(fired, now)
-        t = state.t
+        t = self.step.target_time(state.t, delays.horizon_s)
         ref = self._plan.sample(t - st.plan_t0)
         hold = self._hold_point(state, now)
         if hold is not None:
@@ -357,8 +368,12 @@ class FlightDirector:
             ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
                                   ref.yaw_rate, ref.yaw_accel)
         self.last_reference = ref
+        adapt, airborne = not self.link.left_offboard(), not self.link.on_ground(now)
+        self.last_step_log = {"t_sample_s": state.t, "adapt": adapt, "airborne": airborne,
+                              "round_trip_s": self.step.round_trip_s, "horizon_s": delays.horizon_s,
+                              "sample_age_s": delays.sample_age_s, "uplink_s": delays.uplink_s}
         try:
-            out = self.step.update(t, state, ref)
+            out = self.step.update(t, state, ref, adapt=adapt, airborne=airborne)
             sp = out.setpoint
             if not all(math.isfinite(x) for x in (*sp.attitude, *sp.body_rates, sp.thrust)):
                 raise ControlError(f"non-finite setpoint (thrust {sp.thrust}, q {sp.attitude})")
@@ -369,7 +384,8 @@ class FlightDirector:
             self._controller_fault(now, out.fault)
         self.last_command = out.command
         if self.phase is Phase.TRAJECTORY:
-            self.record.add_sample(t, state.position, ref.position, self.score_after_s)
+            ref_now = ref if t == state.t else self._plan.sample(state.t - st.plan_t0)
+            self.record.add_sample(state.t, state.position, ref_now.position, self.score_after_s)
         if self.phase is Phase.LAND and self._touched_down(state):
             self._event(now, "info", f"touchdown at {preflight.fmt_vec(state.position)} m")
             self._go(Trigger.TOUCHDOWN, now, "touchdown")
@@ -461,7 +477,7 @@ class FlightDirector:
         self._plan = plan.plan
         st.plan_t0 = s.t
         st.takeoff_s, st.trajectory_s = plan.takeoff_s, plan.trajectory_s
-        self.step.reset()
+        self.step.reset(self.link.delays.rtt_s or 0.0)     # the gains for the round trip now
         self._go(Trigger.OFFBOARD, now, f"climbing {plan.climb_m:.2f} m in {plan.takeoff_s:.1f} s")
 
     def _begin_land(self, now: float, *, why: str, from_reference: bool = False) -> None:

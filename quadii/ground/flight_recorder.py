@@ -217,9 +217,10 @@ class FlightRecorder:
             # a duplicated sample is rejected by the director (no control step): the step of its
             # time is logged already, and logging it again would count one control step twice
             ref, sp = director.last_reference, director.last_setpoint
-            if ref is not None and ref.t == m.t:
+            step_log = director.last_step_log
+            if ref is not None and step_log.get("t_sample_s", ref.t) == m.t:
                 self._last_step_t = m.t
-                w.write("/ground/reference", pl.reference(ref))
+                w.write("/ground/reference", {**pl.reference(ref), **step_log})
                 if self._reference_pose:
                     w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
                 law_changed = director.law != self._logged_law
@@ -228,7 +229,8 @@ class FlightRecorder:
                     if internals:
                         self._logged_law = director.law
                         w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
-            if sp is not None and sp.t == m.t:
+            if sp is not None and (sp.t == m.t or (ref is not None and sp.t == ref.t
+                                                   and step_log.get("t_sample_s") == m.t)):
                 self._last_step_t = m.t
                 w.write("/ground/setpoint", pl.setpoint(sp, euler=self._euler))
         now = _ns()

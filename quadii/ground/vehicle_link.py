@@ -28,6 +28,7 @@ from link.statustext import StatusTextAssembler
 from link.timesync import TimeSync
 from quadii.ground import preflight
 from quadii.ground.config import GroundConfig
+from quadii.ground.latency import DelayEstimator
 from quadii.ground.telemetry_gate import VehicleClock
 from quadii.types import Quat
 
@@ -65,6 +66,8 @@ class VehicleLink:
         self.modes: ModeChanger | None = None
         self.timesync = TimeSync(own_sysid=own, period=config.timesync_period_s)
         self.clock = VehicleClock()
+        #: each sample's age and the uplink delay (docs/latency.md), fed with every TIMESYNC exchange
+        self.delays = DelayEstimator()
         self._statustext = StatusTextAssembler()
         #: the flight controller flown (system, component), None until its HEARTBEAT
         self.vehicle: tuple[int, int] | None = None
@@ -132,6 +135,7 @@ class VehicleLink:
         out: list[Message] = list(self.timesync.on_message(rx, now))
         for sample in self.timesync.samples():
             self.clock.add(sample)
+            self.delays.on_timesync(sample.rtt_ns / 1e9, sample.offset_ns / 1e9)
         m = rx.message
         # positions count only once the vehicle is known: before, another system's could be judged
         # against the vehicle's own and make the stream look untrusted
