@@ -19,6 +19,7 @@ Pure helpers, no assertions: the tests and ``benchmarks/bench_faults.py`` decide
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -59,6 +60,8 @@ class FaultCase:
             times count from there); None: from the start (the preflight checks see them).
         expect: the expected outcome: "completed", "failsafe_landed" or "preflight_failed".
         expect_side: for "failsafe_landed": whose failsafe must fire: "vehicle", "ground" or "both".
+        faults_up: more faults on the ground -> vehicle direction only, over ``faults`` (an
+            asymmetric link: e.g. ``faults`` the downlink's delay, ``faults_up`` the uplink's).
     """
 
     fault: str
@@ -69,6 +72,7 @@ class FaultCase:
     fault_after_arm_s: float | None = FAULT_AFTER_ARM_S
     expect: str = "completed"
     expect_side: str = ""
+    faults_up: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -181,6 +185,8 @@ def fly(case: FaultCase, workdir: Path, *, duration_s: float = 8.0, score_after_
         veh_cmd += ["--fault-after-arm", f"{case.fault_after_arm_s:g}"]
     for item in case.faults:
         veh_cmd += ["--fault", item]
+    for item in case.faults_up:
+        veh_cmd += ["--fault-up", item]
     ground_cmd = [sys.executable, "-m", "quadii.cli", "fly", "--connect", f"udpout:127.0.0.1:{port}", "--json",
                   "--quiet", "--log", str(log), "--trajectory", trajectory, "--duration", f"{duration_s:g}",
                   "--max-time", f"{max_wall_s:g}", *extra_ground_args]
@@ -261,13 +267,16 @@ def _score_log(result: FlightResult, log: Path, score_after_s: float) -> None:
     result.trajectory_t0 = t_traj
     result.phases = [(str(p["phase"]), p["t_s"]) for p in phases]
     positions = {p["t_s"]: p["position_m"] for p in data.payloads("/vehicle/local_position")}
+    times = sorted(positions)
     errs: list[tuple[float, float, float]] = []
     if t_traj is not None:
         for ref in data.payloads("/ground/reference"):
-            t = ref["t_s"]
-            if t_traj + score_after_s <= t < t_end and t in positions:
-                p, r = positions[t], ref["position_m"]
-                errs.append((p[0] - r[0], p[1] - r[1], p[2] - r[2]))
+            t = ref["t_s"]       # the step's time: the sample's, or later with the state predictor
+            if t_traj + score_after_s <= t < t_end:
+                p = _position_at(positions, times, t)
+                if p is not None:
+                    r = ref["position_m"]
+                    errs.append((p[0] - r[0], p[1] - r[1], p[2] - r[2]))
     if errs:
         n = len(errs)
         axes = tuple(100.0 * math.sqrt(sum(e[i] ** 2 for e in errs) / n) for i in range(3))
@@ -282,6 +291,22 @@ def _score_log(result: FlightResult, log: Path, score_after_s: float) -> None:
             before = [t for t in pos_times if t <= log_ns]
             silence = (log_ns - before[-1]) / 1e9 if before else math.nan
         result.ground_failsafes.append((str(fs["kind"]), fs.get("t_s"), silence))
+
+
+def _position_at(positions: dict[float, Any], times: list[float], t: float) -> tuple[float, float, float] | None:
+    """The logged position at vehicle time t: the sample of that time, else linear between the two
+    around it (a reference of the state predictor is for a time between samples); None outside."""
+    if t in positions:
+        p = positions[t]
+        return (p[0], p[1], p[2])
+    i = bisect.bisect_left(times, t)
+    if i == 0 or i >= len(times):
+        return None
+    t0, t1 = times[i - 1], times[i]
+    if t1 - t0 > 0.1:
+        return None                 # a gap in the telemetry: no honest position there
+    a, b, w = positions[t0], positions[t1], (t - t0) / (t1 - t0)
+    return (a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]))
 
 
 def _load_preflight_failure(result: FlightResult) -> bool:

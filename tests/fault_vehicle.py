@@ -114,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     pace.add_argument("--lockstep", action="store_true")
     pace.add_argument("--speed", type=float, default=1.0)
     p.add_argument("--fault", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--fault-up", action="append", default=[], metavar="KEY=VALUE",
+                   help="faults of the ground -> vehicle direction only, over --fault (asymmetric links)")
     p.add_argument("--direction", choices=["both", "up", "down"], default="both",
                    help="both; up = ground -> vehicle only; down = vehicle -> ground only")
     p.add_argument("--fault-after-arm", type=float, metavar="S",
@@ -133,10 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     ap_log.setLevel(logging.INFO)
     ap_log.addHandler(events)
     transport: Transport = open_transport(args.connect)
-    if not faults.is_clean:
+    if not faults.is_clean or args.fault_up:
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         tx = faults if args.direction in ("both", "down") else NO_FAULTS
         rx = faults if args.direction in ("both", "up") else NO_FAULTS
+        rx = parse_fault_overrides(args.fault_up, rx) if args.fault_up else rx
         inner = transport
 
         def make_faulty(epoch: float) -> FaultyTransport:

@@ -52,6 +52,10 @@ STALE_S = (0.3, 0.45)          # ground telemetry_stale_s = 0.3 s wall, + poll a
 VEHICLE_LOSS_S = (0.45, 0.6)
 SMALL_EXTRA_CM = 1.0
 LOSS50_EXTRA_CM = 5.0
+#: issue #11: latency up to 50 ms each way (with its jitter, loss or asymmetry) flies through with
+#: at most this much extra RMS; 100 ms each way completes within LATENCY100_RMS_CM
+LATENCY_EXTRA_CM = 1.5
+LATENCY100_RMS_CM = 5.0
 
 CUT1 = ("cut_at_s=2", "cut_for_s=1")
 CASES: list[FaultCase] = [
@@ -60,11 +64,14 @@ CASES: list[FaultCase] = [
     FaultCase("loss", "20 %", ("loss=0.2",)),
     FaultCase("loss", "50 %", ("loss=0.5",)),
     FaultCase("latency", "20 ms +- 5", ("delay_s=0.02", "jitter_s=0.005")),
-    FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01"), expect="failsafe_landed",
+    FaultCase("latency", "30 ms +- 5", ("delay_s=0.03", "jitter_s=0.005")),
+    FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01")),
+    FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02")),
+    FaultCase("latency", "80 ms up, 10 ms down", ("delay_s=0.01", "jitter_s=0.005"), faults_up=("delay_s=0.08",)),
+    FaultCase("latency", "50 ms +- 10, 5 % loss", ("delay_s=0.05", "jitter_s=0.01", "loss=0.05")),
+    FaultCase("latency", "200 ms +- 20", ("delay_s=0.2", "jitter_s=0.02"), expect="failsafe_landed",
               expect_side="ground"),
-    FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02"), expect="failsafe_landed",
-              expect_side="ground"),
-    FaultCase("latency", "100 ms from start", ("delay_s=0.1", "jitter_s=0.02"), fault_after_arm_s=None,
+    FaultCase("latency", "150 ms from start", ("delay_s=0.15", "jitter_s=0.02"), fault_after_arm_s=None,
               expect="preflight_failed"),
     FaultCase("corrupt", "1e-4", ("corrupt_per_byte=1e-4",)),
     FaultCase("corrupt", "1e-3", ("corrupt_per_byte=1e-3",)),
@@ -133,16 +140,21 @@ def test_degradation_row(matrix: dict[str, FlightResult], name: str) -> None:
         assert base.outcome == "completed" and base.rms_cm < 3.0, _describe(base)
         assert kinds == [] and r.vehicle_failsafes == [], why
         bound = LOSS50_EXTRA_CM if name == "loss-50-realtime" else SMALL_EXTRA_CM
+        if case.fault == "latency":
+            bound = LATENCY_EXTRA_CM
         assert r.scored_samples > 100 and math.isfinite(r.rms_cm), why
-        assert r.rms_cm - base.rms_cm <= bound, f"extra RMS over {base.rms_cm:.2f} cm: {why}"
+        if case.level.startswith("100 ms"):
+            assert r.rms_cm <= LATENCY100_RMS_CM, why
+        else:
+            assert r.rms_cm - base.rms_cm <= bound, f"extra RMS over {base.rms_cm:.2f} cm: {why}"
     elif case.expect == "preflight_failed":
         assert not any("Armed" in text for _, text in r.vehicle.get("events", [])), why
         assert r.phases[-1][0] == "failed" and "arm" not in [p for p, _ in r.phases], why
         if case.fault == "latency":
             assert "link round trip" in r.ground_stderr and "max_rtt_s" in r.ground_stderr, why
     elif case.fault == "latency":
-        # the round trip grows by 100-200 ms: the ground lands before the position loop (which
-        # does not compensate delay) runs away; the landing may still switch to the nominal law
+        # the round trip grows by 400 ms, above max_rtt_s: the ground lands (the predictor's margin
+        # is about 100 ms each way: docs/latency.md); the landing may still switch to the nominal law
         onset = r.vehicle.get("fault_onset_s")
         assert isinstance(onset, float), why
         assert kinds and kinds[0] == "latency" and set(kinds) <= {"latency", "controller"}, why

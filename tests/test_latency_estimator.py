@@ -14,8 +14,8 @@ from quadii.ground.latency import DelayEstimator
 class Link:
     """A simulated link: downlink/uplink delays per packet, the vehicle clock = ground + offset."""
 
-    def __init__(self, down: float, up: float, jitter: float, seed: int = 0) -> None:
-        self.down, self.up, self.jitter = down, up, jitter
+    def __init__(self, down: float, up: float, jitter: float, seed: int = 0, sensing: float = 0.0) -> None:
+        self.down, self.up, self.jitter, self.sensing = down, up, jitter, sensing
         self.rng = np.random.default_rng(seed)
         self.offset = 50.0
 
@@ -38,7 +38,7 @@ def _fly(link: Link, est: DelayEstimator, n: int, t0: float = 0.0,
         now = t0 + 0.01 * k
         if k % 25 == 0:
             link.timesync(est, now)
-        d = link.draw(link.down) + (late or {}).get(k, 0.0)
+        d = link.sensing + link.draw(link.down) + (late or {}).get(k, 0.0)
         e = est.on_sample(now - d + link.offset, now)
         out.append((d, e.horizon_s, e.sample_age_s))
     return out
@@ -90,22 +90,41 @@ def test_outliers_do_not_move_the_estimates() -> None:
 
 
 @pytest.mark.parametrize("step", [+2.0, -0.5])
-def test_clock_jump_recovers_within_a_few_samples(step: float) -> None:
-    """The vehicle's clock steps: its samples' delays jump and so do the TIMESYNC offsets.
-    The horizon never uses the stale statistics beyond jump_samples samples, and the age
-    (which needs the offset) is right again after two exchanges."""
+def test_clock_jump_recovers_with_timesync(step: float) -> None:
+    """The vehicle's clock steps: its samples' ages jump, and so do the TIMESYNC offsets. A sample
+    that looks younger than possible gets the typical age; one that looks older is capped; once
+    two exchanges show the new offset (0.25 s apart here) every horizon is exact again."""
     link = Link(down=0.03, up=0.03, jitter=0.0)
-    est = DelayEstimator(jump_samples=5)
+    est = DelayEstimator()
     _fly(link, est, 300)
     link.offset += step
-    rows = _fly(link, est, 300, t0=3.0)
-    # until the jump is confirmed a sample can only look late (extra delay capped) or not early
-    for d, h, _ in rows[:4]:
-        assert d + 0.03 - 1e-6 <= h <= d + 0.03 + est.max_extra_s + 1e-6
-    for d, h, _ in rows[4:]:
-        assert h == pytest.approx(d + 0.03, abs=1e-6)         # the horizon is offset-free
-    assert est.clock_jumps == 2                               # samples' window and offset window
-    assert rows[-1][2] == pytest.approx(0.03, abs=1e-6)       # the age, with the new offset
+    rows = _fly(link, est, 300, t0=3.0)                       # exchanges at samples 0, 25, ...
+    for d, h, _ in rows[:26]:
+        assert 0.0 <= h <= d + 0.03 + abs(step) + 1e-6
+        if step > 0:
+            assert h == pytest.approx(d + 0.03, abs=1e-6)    # "impossible" ages: the typical one
+    for d, h, a in rows[26:]:
+        assert h == pytest.approx(d + 0.03, abs=1e-6)
+        assert a == pytest.approx(d, abs=1e-6)
+    assert est.clock_jumps == 1
+
+
+def test_delay_change_is_followed_and_sensing_delay_counted() -> None:
+    """The vehicle's own sensing delay (20 ms, which TIMESYNC never sees) is in each sample's age;
+    a link that becomes 60 ms slower each way is followed at once for the sample's part."""
+    link = Link(down=0.01, up=0.01, jitter=0.0, sensing=0.02)
+    est = DelayEstimator()
+    rows = _fly(link, est, 300)
+    assert rows[-1][1] == pytest.approx(0.02 + 0.01 + 0.01, abs=1e-6)
+    link.down += 0.06
+    link.up += 0.06
+    rows = _fly(link, est, 400, t0=3.0)
+    # the sample's own age is right from the first slow sample; the uplink part follows the
+    # RTT median (5 of 9 exchanges: 1.25 s)
+    for d, h, a in rows[1:]:
+        assert a == pytest.approx(d, abs=1e-6)
+        assert d + 0.01 - 1e-6 <= h <= d + 0.07 + 1e-6
+    assert rows[-1][1] == pytest.approx(0.02 + 0.07 + 0.07, abs=1e-6)
 
 
 def test_asymmetric_link_gives_the_right_sum() -> None:

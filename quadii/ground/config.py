@@ -47,9 +47,8 @@ class GroundConfig:
         link_budget_margin: the configured rates must use at most this fraction of the link.
         max_rtt_s: the link's round trip (TIMESYNC, median of the latest 3) must stay below this,
             wall s: above it before arming the preflight refuses, in flight the vehicle lands
-            (``latency`` failsafe). The position loop does not compensate delay: in the realistic
-            simulation (20 ms sensor delay, ``bench_faults.py``) 20 +- 5 ms each way (a round trip of
-            30-50 ms) flies, 30 +- 5 ms (50-70 ms) runs away after 20 s of case 1 (0: no check).
+            (``latency`` failsafe). The state predictor and the delay-aware gains hold case 1 up
+            to about 100 ms each way plus the sensor's 20 ms (docs/latency.md); 0: no check.
         timesync_period_s: a TIMESYNC request every this long, wall s.
         check_plan_in_fence: preflight refuses a trajectory that leaves the geofence.
         geofence_samples: consecutive position samples outside the box before the geofence fires.
@@ -106,7 +105,7 @@ class GroundConfig:
     max_position_jump_m: float = 0.5
     glitch_accept_after: int = 5
     link_budget_margin: float = 0.8
-    max_rtt_s: float = 0.055
+    max_rtt_s: float = 0.25
     timesync_period_s: float = 0.25
     reopen_for_s: float = 5.0
     disarm_warn_after: int = 3

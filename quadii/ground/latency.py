@@ -4,40 +4,42 @@ Sans-I/O: times are arguments (``now``: the ground's clock, s; ``t_vehicle``: th
 vehicle timestamp, s). Fed with every TIMESYNC exchange (:meth:`DelayEstimator.on_timesync`)
 and every telemetry sample (:meth:`DelayEstimator.on_sample`).
 
-What is observable. TIMESYNC gives the round trip ``RTT = up + down`` and an offset that
-is exact only for a symmetric link: ``offset_est = offset + (up - down) / 2``. A sample's
-age from its timestamp, ``now + offset_est - t_vehicle``, is then ``(up + down) / 2`` on an
-asymmetric link, and the uplink estimate ``RTT - age`` is too; their SUM, which is what
-the predictor needs (when the next setpoint acts, counted from the sample), is right either
-way. So the horizon is formed without the offset at all::
+What is observable. TIMESYNC gives the round trip ``RTT = up + down`` and an offset that is
+exact only for a symmetric link: ``offset_est = offset + (up - down) / 2``. A sample's age at
+arrival from its own timestamp, ``age = now + offset_est - t_vehicle``, holds everything
+between the measurement and its arrival (the vehicle's sensing and processing, which TIMESYNC
+never sees, and the downlink) but, on an asymmetric link, with ``(up - down) / 2`` too much;
+the uplink estimate ``RTT / 2`` lacks exactly that. Their sum, which is what the predictor
+needs (when the next setpoint acts, counted from the sample), is right either way::
 
-    horizon = median(RTT) + (d_k - median(d))        d_k = now - t_vehicle (any clock offset)
+    horizon = age_k + median(RTT) / 2  =  sensing + down + up
 
-the typical round trip plus how much later than usual this sample came (its own
-downlink jitter, which is measured exactly; the uplink's jitter is not knowable in
-advance and is left to the median). The offset only serves the logged split
-``sample_age_s`` / ``uplink_s``.
+(80 ms up / 10 ms down: age 45 ms + uplink 45 ms = 90 ms.) Each sample's own age is used, so
+the downlink's jitter is compensated sample by sample; the uplink's cannot be known in advance
+and is left to the median.
 
 Robustness:
 
-- RTT: median of the latest ``rtt_window`` exchanges (a late answer, e.g. a scheduling
-  pause on either side, does not count until it is the majority).
-- Offset: of the exchange with the smallest RTT among the latest ``rtt_window`` (queueing
-  only adds delay, so the fastest is the least asymmetric), as link/timesync.py does.
-- Per-sample jitter: ``d_k - median(d)`` over the latest ``window`` samples, limited to
-  ``[low quantile - median, max_extra_s]`` (a sample cannot come faster than the fastest
-  path; a timestamp far in the past is not extrapolated indefinitely).
+- RTT: median of the latest ``rtt_window`` exchanges (a late answer, e.g. a scheduling pause
+  on either side, does not count until it is the majority).
+- Offset: of the exchange with the smallest RTT among the latest ``rtt_window`` (queueing only
+  adds delay, so the fastest is the least asymmetric), as link/timesync.py does. Two offsets
+  in a row more than ``jump_threshold_s`` (or their RTT) from the estimate are a clock jump:
+  the offset window restarts from them, and so does the age window. An exchange faster than
+  the best one so far is simply a better estimate, not a jump: the ages kept move with it.
+- Ages: a window of the latest ``window`` inlier ages (within ``jump_threshold_s`` of their
+  median and not below the window's low quantile by more). A sample older than that is late
+  (a pause of the ground or the link): its own age is used, at most ``max_extra_s`` over the
+  median. A sample younger than the fastest path is impossible (the vehicle's clock jumped
+  and TIMESYNC has not shown it yet): the median age is used. ``jump_samples`` late samples in
+  a row (the link became slower) restart the window from them; ``jump_samples_early`` early
+  ones in a row (the link became faster, and no clock jump came) too. No single outlier does.
 - A vehicle clock that does not run at the ground's rate (a lockstep simulation, where the
-  vehicle's time waits for the ground): over the sample window, the vehicle time must advance
-  within ``rate_tolerance`` of the ground's (the steps between consecutive samples over ten
-  windows, leaving out a step that differs by more than ``jump_threshold_s``: a clock jump or
-  a scheduling pause of the ground is not a rate); else the delays measured on the ground's clock
-  say nothing about the vehicle's and the horizon is 0 (no prediction), ``realtime`` False.
-- Clock jumps (the vehicle's clock reset or stepped): ``jump_samples`` telemetry samples in
-  a row, all more than ``jump_threshold_s`` from the median on the same side, restart the
-  sample window from them; two TIMESYNC offsets in a row that far from the estimate restart
-  the offset window (an exchange faster than the best one so far is simply a better
-  estimate). No single outlier can do either.
+  vehicle's time waits for the ground): the steps between consecutive samples over ten windows
+  (leaving out a step that differs by more than ``jump_threshold_s``: a clock jump or a pause
+  is not a rate) must agree within ``rate_tolerance``; else the delays measured on the
+  ground's clock say nothing about the vehicle's: horizon 0 (no prediction), ``realtime``
+  False.
 """
 
 from __future__ import annotations
@@ -55,12 +57,11 @@ class LatencyEstimate:
 
     Attributes:
         horizon_s: when the setpoint answering this sample acts onboard, counted from the
-            sample's time, without the onboard hold: median RTT + this sample's extra delay;
-            0 before any TIMESYNC exchange (nothing is known: no prediction).
-        sample_age_s: the sample's age at arrival (vehicle clock via the TIMESYNC offset);
-            None before any exchange.
-        uplink_s: expected uplink delay, ``horizon_s - sample_age_s`` bounded to [0, RTT];
-            None before any exchange.
+            sample's time, without the onboard hold: ``sample_age_s + uplink_s``; 0 before any
+            TIMESYNC exchange and while the vehicle clock is not real time (no prediction).
+        sample_age_s: the sample's age at arrival as used (vehicle clock via the TIMESYNC
+            offset, robust: see the module docstring); None when not known.
+        uplink_s: expected uplink delay, median RTT / 2; None when not known.
         rtt_s: the median round trip; None before any exchange.
     """
 
@@ -70,8 +71,7 @@ class LatencyEstimate:
     rtt_s: float | None
 
 
-def _median(values: list[float]) -> float:
-    return _median_sorted(sorted(values))
+NOTHING_KNOWN = LatencyEstimate(0.0, None, None, None)
 
 
 def _median_sorted(s: list[float]) -> float:
@@ -83,45 +83,52 @@ class DelayEstimator:
     """Sample age and uplink delay from TIMESYNC and the telemetry's own timestamps.
 
     Args:
-        window: telemetry samples the jitter statistics look at (0.5 s at 100 Hz by default).
+        window: inlier ages the statistics look at (0.5 s at 100 Hz by default).
         rtt_window: TIMESYNC exchanges the RTT median and the offset look at.
-        low_quantile: the fastest-path quantile of the sample delays (limits negative jitter).
-        max_extra_s: largest extra delay of one sample over the median that is used, s.
-        jump_threshold_s: a delay (or offset) this far from the estimate counts toward a jump, s.
-        jump_samples: telemetry samples in a row beyond the threshold that restart the window.
+        low_quantile: the fastest-path quantile of the ages (below it by more than
+            ``jump_threshold_s``: impossible).
+        max_extra_s: a late sample's age is used up to this much over the median, s.
+        jump_threshold_s: an age (or offset) this far from the estimate is an outlier, s.
+        jump_samples: late samples in a row that restart the age window.
+        jump_samples_early: early samples in a row that restart it (longer: a clock jump shows
+            in TIMESYNC within two exchanges).
         rate_tolerance: the vehicle clock's rate may differ from the ground's by this fraction.
     """
 
     def __init__(self, *, window: int = 50, rtt_window: int = 9, low_quantile: float = 0.1,
-                 max_extra_s: float = 0.2, jump_threshold_s: float = 0.05,
-                 jump_samples: int = 5, rate_tolerance: float = 0.25) -> None:
-        if window < 3 or rtt_window < 1 or jump_samples < 2:
+                 max_extra_s: float = 0.2, jump_threshold_s: float = 0.05, jump_samples: int = 5,
+                 jump_samples_early: int = 100, rate_tolerance: float = 0.25) -> None:
+        if window < 3 or rtt_window < 1 or jump_samples < 2 or jump_samples_early < 2:
             raise ConfigError(f"delay estimator window {window}, rtt_window {rtt_window}, jump_samples "
-                              f"{jump_samples}: expected >= 3, >= 1 and >= 2")
+                              f"{jump_samples}/{jump_samples_early}: expected >= 3, >= 1 and >= 2")
         if not 0.0 <= low_quantile < 0.5:
             raise ConfigError(f"delay estimator low_quantile {low_quantile}: expected 0 <= q < 0.5")
-        if not (max_extra_s >= 0.0 and jump_threshold_s > 0.0):
+        if not (max_extra_s >= 0.0 and jump_threshold_s > 0.0 and rate_tolerance > 0.0):
             raise ConfigError(f"delay estimator max_extra_s {max_extra_s}, jump_threshold_s "
-                              f"{jump_threshold_s}: expected >= 0 and > 0 (s)")
+                              f"{jump_threshold_s}, rate_tolerance {rate_tolerance}: expected >= 0, > 0, > 0")
         self.low_quantile = low_quantile
         self.max_extra_s = max_extra_s
         self.jump_threshold_s = jump_threshold_s
         self.jump_samples = jump_samples
+        self.jump_samples_early = jump_samples_early
         self.rate_tolerance = rate_tolerance
-        #: (vehicle, ground) time steps between consecutive samples, for the clock rate
-        self._steps: deque[tuple[float, float]] = deque()
+        self._ages: deque[float] = deque(maxlen=window)            # inlier ages, s
+        self._rtt: deque[tuple[float, float]] = deque(maxlen=rtt_window)   # (rtt, offset), s
+        self._late: list[float] = []
+        self._early: list[float] = []
+        self._offset_suspect: list[tuple[float, float]] = []
+        #: vehicle clock - ground clock, s (minimum-RTT exchange); None before any
+        self.offset_s: float | None = None
+        #: clock jumps seen in TIMESYNC, and age-window restarts (the link's delay changed)
+        self.clock_jumps = 0
+        self.delay_shifts = 0
+        #: the vehicle clock runs at the ground's rate (False: lockstep; no prediction)
+        self.realtime = True
+        self._steps: deque[tuple[float, float]] = deque()        # (vehicle, ground) sample steps
         self._steps_max = 10 * window
         self._sum_v = self._sum_n = 0.0
         self._prev: tuple[float, float] | None = None
-        #: the vehicle clock runs at the ground's rate (False: lockstep; no prediction)
-        self.realtime = True
-        self._d: deque[float] = deque(maxlen=window)            # now - t_vehicle, s
-        self._rtt: deque[tuple[float, float]] = deque(maxlen=rtt_window)   # (rtt, offset), s
-        self._suspect: list[float] = []                         # delays beyond the threshold
-        self._offset_suspect: list[tuple[float, float]] = []
-        self.offset_s: float | None = None                      # vehicle clock - ground clock
-        self.clock_jumps = 0
-        self.last: LatencyEstimate = LatencyEstimate(0.0, None, None, None)
+        self.last: LatencyEstimate = NOTHING_KNOWN
 
     # ------------------------------------------------------------------ TIMESYNC
     def on_timesync(self, rtt_s: float, offset_s: float) -> None:
@@ -137,35 +144,75 @@ class DelayEstimator:
             self._rtt.clear()               # the vehicle's clock moved: start over from these
             self._rtt.extend(self._offset_suspect)
             self._offset_suspect = []
+            self._ages.clear()              # ages on the old offset mean nothing now
+            self._late, self._early = [], []
             self.clock_jumps += 1
         else:
             self._offset_suspect = []
             self._rtt.append((rtt_s, offset_s))
-        self.offset_s = min(self._rtt)[1]
+        new = min(self._rtt)[1]
+        if self.offset_s is not None and new != self.offset_s and self._ages:
+            # a better estimate of the same clock: the ages taken with the old one move with it
+            shift = new - self.offset_s
+            self._ages = deque((a + shift for a in self._ages), maxlen=self._ages.maxlen)
+            self._late = [a + shift for a in self._late]
+            self._early = [a + shift for a in self._early]
+        self.offset_s = new
 
     @property
     def rtt_s(self) -> float | None:
         """Median round trip of the latest exchanges, s; None before any."""
-        return _median([r for r, _ in self._rtt]) if self._rtt else None
+        return _median_sorted(sorted(r for r, _ in self._rtt)) if self._rtt else None
 
     # ------------------------------------------------------------------ telemetry
     def on_sample(self, t_vehicle: float, now: float) -> LatencyEstimate:
         """The delays of a sample stamped t_vehicle (vehicle s) that arrived at now (ground s)."""
-        d = now - t_vehicle
-        if not math.isfinite(d):
+        if not (math.isfinite(t_vehicle) and math.isfinite(now)):
             return self.last
-        extra = self._extra(d)
-        rtt = self.rtt_s
         self._rate_check(t_vehicle, now)
-        if rtt is None or not self.realtime:
-            est = LatencyEstimate(0.0, None, None, None)
+        rtt, offset = self.rtt_s, self.offset_s
+        if rtt is None or offset is None or not self.realtime:
+            est = NOTHING_KNOWN
         else:
-            horizon = max(0.0, rtt + extra)
-            age = None if self.offset_s is None else max(0.0, now + self.offset_s - t_vehicle)
-            uplink = None if age is None else min(max(horizon - age, 0.0), rtt)
-            est = LatencyEstimate(horizon, age, uplink, rtt)
+            age = self._robust_age(now + offset - t_vehicle)
+            uplink = 0.5 * rtt
+            est = LatencyEstimate(age + uplink, age, uplink, rtt)
         self.last = est
         return est
+
+    def _robust_age(self, age: float) -> float:
+        """The age to use for this sample (see the module docstring), s, >= 0."""
+        ages = self._ages
+        if len(ages) < 3:
+            ages.append(age)
+            return max(age, 0.0)
+        ordered = sorted(ages)
+        med = _median_sorted(ordered)
+        low = ordered[int(self.low_quantile * (len(ordered) - 1))]
+        tol = self.jump_threshold_s
+        if age > med + tol:                              # late
+            self._early = []
+            self._late.append(age)
+            if len(self._late) >= self.jump_samples:
+                self._restart(self._late)
+            return min(age, med + self.max_extra_s)
+        if age < low - tol:                              # faster than the fastest path
+            self._late = []
+            self._early.append(age)
+            if len(self._early) >= self.jump_samples_early:
+                self._restart(self._early)
+                return max(age, 0.0)
+            return max(med, 0.0)
+        self._late, self._early = [], []
+        ages.append(age)
+        return max(age, 0.0)
+
+    def _restart(self, run: list[float]) -> None:
+        """The link's delay changed for good: the age window starts over from this run."""
+        self._ages.clear()
+        self._ages.extend(run)
+        self._late, self._early = [], []
+        self.delay_shifts += 1
 
     def _rate_check(self, t_vehicle: float, now: float) -> None:
         """Update ``realtime`` from the vehicle-to-ground rate of the sample steps."""
@@ -185,28 +232,3 @@ class DelayEstimator:
                 self._sum_n -= on
         if self._sum_n > 0.5:
             self.realtime = abs(self._sum_v / self._sum_n - 1.0) <= self.rate_tolerance
-
-    def _extra(self, d: float) -> float:
-        """This sample's delay over the window's median (limited), after the jump check, s."""
-        window = self._d
-        if len(window) < 3:
-            window.append(d)
-            return 0.0
-        ordered = sorted(window)
-        med = _median_sorted(ordered)
-        if abs(d - med) > self.jump_threshold_s:
-            s = self._suspect
-            if s and (s[-1] > med) != (d > med):
-                s.clear()                   # the other side: not one jump
-            s.append(d)
-            if len(s) >= self.jump_samples:
-                window.clear()              # the clock (or the path) changed: start from these
-                window.extend(s)
-                s.clear()
-                self.clock_jumps += 1
-                return 0.0
-            return min(d - med, self.max_extra_s) if d > med else 0.0
-        self._suspect.clear()
-        window.append(d)
-        low = ordered[int(self.low_quantile * (len(ordered) - 1))]
-        return min(max(d - med, low - med), self.max_extra_s)

@@ -12,10 +12,11 @@ compares the outputs. Same software version, same config: bit for bit.
 
 Delay compensation (docs/latency.md): a step's time is when its setpoint acts onboard (the
 sample's time plus the predicted horizon). Then ``/ground/reference`` is logged at the step's
-time ``t_s`` with the sample's time ``t_sample_s`` (the key of ``/vehicle/local_position``)
+time ``t_s`` with the sample's time ``t_sample_s`` (the key of ``/vehicle/local_position``),
 the flags the director passed (``adapt``: offboard, ``airborne``) and the round trip the
-take-off chose the gains for (``round_trip_s``); the replay feeds exactly those. A log without them replays as it was flown: the step's time is the sample's, the
-estimates adapt everywhere, no delay scaling; a log of a version without the predictor (no
+take-off chose the gains for (``round_trip_s``); the replay feeds exactly those. A log
+without them replays as it was flown: the step's time is the sample's, the estimates adapt
+everywhere, no delay scaling; a log of a version without the predictor (no
 ``predictor`` in its controller configuration) replays with the predictor, the delay scaling
 and the freeze at the mapper's limits off, as that version flew.
 
