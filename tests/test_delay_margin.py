@@ -77,16 +77,15 @@ def test_delay_scaled_gains() -> None:
     assert delay_scaled_gains(replace(g, delay_scaling=0.0), 0.3).k_D == g.k_D
 
 
-def test_150ms_each_way_needs_the_gain_scaling(case1: Scenario) -> None:
-    """Beyond the paper's gains' margin: without scaling I&I + predictor diverges, with it it lands the
-    flight without diverging (tracking is poor: docs/latency.md)."""
+def test_150ms_each_way_flies_and_the_gain_scaling_is_what_changes_beyond(case1: Scenario) -> None:
+    """150 ms each way still flies with the paper's gains (the scaling starts above a 150 ms round
+    trip for z); at 200 ms each way the scaled gains are what is flown."""
     sc = load_scenario(REALISTIC, duration_s=60.0)
-    unscaled = replace(sc, controller=replace(sc.controller, position=replace(sc.controller.position,
-                                                                              delay_scaling=0.0)))
-    lost = _fly(unscaled, 0.15, 0.15, 0.01)
-    assert lost.diverged or max(lost.rms_error_m) > 0.3       # tens of cm: the flight is lost
     r = _fly(sc, 0.15, 0.15, 0.01)
-    assert not r.diverged and max(r.rms_error_m[:2]) <= 0.05
+    assert not r.diverged and max(r.rms_error_m[:2]) <= 0.03
+    sim = ClosedLoopSim(sc.with_latency(0.2, 0.2, 0.01))
+    assert sim.step.gains.k_D[2] == pytest.approx(20.0 * 3.0 / (20.0 * 0.4))     # kappa_z 0.375
+    assert sim.step.gains.k_D[:2] == (4.0, 4.0)
 
 
 def test_predictor_config_errors_name_the_key() -> None:

@@ -35,7 +35,7 @@ predictor:                   # the ground's state predictor (docs/latency.md)
   horizon_s: auto            # auto: sample age + uplink (TIMESYNC) + hold_s; or a fixed horizon, s
   hold_s: 0.0                # added to the automatic horizon for the onboard hold, s
   lag_s: 0.03                # first-order lag of the executed thrust vector (attitude + motors), s
-  max_horizon_s: 0.5         # never predict further than this, s
+  max_horizon_s: 0.35        # never predict further than this, s
   bias_filter_s: 0.5         # time constant of the model-error (acceleration bias) estimate, s; 0: off
   bias_window_s: 0.5         # baseline of the measured-vs-modelled velocity change, s
-  bias_max_mps2: 3.0         # bound on the bias estimate per axis, m/s^2
+  bias_max_mps2: 10.0        # bound on the bias estimate per axis, m/s^2 (m/b off by up to 100 %)

@@ -73,10 +73,10 @@ class PredictorConfig:
     horizon_s: float | None = None
     hold_s: float = 0.0
     lag_s: float = 0.03
-    max_horizon_s: float = 0.5
+    max_horizon_s: float = 0.35
     bias_filter_s: float = 0.5
     bias_window_s: float = 0.5
-    bias_max_mps2: float = 3.0
+    bias_max_mps2: float = 10.0
 
 
 def _segment(p: float, v: float, uf: float, c: float, dt: float, inv_mb: float, g: float,

@@ -32,7 +32,8 @@ Robustness:
   (a pause of the ground or the link): its own age is used, at most ``max_extra_s`` over the
   median. A sample younger than the fastest path is impossible (the vehicle's clock jumped
   and TIMESYNC has not shown it yet): the median age is used. ``jump_samples`` late samples in
-  a row (the link became slower) restart the window from them; ``jump_samples_early`` early
+  a row at one level (the link became slower; the burst after a pause of the ground drains,
+  its ages fall sample by sample) restart the window from them; ``jump_samples_early`` early
   ones in a row (the link became faster, and no clock jump came) too. No single outlier does.
 - A vehicle clock that does not run at the ground's rate (a lockstep simulation, where the
   vehicle's time waits for the ground): the steps between consecutive samples over ten windows
@@ -96,7 +97,7 @@ class DelayEstimator:
     """
 
     def __init__(self, *, window: int = 50, rtt_window: int = 9, low_quantile: float = 0.1,
-                 max_extra_s: float = 0.2, jump_threshold_s: float = 0.05, jump_samples: int = 5,
+                 max_extra_s: float = 0.15, jump_threshold_s: float = 0.05, jump_samples: int = 5,
                  jump_samples_early: int = 100, rate_tolerance: float = 0.25) -> None:
         if window < 3 or rtt_window < 1 or jump_samples < 2 or jump_samples_early < 2:
             raise ConfigError(f"delay estimator window {window}, rtt_window {rtt_window}, jump_samples "
@@ -192,9 +193,12 @@ class DelayEstimator:
         tol = self.jump_threshold_s
         if age > med + tol:                              # late
             self._early = []
-            self._late.append(age)
-            if len(self._late) >= self.jump_samples:
-                self._restart(self._late)
+            run = self._late
+            if run and abs(age - run[0]) > tol:
+                run.clear()         # not one level: a burst after a pause drains, it does not stay
+            run.append(age)
+            if len(run) >= self.jump_samples:
+                self._restart(run)
             return min(age, med + self.max_extra_s)
         if age < low - tol:                              # faster than the fastest path
             self._late = []
