@@ -23,11 +23,13 @@ Thresholds, from the runs measured while writing this (2-core machine, load aver
 other jobs; RMS = 3-D position error in the trajectory phase from 3 s on):
 real-time baseline 1.56-2.03 cm; loss 5 %/20 %, 20 ms latency, corruption, reordering,
 duplication 1.44-1.76 cm (at most +0.2 cm over their baseline) -> bound: +1.0 cm; loss 50 %
-3.87 cm (+2.0 cm) -> bound +5 cm. Latency 50 and 100 ms each way (before the latency failsafe: the
-I&I estimate reached its bound, the ground switched to the nominal law, which the geofence then
-had to land): the round trip (TIMESYNC, median of 3 every 0.25 s) goes over ``max_rtt_s`` 55 ms and
-the ground lands at once, 0.25-0.75 s after the onset -> the ``latency`` failsafe first, within 1.5 s;
-100 ms from the start: the preflight refuses to arm (the round trip is named).
+3.87 cm (+2.0 cm) -> bound +5 cm. Latency (issue #11, with the state predictor, docs/latency.md;
+2026-12-18, load average 3-9, one flight at a time): baseline 1.68-2.12 cm; 30 ms +- 5 2.20,
+50 ms +- 10 3.04, 80 ms up / 10 ms down 2.28, 50 ms +- 10 with 5 % loss 3.33 -> bound +1.5 cm (the
+issue's); 100 ms +- 10 each way -> RMS <= 5 cm; 100 ms +- 20: the jitter reorders more than 30 %
+of the 100 Hz samples and the position gate lands blind (``telemetry_untrusted``); 200 ms: the
+round trip goes over ``max_rtt_s`` 250 ms -> the ``latency`` failsafe first, within 1.5 s of the
+onset; 150 ms from the start: the preflight refuses to arm (the round trip is named).
 Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silence (setting
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
@@ -66,10 +68,12 @@ CASES: list[FaultCase] = [
     FaultCase("latency", "20 ms +- 5", ("delay_s=0.02", "jitter_s=0.005")),
     FaultCase("latency", "30 ms +- 5", ("delay_s=0.03", "jitter_s=0.005")),
     FaultCase("latency", "50 ms +- 10", ("delay_s=0.05", "jitter_s=0.01")),
-    FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02")),
+    FaultCase("latency", "100 ms +- 10", ("delay_s=0.1", "jitter_s=0.01")),
+    FaultCase("latency", "100 ms +- 20", ("delay_s=0.1", "jitter_s=0.02"), expect="failsafe_landed",
+              expect_side="ground"),
     FaultCase("latency", "80 ms up, 10 ms down", ("delay_s=0.01", "jitter_s=0.005"), faults_up=("delay_s=0.08",)),
     FaultCase("latency", "50 ms +- 10, 5 % loss", ("delay_s=0.05", "jitter_s=0.01", "loss=0.05")),
-    FaultCase("latency", "200 ms +- 20", ("delay_s=0.2", "jitter_s=0.02"), expect="failsafe_landed",
+    FaultCase("latency", "200 ms +- 10", ("delay_s=0.2", "jitter_s=0.01"), expect="failsafe_landed",
               expect_side="ground"),
     FaultCase("latency", "150 ms from start", ("delay_s=0.15", "jitter_s=0.02"), fault_after_arm_s=None,
               expect="preflight_failed"),
@@ -153,11 +157,14 @@ def test_degradation_row(matrix: dict[str, FlightResult], name: str) -> None:
         if case.fault == "latency":
             assert "link round trip" in r.ground_stderr and "max_rtt_s" in r.ground_stderr, why
     elif case.fault == "latency":
-        # the round trip grows by 400 ms, above max_rtt_s: the ground lands (the predictor's margin
-        # is about 100 ms each way: docs/latency.md); the landing may still switch to the nominal law
+        # 200 ms: the round trip grows by 400 ms, above max_rtt_s: the ground lands (docs/latency.md);
+        # the landing may still switch to the nominal law. 100 ms +- 20: the jitter reorders more
+        # than max_rejected_fraction of the 100 Hz samples: the stream is untrusted, a blind landing
         onset = r.vehicle.get("fault_onset_s")
         assert isinstance(onset, float), why
-        assert kinds and kinds[0] == "latency" and set(kinds) <= {"latency", "controller"}, why
+        first = "telemetry_untrusted" if case.level == "100 ms +- 20" else "latency"
+        assert kinds and kinds[0] == first, why
+        assert set(kinds) <= {first, "controller", "blind_descent", "telemetry_untrusted"}, why
         t_fs = r.ground_failsafes[0][1]
         assert t_fs is not None and 0.0 < t_fs - onset <= LATENCY_FAILSAFE_S, why
         assert r.vehicle_failsafes == [], why

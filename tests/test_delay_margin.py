@@ -68,8 +68,8 @@ def test_zero_delay_unchanged_by_the_predictor(case1: Scenario) -> None:
 def test_delay_scaled_gains() -> None:
     g = PositionGains()
     assert delay_scaled_gains(g, 0.0) is g
-    assert delay_scaled_gains(g, 0.15) is g                   # k_D z 20 x 0.15 s = 3.0: the paper's gains
-    s = delay_scaled_gains(g, 0.3)                            # kappa_z = 3 / (20 x 0.3) = 0.5
+    assert delay_scaled_gains(g, 0.2) is g                    # k_D z 20 x 0.2 s = 4.0: the paper's gains
+    s = delay_scaled_gains(g, 0.4)                            # kappa_z = 4 / (20 x 0.4) = 0.5
     assert s.k_D == pytest.approx((4.0, 4.0, 10.0))
     assert s.k_P == pytest.approx((4.0, 4.0, 12.5))
     assert s.k_I == pytest.approx((2.0, 2.0, 3.75))
@@ -77,15 +77,18 @@ def test_delay_scaled_gains() -> None:
     assert delay_scaled_gains(replace(g, delay_scaling=0.0), 0.3).k_D == g.k_D
 
 
-def test_150ms_each_way_flies_and_the_gain_scaling_is_what_changes_beyond(case1: Scenario) -> None:
-    """150 ms each way still flies with the paper's gains (the scaling starts above a 150 ms round
-    trip for z); at 200 ms each way the scaled gains are what is flown."""
+def test_200ms_each_way_needs_the_gain_scaling(case1: Scenario) -> None:
+    """Beyond the paper's gains' margin: 200 ms each way diverges with them, and flies with the
+    delay-scaled ones (kappa_z = 0.5 for the 0.4 s round trip)."""
     sc = load_scenario(REALISTIC, duration_s=60.0)
-    r = _fly(sc, 0.15, 0.15, 0.01)
-    assert not r.diverged and max(r.rms_error_m[:2]) <= 0.03
+    unscaled = replace(sc, controller=replace(sc.controller, position=replace(sc.controller.position,
+                                                                              delay_scaling=0.0)))
+    lost = _fly(unscaled, 0.2, 0.2, 0.01)
+    assert lost.diverged or max(lost.rms_error_m) > 0.3
     sim = ClosedLoopSim(sc.with_latency(0.2, 0.2, 0.01))
-    assert sim.step.gains.k_D[2] == pytest.approx(20.0 * 3.0 / (20.0 * 0.4))     # kappa_z 0.375
-    assert sim.step.gains.k_D[:2] == (4.0, 4.0)
+    assert sim.step.gains.k_D[2] == pytest.approx(10.0) and sim.step.gains.k_D[:2] == (4.0, 4.0)
+    r = _fly(sc, 0.2, 0.2, 0.01)
+    assert not r.diverged and max(r.rms_error_m[:2]) <= 0.03
 
 
 def test_predictor_config_errors_name_the_key() -> None:

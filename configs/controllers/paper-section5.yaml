@@ -14,7 +14,7 @@ position:
   mb_bounds_ratio: [0.5, 3.0]          # m/b estimate kept within these multiples of m_N/b_N
   damping_bounds_per_s: [0.0, 5.0]     # K/m estimate kept within [lo, hi], 1/s
   integral_limit_m_s: [1.0, 1.0, 0.5]  # |e_I| anti-windup limit, m s
-  delay_scaling: 3.0         # an axis with k_D x round trip above this is time-scaled slower (0: off; docs/latency.md)
+  delay_scaling: 4.0         # an axis with k_D x round trip above this is time-scaled slower (0: off; docs/latency.md)
 setpoint:
   tilt_max_deg: 35           # largest commanded tilt
   thrust_min: 0.05           # normalized collective limits (f_bar / (4 omega_max^2))

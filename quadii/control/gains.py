@@ -48,7 +48,7 @@ class PositionGains:
     mb_bounds_ratio: tuple[float, float] = (0.5, 3.0)
     damping_bounds_per_s: tuple[float, float] = (0.0, 5.0)
     integral_limit_m_s: Vec3 = (1.0, 1.0, 0.5)
-    delay_scaling: float = 3.0
+    delay_scaling: float = 4.0
 
 
 def delay_scaled_gains(gains: PositionGains, delay_s: float) -> PositionGains:
@@ -63,8 +63,8 @@ def delay_scaled_gains(gains: PositionGains, delay_s: float) -> PositionGains:
 
     which keeps the closed-loop poles' damping and moves them by kappa (the same response,
     1/kappa times slower). kappa = 1, the paper's gains exactly, while k_D delay <= delay_scaling
-    (with the default 3.0: the height loop, k_D = 20, up to 150 ms of round trip; x and y,
-    k_D = 4, up to 750 ms), and always at zero delay. The adaptation gains are not changed.
+    (with the default 4.0: the height loop, k_D = 20, up to 200 ms of round trip; x and y,
+    k_D = 4, up to 1 s), and always at zero delay. The adaptation gains are not changed.
     The gains are chosen once per flight (take-off) from the round trip measured then: the
     law's tuning functions (19) depend on them, so they do not change in flight.
     """
