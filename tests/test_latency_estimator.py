@@ -167,3 +167,16 @@ def test_a_vehicle_clock_not_in_real_time_turns_prediction_off() -> None:
     est = DelayEstimator()
     _fly(link, est, 300, late={150: 0.3})
     assert est.realtime and est.last.horizon_s > 0.0
+
+
+def test_a_small_clock_slip_is_followed_within_two_exchanges() -> None:
+    """A simulated vehicle that fell 80 ms behind real time (its clock slips, its link does not
+    change): the ages look 80 ms longer until two TIMESYNC exchanges show the new offset; without
+    the queueing-aware check the fastest old exchange kept the old offset for the whole window."""
+    link = Link(down=0.05, up=0.05, jitter=0.005, seed=4)
+    est = DelayEstimator()
+    _fly(link, est, 300)
+    link.offset -= 0.08
+    rows = _fly(link, est, 300, t0=3.0)                       # exchanges at samples 0, 25, 50, ...
+    assert est.clock_jumps == 1
+    assert all(abs(h - (d + 0.05)) < 0.015 for d, h, _ in rows[60:])

@@ -23,9 +23,11 @@ Robustness:
 - RTT: median of the latest ``rtt_window`` exchanges (a late answer, e.g. a scheduling pause
   on either side, does not count until it is the majority).
 - Offset: of the exchange with the smallest RTT among the latest ``rtt_window`` (queueing only
-  adds delay, so the fastest is the least asymmetric), as link/timesync.py does. Two offsets
-  in a row more than ``jump_threshold_s`` (or their RTT) from the estimate are a clock jump:
-  the offset window restarts from them, and so does the age window. An exchange faster than
+  adds delay, so the fastest is the least asymmetric), as link/timesync.py does. An exchange's
+  offset can be off by half its queueing over the fastest one; two offsets in a row further
+  than that (plus ``offset_tolerance_s``) from the estimate are a clock jump (or a slip: a
+  simulated vehicle that fell behind real time): the offset window restarts from them, and so
+  does the age window. An exchange faster than
   the best one so far is simply a better estimate, not a jump: the ages kept move with it.
 - Ages: a window of the latest ``window`` inlier ages (within ``jump_threshold_s`` of their
   median and not below the window's low quantile by more). A sample older than that is late
@@ -94,11 +96,14 @@ class DelayEstimator:
         jump_samples_early: early samples in a row that restart it (longer: a clock jump shows
             in TIMESYNC within two exchanges).
         rate_tolerance: the vehicle clock's rate may differ from the ground's by this fraction.
+        offset_tolerance_s: an offset may differ from the estimate by this much more than half
+            its exchange's extra round trip before it counts toward a clock jump, s.
     """
 
     def __init__(self, *, window: int = 50, rtt_window: int = 9, low_quantile: float = 0.1,
                  max_extra_s: float = 0.15, jump_threshold_s: float = 0.05, jump_samples: int = 5,
-                 jump_samples_early: int = 100, rate_tolerance: float = 0.25) -> None:
+                 jump_samples_early: int = 100, rate_tolerance: float = 0.25,
+                 offset_tolerance_s: float = 0.01) -> None:
         if window < 3 or rtt_window < 1 or jump_samples < 2 or jump_samples_early < 2:
             raise ConfigError(f"delay estimator window {window}, rtt_window {rtt_window}, jump_samples "
                               f"{jump_samples}/{jump_samples_early}: expected >= 3, >= 1 and >= 2")
@@ -113,6 +118,7 @@ class DelayEstimator:
         self.jump_samples = jump_samples
         self.jump_samples_early = jump_samples_early
         self.rate_tolerance = rate_tolerance
+        self.offset_tolerance_s = offset_tolerance_s
         self._ages: deque[float] = deque(maxlen=window)            # inlier ages, s
         self._rtt: deque[tuple[float, float]] = deque(maxlen=rtt_window)   # (rtt, offset), s
         self._late: list[float] = []
@@ -137,8 +143,10 @@ class DelayEstimator:
         if not (math.isfinite(rtt_s) and math.isfinite(offset_s)) or rtt_s < 0.0:
             return                          # untrusted input: a corrupt answer is ignored
         best = min(self._rtt)[0] if self._rtt else math.inf
-        if (self.offset_s is not None and rtt_s >= best
-                and abs(offset_s - self.offset_s) > max(self.jump_threshold_s, rtt_s)):
+        # an exchange's offset is off by at most half its queueing over the fastest path: more
+        # than that (plus offset_tolerance_s), twice in a row, and the vehicle's clock has moved
+        allowed = 0.5 * (rtt_s - best) + self.offset_tolerance_s
+        if self.offset_s is not None and rtt_s >= best and abs(offset_s - self.offset_s) > allowed:
             self._offset_suspect.append((rtt_s, offset_s))
             if len(self._offset_suspect) < 2:
                 return
