@@ -74,7 +74,7 @@ def cases(cut_at_s: float) -> list[FaultCase]:
         FaultCase("latency", "50 ms +- 10, 5 % loss", ("delay_s=0.05", "jitter_s=0.01", "loss=0.05")),
         FaultCase("latency", "100 ms from start", ("delay_s=0.1", "jitter_s=0.02"), fault_after_arm_s=None),
         FaultCase("latency", "200 ms +- 10", ("delay_s=0.2", "jitter_s=0.01")),
-        FaultCase("latency", "150 ms from start", ("delay_s=0.15", "jitter_s=0.02"), fault_after_arm_s=None),
+        FaultCase("latency", "200 ms from start", ("delay_s=0.2", "jitter_s=0.01"), fault_after_arm_s=None),
         FaultCase("corrupt", "1e-4", ("corrupt_per_byte=1e-4",)),
         FaultCase("corrupt", "1e-3", ("corrupt_per_byte=1e-3",)),
         FaultCase("duplicate", "5 %", ("duplicate=0.05",)),

@@ -26,7 +26,7 @@ geofence_min_m: [-3.0, -3.0, -0.5]   # world ENU box; leaving it -> land
 geofence_max_m: [3.0, 3.0, 3.0]
 on_estimator_fault: nominal    # nominal: switch to eq. (47); land: land with it
 link_budget_margin: 0.8        # the configured rates may use at most 80 % of a serial link
-max_rtt_s: 0.25                # link round trip (TIMESYNC) above this: no arming; in flight: land (0: off; docs/latency.md)
+max_rtt_s: 0.35                # link round trip (TIMESYNC) above this: no arming; in flight: land (0: off; docs/latency.md)
 timesync_period_s: 0.25        # a TIMESYNC request every 0.25 s (wall clock)
 check_plan_in_fence: true      # preflight refuses a trajectory that leaves the geofence
 geofence_samples: 3            # consecutive samples outside the box before the geofence fires

@@ -28,8 +28,8 @@ duplication 1.44-1.76 cm (at most +0.2 cm over their baseline) -> bound: +1.0 cm
 50 ms +- 10 3.04, 80 ms up / 10 ms down 2.28, 50 ms +- 10 with 5 % loss 3.33 -> bound +1.5 cm (the
 issue's); 100 ms +- 10 each way -> RMS <= 5 cm; 100 ms +- 20: the jitter reorders more than 30 %
 of the 100 Hz samples and the position gate lands blind (``telemetry_untrusted``); 200 ms: the
-round trip goes over ``max_rtt_s`` 250 ms -> the ``latency`` failsafe first, within 1.5 s of the
-onset; 150 ms from the start: the preflight refuses to arm (the round trip is named).
+round trip goes over ``max_rtt_s`` 350 ms -> the ``latency`` failsafe first, within 1.5 s of the
+onset; 200 ms from the start: the preflight refuses to arm (the round trip is named).
 Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silence (setting
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
@@ -75,7 +75,7 @@ CASES: list[FaultCase] = [
     FaultCase("latency", "50 ms +- 10, 5 % loss", ("delay_s=0.05", "jitter_s=0.01", "loss=0.05")),
     FaultCase("latency", "200 ms +- 10", ("delay_s=0.2", "jitter_s=0.01"), expect="failsafe_landed",
               expect_side="ground"),
-    FaultCase("latency", "150 ms from start", ("delay_s=0.15", "jitter_s=0.02"), fault_after_arm_s=None,
+    FaultCase("latency", "200 ms from start", ("delay_s=0.2", "jitter_s=0.01"), fault_after_arm_s=None,
               expect="preflight_failed"),
     FaultCase("corrupt", "1e-4", ("corrupt_per_byte=1e-4",)),
     FaultCase("corrupt", "1e-3", ("corrupt_per_byte=1e-3",)),

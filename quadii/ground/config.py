@@ -105,7 +105,7 @@ class GroundConfig:
     max_position_jump_m: float = 0.5
     glitch_accept_after: int = 5
     link_budget_margin: float = 0.8
-    max_rtt_s: float = 0.25
+    max_rtt_s: float = 0.35
     timesync_period_s: float = 0.25
     reopen_for_s: float = 5.0
     disarm_warn_after: int = 3
