@@ -27,9 +27,11 @@ is added to the model's acceleration. With a correct model the estimate stays 0.
 
 Optionally (``lag_s > 0``) the executed ``u`` follows the commanded one through a first-order
 lag (the attitude loop's and the motors' response lumped into one time constant), integrated
-exactly over each segment; the lag state at ``t_s`` is rebuilt from the history each call, so
-the predictor keeps no state but the history of setpoints and samples and the bias estimate
-(bit-identical replays need only the same inputs in the same order).
+exactly over each segment; each recorded setpoint keeps the lag state at its time, so any
+instant's lag state is one exponential away. The predictor keeps no state but the history of
+setpoints and samples and the bias estimate (bit-identical replays need only the same inputs
+in the same order). Cost: one bisection and the segments inside the horizon per prediction,
+the segments since the previous sample for the bias.
 
 Contract: ``predict`` never goes back in time (``t_f < t_s`` returns the sample unchanged),
 the horizon ``t_f - t_s`` is limited to ``max_horizon_s`` (a stale sample is not extrapolated
@@ -39,6 +41,7 @@ at rest on the ground). Frames: world ENU; times: vehicle seconds.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -46,7 +49,7 @@ from dataclasses import dataclass
 from quadii.control.base import require_finite
 from quadii.types import Vec3, VehicleState
 
-#: setpoints kept: 1.5 s at 100 Hz, far more than any horizon the predictor accepts
+#: samples kept for the bias baseline (at most; the baseline is bias_window_s long)
 HISTORY_LENGTH = 150
 
 
@@ -108,13 +111,18 @@ class StatePredictor:
     def __init__(self, gravity_mps2: float, config: PredictorConfig) -> None:
         self.g = gravity_mps2
         self.config = config
-        self._history: deque[tuple[float, Vec3]] = deque(maxlen=HISTORY_LENGTH)
-        self._samples: deque[tuple[float, Vec3]] = deque(maxlen=HISTORY_LENGTH)
+        #: setpoints: (t_k, u_k, the lag state at t_k), and their times (for bisection)
+        self._history: list[tuple[float, Vec3, Vec3]] = []
+        self._times: list[float] = []
+        #: bias baseline: (t_s, v_s, integral of the lagged u since the previous sample, its dt)
+        self._samples: deque[tuple[float, Vec3, Vec3, float]] = deque(maxlen=HISTORY_LENGTH)
         self.bias: list[float] = [0.0, 0.0, 0.0]
+        self._keep_s = config.bias_window_s + config.max_horizon_s + 1.0
 
     def reset(self) -> None:
         """Forget the setpoints, samples and bias (take-off: nothing sent before acts any more)."""
         self._history.clear()
+        self._times.clear()
         self._samples.clear()
         self.bias = [0.0, 0.0, 0.0]
 
@@ -125,10 +133,27 @@ class StatePredictor:
         on (the later ones were never executed as predicted).
         """
         require_finite("predictor setpoint", u, (t_effect,))
-        h = self._history
-        while h and h[-1][0] >= t_effect:
+        h, times = self._history, self._times
+        while times and times[-1] >= t_effect:
             h.pop()
-        h.append((t_effect, u))
+            times.pop()
+        uf = u if not h else self._lagged(h[-1], t_effect)
+        h.append((t_effect, u, uf))
+        times.append(t_effect)
+        # older setpoints are not needed: every prediction and baseline starts after this
+        cut = bisect.bisect_right(times, t_effect - self._keep_s) - 1
+        if cut > 64:
+            del h[:cut]
+            del times[:cut]
+
+    def _lagged(self, entry: tuple[float, Vec3, Vec3], t: float) -> Vec3:
+        """The lag state at t >= the entry's time, with the entry's command in effect."""
+        t_k, c, uf = entry
+        lag = self.config.lag_s
+        if lag <= 0.0:
+            return c
+        e = math.exp(-(t - t_k) / lag)
+        return (c[0] + (uf[0] - c[0]) * e, c[1] + (uf[1] - c[1]) * e, c[2] + (uf[2] - c[2]) * e)
 
     def horizon(self, sample_age_s: float, uplink_s: float) -> float:
         """How far ahead of the sample its setpoint acts, s: fixed, or age + uplink + hold."""
@@ -168,17 +193,26 @@ class StatePredictor:
         if samples and t_s <= samples[-1][0]:
             return                      # not a newer sample: nothing to learn
         t_prev = samples[-1][0] if samples else t_s
-        if t_s - t_prev > c.bias_window_s:
-            samples.clear()             # a gap (or the vehicle's clock stepped): a new baseline
-            t_prev = t_s
-        samples.append((t_s, v_s))
+        integral = self._integral(t_prev, t_s) if samples else None
+        if integral is None or t_s - t_prev > c.bias_window_s:
+            # a gap (or the vehicle's clock stepped), or no setpoint known: a new baseline
+            samples.clear()
+            samples.append((t_s, v_s, (0.0, 0.0, 0.0), 0.0))
+            return
+        samples.append((t_s, v_s, integral, t_s - t_prev))
         while len(samples) > 2 and samples[1][0] <= t_s - c.bias_window_s:
             samples.popleft()
-        t_0, v_0 = samples[0]
+        t_0, v_0 = samples[0][0], samples[0][1]
         span = t_s - t_0
-        if span < 0.5 * c.bias_window_s or not self._history or self._history[0][0] > t_0:
-            return                      # too short a baseline, or setpoints not known over it
-        _, dv = self._propagate((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), t_0, t_s, inv_mb, (0.0, 0.0, 0.0))
+        if span < 0.5 * c.bias_window_s:
+            return                      # too short a baseline
+        ix = iy = iz = 0.0
+        for k in range(1, len(samples)):
+            i_k = samples[k][2]
+            ix += i_k[0]
+            iy += i_k[1]
+            iz += i_k[2]
+        dv = (ix * inv_mb, iy * inv_mb, iz * inv_mb - self.g * span)
         dt = t_s - t_prev
         alpha = dt / (c.bias_filter_s + dt)
         lim = c.bias_max_mps2
@@ -187,35 +221,57 @@ class StatePredictor:
             b = self.bias[i] + alpha * (raw - self.bias[i])
             self.bias[i] = lim if b > lim else (-lim if b < -lim else b)
 
+    def _integral(self, t_a: float, t_b: float) -> Vec3 | None:
+        """The integral of the executed (lagged) u over [t_a, t_b], rad^2/s; None where no
+        setpoint is known."""
+        times, h = self._times, self._history
+        i = bisect.bisect_right(times, t_a) - 1
+        if i < 0:
+            return None
+        lag = self.config.lag_s
+        c, uf = h[i][1], self._lagged(h[i], t_a)
+        out = [0.0, 0.0, 0.0]
+        t = t_a
+        j = i + 1
+        while True:
+            t_end = times[j] if j < len(times) and times[j] < t_b else t_b
+            dt = t_end - t
+            if dt > 0.0:
+                if lag > 0.0:
+                    e = math.exp(-dt / lag)
+                    w = lag * (1.0 - e)
+                    for k in range(3):
+                        d = uf[k] - c[k]
+                        out[k] += c[k] * dt + d * w
+                    uf = (c[0] + (uf[0] - c[0]) * e, c[1] + (uf[1] - c[1]) * e, c[2] + (uf[2] - c[2]) * e)
+                else:
+                    out[0] += c[0] * dt
+                    out[1] += c[1] * dt
+                    out[2] += c[2] * dt
+            if t_end >= t_b:
+                return (out[0], out[1], out[2])
+            t, c = t_end, h[j][1]
+            j += 1
+
     def _propagate(self, p0: Vec3, v0: Vec3, t_a: float, t_b: float, inv_mb: float,
                    bias: Vec3 | list[float]) -> tuple[Vec3, Vec3]:
         """(p, v) at t_b from (p0, v0) at t_a under the recorded setpoints, model + bias."""
         lag = self.config.lag_s
         offs = (-bias[0], -bias[1], self.g - bias[2])      # the constant part of -a per axis
         p, v = list(p0), list(v0)
-        h = self._history
-        # the lag state at t_a, from the history before it (the first command taken as settled)
-        uf = list(h[0][1]) if h else [0.0, 0.0, 0.0]
+        times, h = self._times, self._history
+        i = bisect.bisect_right(times, t_a) - 1
         c: Vec3 | None = None       # the command in effect (None: nothing sent yet: a = 0)
-        t_prev = h[0][0] if h else t_a
-        for t_k, u_k in h:
-            if t_k > t_a:
-                break
-            if c is not None and lag > 0.0:
-                e = math.exp(-(t_k - t_prev) / lag)
-                uf = [c[i] + (uf[i] - c[i]) * e for i in range(3)]
-            c, t_prev = u_k, t_k
-        if c is not None and lag > 0.0:
-            e = math.exp(-(t_a - t_prev) / lag)
-            uf = [c[i] + (uf[i] - c[i]) * e for i in range(3)]
+        uf: list[float] = [0.0, 0.0, 0.0]
+        if i >= 0:
+            c = h[i][1]
+            uf = list(self._lagged(h[i], t_a))
         t = t_a
-        for t_k, u_k in h:
-            if t_k <= t_a:
-                continue
-            if t_k >= t_b:
-                break
-            t = self._advance(p, v, uf, c, t, t_k, inv_mb, offs, lag)
-            c = u_k
+        j = i + 1
+        while j < len(times) and times[j] < t_b:
+            t = self._advance(p, v, uf, c, t, times[j], inv_mb, offs, lag)
+            c = h[j][1]
+            j += 1
         self._advance(p, v, uf, c, t, t_b, inv_mb, offs, lag)
         return (p[0], p[1], p[2]), (v[0], v[1], v[2])
 
