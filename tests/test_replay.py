@@ -68,6 +68,23 @@ def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Pat
     assert r.mismatches == 0 and r.frames > 500
 
 
+def test_replay_of_a_delayed_real_time_flight_with_the_predictor_is_bit_identical(tmp_path: Path) -> None:
+    """30 +- 5 ms each way in real time: every step ran at its predicted time on a predicted state
+    (the horizon from the wall clock's TIMESYNC, logged); the replay feeds the logged times and
+    flags back and gets every setpoint bit for bit."""
+    from quadii.flightlog import read_log
+
+    log = tmp_path / "delayed.mcap"
+    out = _quadii("fly", "--sim", "--duration", "4", "--sim-fault", "delay_s=0.03", "--sim-fault",
+                  "jitter_s=0.005", "--log", str(log), "--quiet")
+    assert out.returncode == 0, out.stderr
+    refs = read_log(log, topics=["/ground/reference"]).payloads("/ground/reference")
+    predicted = [r for r in refs if r["t_s"] > r["t_sample_s"] + 0.05]
+    assert len(predicted) > len(refs) // 2               # the predictor did run (60 ms and more ahead)
+    r = replay(log, check_internals=True)
+    assert r.frames > 300 and r.compared > 300 and r.mismatches == 0 and r.max_abs_diff == 0.0
+
+
 def test_duplicated_telemetry_logs_each_control_step_once_and_replays(tmp_path: Path) -> None:
     """The link duplicates 5 % of the frames: the ground rejects a repeated position sample (no
     control step), and the log must not hold its step twice (the 30-minute soak showed more
