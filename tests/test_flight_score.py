@@ -37,7 +37,7 @@ def test_director_scores_from_score_after_s_and_keeps_no_samples_by_default() ->
     for k in range(3000):                       # 30 s at 100 Hz, error 1 cm in x from t0 + 10 s
         t = 100.0 + 0.01 * k
         err = 0.01 if t - 100.0 >= 10.0 else 1.0
-        d._score(t, (err, 0.0, 0.0), (0.0, 0.0, 0.0))
+        d.record.add_sample(t, (err, 0.0, 0.0), (0.0, 0.0, 0.0), d.score_after_s)
     s = d.summary()
     assert s["rms_error_m"] == pytest.approx([0.01, 0.0, 0.0])      # type: ignore[comparison-overlap]
     assert d.record.errors == [] and d.record.references == []      # memory stays flat
@@ -51,6 +51,6 @@ def test_other_score_window_from_kept_samples() -> None:
     d.record.keep_samples = True
     d.record.trajectory_t0 = 0.0
     for k in range(1000):
-        d._score(0.01 * k, (0.02 if k >= 300 else 0.5, 0.0, 0.0), (0.0, 0.0, 0.0))
+        d.record.add_sample(0.01 * k, (0.02 if k >= 300 else 0.5, 0.0, 0.0), (0.0, 0.0, 0.0), d.score_after_s)
     assert len(d.record.errors) == 1000
     assert d.summary(score_after_s=3.0)["rms_error_m"][0] == pytest.approx(0.02)  # type: ignore[index]

@@ -27,6 +27,7 @@ from __future__ import annotations
 import logging
 import math
 
+from link.budget import LinkBudget
 from link.messages import (
     LocalPosition,
     Message,
@@ -199,6 +200,10 @@ class FlightDirector:
         out = self.events
         self.events = []
         return out
+
+    def link_budget(self) -> LinkBudget | None:
+        """The serial link budget at the configured rates (None on network links)."""
+        return preflight.serial_link_budget(self.baud, self.config, self.signed)
 
     def summary(self, score_after_s: float | None = None) -> dict[str, object]:
         """Scores and what happened (the ``--json`` of ``quadii fly``; see :func:`flight_summary`)."""
