@@ -175,16 +175,21 @@ def test_absurd_gains_never_crash_the_ground_and_end_disarmed() -> None:
 
 
 def test_a_geofence_landing_holds_where_it_was_measured() -> None:
-    """#12.4: after a geofence breach the landing brakes and holds, it does not drift further out."""
-    far = Hover((4.0, 0.0, 1.0))          # just outside the 3 m box (preflight plan check off)
+    """#12.4: after a geofence breach the landing brakes back to the point where the breach was
+    measured and lands there; it does not drift further out (the old landing followed the
+    measured position, so the integral kept pushing it out: it landed 1.6 m past the fence here)."""
+    far = Hover((6.0, 0.0, 1.0))          # outside the 3 m box (preflight plan check off): a fast climb out
     vehicle, ground_t = _udp_pair()
-    config = replace(FAST, takeoff_speed_mps=1.0, check_plan_in_fence=False)
+    config = replace(FAST, takeoff_speed_mps=2.0, check_plan_in_fence=False)
     with sim_thread(vehicle, scenario("paper-case1")) as handle:
         watch = _PathWatch(handle.world)
         outcome, _director, events = fly(ground_t, trajectory=far, config=config)
         path = watch.stop()
+        final = handle.world.state.position
+        armed = handle.autopilot.armed
     texts = [e.text for e in events]
     assert outcome is Outcome.FAILSAFE_LANDED and any("geofence" in t for t in texts), texts
     hi = config.geofence_max_m[0]
-    assert max(p[0] for p in path) < hi + 0.6, max(p[0] for p in path)
-    assert not handle.autopilot.armed
+    assert max(p[0] for p in path) < hi + 2.0               # braking from the climb's top speed
+    assert final[0] < hi + 0.3, final                        # landed back where it was measured out
+    assert not armed

@@ -70,10 +70,6 @@ log = logging.getLogger(__name__)
 
 #: the level, slowly descending setpoints of a blind descent go out this often, wall s
 BLIND_SEND_PERIOD_S = 0.02
-#: a fault landing holds the horizontal position measured when it began; a measurement farther
-#: than this from it moves the hold point there instead (the position that tripped the fault may
-#: have been a bogus one: never steer back to it from afar), m
-HOLD_RELATCH_M = 1.0
 
 
 class FlightDirector:
@@ -418,16 +414,20 @@ class FlightDirector:
         return done
 
     def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
-        """The horizontal point a fault landing holds (world ENU, m), moved if the vehicle is far from it."""
-        hold = self.state.land_hold
-        if hold is None:
+        """The horizontal point a fault landing holds (world ENU, m).
+
+        After an estimator reset (a jump the gate accepted as real) the point moves to where the
+        vehicle now is measured: the point may have been taken from the bogus side of the jump.
+        """
+        st = self.state
+        if st.land_hold is None:
             return None
-        if math.hypot(state.position[0] - hold[0], state.position[1] - hold[1]) > HOLD_RELATCH_M:
-            hold = (state.position[0], state.position[1])
-            self.state.land_hold = hold
-            self._event(now, "warning", f"the landing's hold point moved to ({hold[0]:.2f}, {hold[1]:.2f}) m: "
-                        f"the vehicle was measured over {HOLD_RELATCH_M:g} m from it")
-        return hold
+        if self._gate.resets != st.land_hold_resets:
+            st.land_hold = (state.position[0], state.position[1])
+            st.land_hold_resets = self._gate.resets
+            self._event(now, "warning", f"the position jumped: the landing now holds ({st.land_hold[0]:.2f}, "
+                        f"{st.land_hold[1]:.2f}) m")
+        return st.land_hold
 
     def _go_blind(self, now: float, why: str) -> None:
         """Level, slowly descending setpoints from now on, until telemetry is back or the bound."""
@@ -479,11 +479,13 @@ class FlightDirector:
         else:
             p0, v0 = s.position, s.velocity
         st = self.state
-        self._plan = landing_plan(p0, v0, euler_from_quat(s.attitude)[2], self.config.land_speed_mps)
+        self._plan = landing_plan(p0, v0, euler_from_quat(s.attitude)[2], self.config.land_speed_mps,
+                                  brake=not from_reference)
         st.plan_t0 = s.t
         st.land_started_t = s.t
         st.touchdown_since = None
         st.land_hold = None if from_reference else (p0[0], p0[1])
+        st.land_hold_resets = self._gate.resets
         self._go(Trigger.LAND, now, why)
 
     # ================================================================== time

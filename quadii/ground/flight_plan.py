@@ -64,17 +64,21 @@ def takeoff_plan(state: VehicleState, trajectory: Trajectory, config: GroundConf
     return TakeoffPlan(Concat([takeoff, path]), t_climb, duration, climb)
 
 
-def landing_plan(p0: Vec3, v0: Vec3, yaw: float, land_speed_mps: float) -> Trajectory:
+def landing_plan(p0: Vec3, v0: Vec3, yaw: float, land_speed_mps: float, *, brake: bool = False) -> Trajectory:
     """A descent from ``p0`` (moving at ``v0``) straight down onto the ground below ``p0``.
 
-    The horizontal target is ``p0`` itself: after a failsafe the vehicle brakes back to where
-    it was measured and holds it while it descends (it never follows its own drift outward).
+    ``brake`` (a landing after a failsafe): first hold the height for 1 s plus 0.5 s per m/s of
+    horizontal speed, so the vehicle brakes with its full tilt before it descends: a descent
+    lowers the thrust, and with the height kept first the tilt then has little left to brake with.
     A minimum-jerk descent peaks at 1.875x its mean speed: timed so the peak is ``land_speed_mps``.
     """
     height = max(p0[2], 0.0) + 0.1
     t_down = max(3.0, 1.875 * height / land_speed_mps)
     target = (p0[0], p0[1], -0.1)      # below the ground so the vehicle is pressed onto it
-    descent = GoTo(p0, target, t_down, yaw=yaw)
+    descent: Trajectory = GoTo(p0, target, t_down, yaw=yaw)
+    if brake:
+        brake_s = 1.0 + 0.5 * math.hypot(v0[0], v0[1])
+        descent = Concat([GoTo(p0, p0, brake_s, yaw=yaw), descent])
     return StartFromState(descent, p0, v0, yaw, blend_s=BLEND_S)
 
 

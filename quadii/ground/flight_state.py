@@ -48,6 +48,8 @@ class FlightState:
     touchdown_since: float | None = None
     #: the horizontal point a landing from the measured state holds (world ENU, m); None: follow the plan
     land_hold: tuple[float, float] | None = None
+    #: the position gate's estimator resets when the hold point was taken (a new one moves it)
+    land_hold_resets: int = 0
     #: consecutive position samples outside the geofence
     outside_count: int = 0
     #: the plan's start (vehicle s), the take-off's length and the trajectory's (s)

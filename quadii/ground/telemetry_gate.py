@@ -183,6 +183,8 @@ class PositionGate:
         self._clock_in_a_row = 0
         self.untrusted = False
         self.counts: dict[Rejection, int] = dict.fromkeys(Rejection, 0)
+        #: jumps accepted as real after ``glitch_accept_after`` rejections (estimator resets)
+        self.resets = 0
 
     @property
     def last_time(self) -> float | None:
@@ -261,6 +263,7 @@ class PositionGate:
         if self._glitches_in_a_row > lim.glitch_accept_after:
             self._glitches_in_a_row = 0
             self._history.clear()       # an estimator reset: the consistency baseline starts anew
+            self.resets += 1
             return None
         message = ""
         if self._glitches_in_a_row == 1:
