@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import pytest
 
-from link.messages import LocalPosition, Message
+from link.messages import Heartbeat, LocalPosition, Message
 from quadii.errors import ProtocolError
 from quadii.ground.config import GroundConfig
 from quadii.ground.failsafes import (
@@ -143,3 +143,38 @@ def test_a_sample_far_ahead_before_timesync_is_rejected_by_the_wall_clock() -> N
     fly_scripted(director, vehicle, max_s=60.0, before_tick=_spoof_at(0.03, 4e6))  # type: ignore[arg-type]
     assert director.rejections["vehicle clock"] == 1
     assert director.last_state is not None and director.last_state.t < 100.0
+
+
+# ---------------------------------------------------------------------------- the operator
+def test_an_interrupt_while_waiting_for_the_vehicle_ends_130_and_says_nothing_was_armed() -> None:
+    director = _director()
+    director.poll(0.0)
+    director.abort(0.5, "operator interrupt (Ctrl-C / SIGTERM)")
+    assert director.finished and director.outcome is Outcome.INTERRUPTED and int(director.outcome) == 130
+    assert any("nothing was armed" in t for t in _texts(director))
+
+
+def test_positions_before_the_first_heartbeat_and_an_interrupt_do_not_crash() -> None:
+    """#13: Ctrl-C about 1 s into ``fly --connect`` with positions but no HEARTBEAT yet."""
+    director = _director()
+    vehicle = ScriptedPx4(silent={Heartbeat})
+    fly_scripted(director, vehicle, max_s=1.0)
+    assert director.vehicle is None and director.last_state is None
+    director.abort(1.0, "operator interrupt (Ctrl-C / SIGTERM)")
+    assert director.outcome is Outcome.INTERRUPTED
+
+
+def test_the_kill_switch_says_where_the_motors_were_killed() -> None:
+    director, vehicle = _director(replace(FAST, trajectory_duration_s=30.0)), ScriptedPx4()
+    vehicle.position = (0.0, 0.0, 1.0)
+    vehicle.on_ground = False
+
+    def kill_in_trajectory(t: float) -> list[Message] | None:
+        if director.phase is Phase.TRAJECTORY and not director.state.killed:
+            director.kill(t)
+        return None
+    fly_scripted(director, vehicle, max_s=60.0, before_tick=kill_in_trajectory)
+    texts = _texts(director)
+    assert director.outcome is Outcome.KILLED, texts
+    assert any("motors killed in the air at 1.0 m" in t for t in texts), texts
+    assert not vehicle.armed

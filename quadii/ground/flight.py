@@ -604,8 +604,15 @@ class FlightDirector:
     def _end_disarmed(self, now: float) -> None:
         pending = self.state.pending_outcome
         self.outcome = Outcome(pending) if pending is not None else self._landed_outcome()
-        self._go(Trigger.DISARMED, now, "disarmed after: " + self.state.pending_text if pending is not None
-                 else "landed and disarmed")
+        if pending is not None:
+            why = "disarmed after: " + self.state.pending_text
+        elif self.state.killed:
+            h = self.state.killed_at_height_m
+            why = "motors killed" + (f" {'in the air' if h > 0.1 else 'on the ground'} at {h:.1f} m"
+                                     if h is not None else "")
+        else:
+            why = "landed and disarmed"
+        self._go(Trigger.DISARMED, now, why)
 
     def _request_disarm(self, now: float) -> None:
         assert self.link.modes is not None
@@ -676,20 +683,24 @@ class FlightDirector:
             return
         st.aborting = True
         st.operator_abort = True
-        self._failsafe(now, FailsafeKind.ABORT, why, "land and disarm")
+        if self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            self._end_interrupted(now, why)
+            return
+        self._failsafe(now, FailsafeKind.ABORT, why, "land and disarm; a second interrupt kills the motors")
         if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
             self._begin_land(now, why=why, from_reference=True)
-        elif self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
-            self.outcome = Outcome.ABORTED_LANDED
-            self._go(Trigger.ENDED, now, "aborted before arming")
+
+    def _end_interrupted(self, now: float, why: str) -> None:
+        self.outcome = Outcome.INTERRUPTED
+        self._event(now, "info", f"{why}: stopped before arming; nothing was armed")
+        self._go(Trigger.ENDED, now, "interrupted before arming")
 
     def _finish_abort(self, now: float) -> None:
         if self.link.modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
             self._go(Trigger.DISARM, now, "aborted on the ground")
             self._request_disarm(now)
         else:
-            self.outcome = self._landed_outcome()
-            self._go(Trigger.ENDED, now, "aborted before arming")
+            self._end_interrupted(now, "operator abort")
 
     def kill(self, now: float) -> None:
         """Disarm immediately, in the air too (the kill switch)."""
@@ -702,7 +713,10 @@ class FlightDirector:
                 self._finish_abort(now)
             return
         st.killed = True
-        self._failsafe(now, FailsafeKind.KILL, "second abort", "disarm now (force)")
+        s = self.last_state
+        st.killed_at_height_m = s.position[2] if s is not None else None
+        where = f"at {s.position[2]:.1f} m" if s is not None else "at an unknown height"
+        self._failsafe(now, FailsafeKind.KILL, "second interrupt", f"motors killed {where} (forced disarm)")
         # a running change's result sends the forced disarm (DisarmSequence.on_result)
         self._disarm.kill(self.link.modes, now)
         self._go(Trigger.DISARM, now, "kill switch")

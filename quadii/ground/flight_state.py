@@ -34,8 +34,9 @@ class FlightState:
     stale_next_send: float = 0.0
     #: wall time the current blind (stale) stretch began; None while telemetry flows
     blind_since: float | None = None
-    #: the kill switch was used (forced disarm)
+    #: the kill switch was used (forced disarm), and the height it was used at (world ENU z, m)
     killed: bool = False
+    killed_at_height_m: float | None = None
     #: the vehicle left offboard in flight (its failsafe, the pilot): it flies itself
     vehicle_in_charge: bool = False
     #: the outcome to end with once the disarm is confirmed (a refusal after arming), else None

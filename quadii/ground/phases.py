@@ -65,6 +65,8 @@ class Outcome(enum.IntEnum):
     KILLED = 9
     #: quadii stopped while the vehicle was still armed (its disarm was never confirmed)
     LEFT_ARMED = 10
+    #: the operator stopped the flight before anything was armed (Ctrl-C / SIGTERM)
+    INTERRUPTED = 130
 
 
 class Trigger(str, enum.Enum):
