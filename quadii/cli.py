@@ -18,10 +18,14 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from quadii import __version__, exitcodes
 from quadii.errors import ConfigError, LinkError, QuadiiError
 from quadii.flightlog.errors import LogError
+
+if TYPE_CHECKING:
+    from quadii.sim.scenario import Scenario
 
 log = logging.getLogger("quadii")
 
@@ -30,13 +34,18 @@ CONTROLLER_PAIRS = {"ii": ("ii", "do"), "nominal": ("nominal", "nominal")}
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from quadii.configio import find_config
     from quadii.sim.closed_loop import ClosedLoopSim
     from quadii.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, seed=args.seed, duration_s=args.duration)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise ConfigError(f"--duration {args.duration}: expected a finite number of seconds > 0")
+    scenario = load_scenario(find_config(args.scenario, "scenarios", "scenario"), seed=args.seed,
+                             duration_s=args.duration)
     if args.controller:
         pos_law, att_law = CONTROLLER_PAIRS[args.controller]
         scenario = scenario.with_laws(pos_law, att_law)
+    check_scenario_feasible(scenario)
     result = ClosedLoopSim(scenario).run()
     summary = {
         "scenario": scenario.name,
@@ -51,6 +60,31 @@ def _simulate(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return exitcodes.RUN_FAILED if result.diverged else exitcodes.OK
+
+
+def check_scenario_feasible(scenario: Scenario) -> None:
+    """Refuse a scenario whose gains or trajectory the vehicle cannot fly (quadii.ground.feasibility).
+
+    Its own loop rates judge the gains; the trajectory is sampled as flown (from the initial
+    state) for the scenario's duration. Errors name the scenario and, for gains, its controller file.
+    """
+    from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
+    from quadii.trajectory import StartFromState
+
+    controller_file = f"{scenario.source} (its controller file, {_controller_ref(scenario.source)})"
+    env = check_controller(scenario.controller, scenario.nominal, scenario.rates.position_hz, controller_file,
+                           attitude_hz=scenario.rates.attitude_hz)
+    inner = scenario.trajectory.inner if isinstance(scenario.trajectory, StartFromState) else scenario.trajectory
+    check_trajectory(scenario.trajectory, scenario.duration_s, env,
+                     f"{scenario.source}: trajectory (kind {type(inner).__name__})", kind_hint(inner))
+
+
+def _controller_ref(scenario_path: str) -> str:
+    """What the scenario's ``controller:`` key says (for naming it in errors)."""
+    from quadii.configio import ConfigNode
+
+    ref = ConfigNode.load(scenario_path).raw("controller", "paper-section5.yaml")
+    return f"controller: {ref}"
 
 
 def _sim(args: argparse.Namespace) -> int:

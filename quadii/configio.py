@@ -26,6 +26,51 @@ from quadii.errors import ConfigError
 
 _MISSING = object()
 
+MAX_CONFIG_BYTES = 4 * 1024 * 1024
+"""Largest config file read, bytes (4 MiB: a waypoint list of ~100k points; the shipped files are
+a few kB). A bigger file, or a device such as /dev/zero, is refused instead of read without bound."""
+
+
+def read_capped(path: Path, max_bytes: int, what: str = "file") -> bytes:
+    """The bytes of ``path``, at most ``max_bytes`` of them; more is a ConfigError (nothing unbounded).
+
+    Reads ``max_bytes + 1`` bytes at most, so an endless device (/dev/zero, a FIFO that keeps
+    writing) is refused after that much, whatever its reported size.
+    """
+    with path.open("rb") as f:
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise ConfigError(f"{path}: {what} larger than {max_bytes} bytes (or an endless device): "
+                          f"expected a {what} of at most {max_bytes // 1024} KiB")
+    return data
+
+
+def find_config(spec: str | Path, kind: str, option: str) -> Path:
+    """The file ``spec`` names: a path that exists, or the name of a shipped config of ``kind``.
+
+    ``kind`` is the folder under the shipped configs (``scenarios``, ``vehicles``, ``controllers``,
+    ``trajectories``, or ``""`` for ``ground.yaml``); ``paper-case1`` finds
+    ``configs/scenarios/paper-case1.yaml``. Anything else is a ConfigError naming ``option``
+    (``--config``) and the shipped names: a typo must not fall back to defaults.
+    """
+    from quadii.sim.scenario import CONFIG_DIR  # the one place that knows where shipped configs are
+
+    p = Path(spec)
+    try:
+        if p.exists():
+            return p
+    except (OSError, ValueError) as err:          # a NUL or an over-long name
+        raise ConfigError(f"{option} {str(spec)!r}: not a usable path: {err}") from err
+    folder = CONFIG_DIR / kind if kind else CONFIG_DIR
+    text = str(spec)
+    if "/" not in text and "\\" not in text:
+        for candidate in (folder / text, folder / f"{text}.yaml"):
+            if candidate.is_file():
+                return candidate
+    names = sorted(f.stem for f in folder.glob("*.yaml")) if folder.is_dir() else []
+    shipped = f" or a shipped name ({', '.join(names)})" if names else ""
+    raise ConfigError(f"{option} {text!r}: file not found: expected an existing file{shipped}")
+
 
 def as_number(value: object) -> float | None:
     """A finite float from an int, float or numeric string, else None.
@@ -80,7 +125,7 @@ class ConfigNode:
         """Parse a YAML file into a node; a missing or unparsable file is a ConfigError."""
         p = Path(path)
         try:
-            text = p.read_text(encoding="utf-8")
+            text = read_capped(p, MAX_CONFIG_BYTES, "config file").decode("utf-8")
         except FileNotFoundError as err:
             raise ConfigError(f"{p}: file not found") from err
         except (OSError, UnicodeDecodeError, ValueError) as err:   # ValueError: a NUL in the path

@@ -42,9 +42,11 @@ from link.signing import (
     signing_config_from_args,
 )
 from link.transport import Transport, UdpIn, open_transport
+from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.ground.config import GroundConfig, load_ground_config
+from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
 from quadii.ground.flight import FlightDirector, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.runner import GroundRunner
@@ -52,7 +54,7 @@ from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR, load_scenario
 from quadii.simvehicle import READY_BANNER
-from quadii.trajectory import NAMED_TRAJECTORIES, Trajectory, load_trajectory, named_trajectory
+from quadii.trajectory import NAMED_TRAJECTORIES, StartFromState, Trajectory, load_trajectory, named_trajectory
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
 DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
@@ -117,8 +119,37 @@ def _trajectory(spec: str) -> Trajectory:
         return named_trajectory(spec)
     path = Path(spec)
     if not path.exists():
-        raise ConfigError(f"--trajectory {spec!r}: no such file and not one of {', '.join(NAMED_TRAJECTORIES)}")
+        shipped = CONFIG_DIR / "trajectories" / f"{spec}.yaml"
+        if "/" in spec or not shipped.is_file():
+            raise ConfigError(f"--trajectory {spec!r}: no such file and not one of {', '.join(NAMED_TRAJECTORIES)} "
+                              "(or a file name in configs/trajectories)")
+        path = shipped
     return load_trajectory(path)
+
+
+def _seconds(option: str, value: float | None) -> float | None:
+    """A command-line duration: None (not given) or finite and > 0; inf and nan are refused."""
+    if value is not None and not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{option} {value}: expected a finite number of seconds > 0")
+    return value
+
+
+def check_feasible(args: argparse.Namespace, config: GroundConfig, nominal: VehicleParams,
+                   controller: ControllerConfig, trajectory: Trajectory) -> None:
+    """Refuse gains and a trajectory the vehicle cannot fly (:mod:`quadii.ground.feasibility`).
+
+    The trajectory is checked as the director flies it after the take-off: from rest at its
+    start (a 3 s :class:`StartFromState` blend), for ``--duration`` or its length (an endless one
+    for ``trajectory_duration_s``). The take-off itself is timed by ``takeoff_speed_mps``.
+    """
+    env = check_controller(controller, nominal, config.telemetry_hz, str(args.controller_config))
+    start = trajectory.sample(0.0)
+    plan = StartFromState(trajectory, start.position, (0.0, 0.0, 0.0), None, blend_s=3.0)
+    duration = args.duration or (trajectory.duration if math.isfinite(trajectory.duration)
+                                 else config.trajectory_duration_s)
+    check_trajectory(plan, max(duration, plan.blend_s), env,
+                     f"--trajectory {args.trajectory} (kind {type(trajectory).__name__}, vehicle {args.vehicle})",
+                     kind_hint(trajectory))
 
 
 def _free_udp_port() -> int:
@@ -217,11 +248,10 @@ def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO
 
 
 def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
-    cfg_path = Path(args.config)
-    config = load_ground_config(cfg_path) if cfg_path.exists() else GroundConfig()
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration {args.duration}: expected seconds > 0")
+    # a named file that does not exist is an error, never the built-in defaults (a typo would fly on them)
+    config = load_ground_config(find_config(args.config, "", "--config"))
+    _seconds("--max-time", args.max_time)
+    if _seconds("--duration", args.duration) is not None:
         config = replace(config, trajectory_duration_s=args.duration)
     sysid = getattr(args, "vehicle_sysid", None)
     if sysid is not None:
@@ -229,11 +259,13 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
             raise ConfigError(f"--vehicle-sysid {sysid}: expected the vehicle's MAVLink system id, 1..255, not the "
                               f"ground's own ({config.system_id})")
         config = replace(config, vehicle_system_id=sysid)
-    nominal = load_vehicle(args.vehicle)
-    controller = load_controller_config(args.controller_config)
+    nominal = load_vehicle(find_config(args.vehicle, "vehicles", "--vehicle"))
+    controller = load_controller_config(find_config(args.controller_config, "controllers", "--controller-config"))
     if args.controller:
         controller = replace(controller, position_law=CONTROLLER_PAIRS[args.controller])
-    return config, nominal, controller, _trajectory(args.trajectory)
+    trajectory = _trajectory(args.trajectory)
+    check_feasible(args, config, nominal, controller, trajectory)
+    return config, nominal, controller, trajectory
 
 
 def run_fly(args: argparse.Namespace) -> int:
@@ -241,6 +273,8 @@ def run_fly(args: argparse.Namespace) -> int:
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    if args.sim:
+        args.sim_scenario = str(find_config(args.sim_scenario, "scenarios", "--sim-scenario"))
     sim_scenario = load_scenario(args.sim_scenario) if args.sim else None
     if sim_scenario is not None:
         # the child vehicle would refuse them too, but only after the ground gave up on its
