@@ -12,6 +12,7 @@ the terminating NUL). :func:`statustext_chunks` does the splitting for the sende
 from __future__ import annotations
 
 import logging
+import unicodedata
 from dataclasses import dataclass
 
 from link.messages import MavSeverity, Received, StatusText
@@ -20,6 +21,7 @@ __all__ = [
     "StatusTextAssembler",
     "StatusTextEvent",
     "log_statustext",
+    "printable",
     "severity_level",
     "statustext_chunks",
 ]
@@ -77,7 +79,31 @@ class StatusTextEvent:
         return f"[{self.sysid}/{self.compid} {self.severity_name}] {self.text}{mark}"
 
 
+def printable(text: str) -> str:
+    """``text`` safe for a terminal: printable Unicode kept, every other character shown escaped.
+
+    A vehicle's text is untrusted: an ESC (``ESC[2J`` clears the operator's screen, ``ESC]0;``
+    retitles the window), a carriage return, a backspace or a bidirectional override could hide
+    or fake what is displayed. Characters of the Unicode categories C* (control, format,
+    surrogate, private use, unassigned) become visible escapes (``\\x1b``, ``\\u202e``); a tab
+    becomes a space; letters, marks, symbols, punctuation and spaces of any script stay.
+    """
+    if text.isprintable():          # the common case: nothing to do (str.isprintable: no C* / Z* but space)
+        return text
+    out = []
+    for ch in text:
+        if ch == "\t":
+            out.append(" ")
+        elif ch.isprintable() or unicodedata.category(ch) == "Zs":
+            out.append(ch)
+        else:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+    return "".join(out)
+
+
 def _event(rx: Received, st: StatusText, text: str, incomplete: bool = False) -> StatusTextEvent:
+    text = printable(text)      # untrusted: never raw on the operator's terminal or in the log's events
     return StatusTextEvent(
         sysid=rx.sysid,
         compid=rx.compid,

@@ -10,8 +10,8 @@ Every error a user can cause ends in one line on stderr and an exit code from
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
-import json
 import logging
 import math
 import os
@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from quadii import __version__, exitcodes
+from quadii import __version__, exitcodes, jsonout
 from quadii.errors import ConfigError, LinkError, QuadiiError
 from quadii.flightlog.errors import LogError
 
@@ -56,7 +56,7 @@ def _simulate(args: argparse.Namespace) -> int:
         **result.summary(),
     }
     if args.json:
-        print(json.dumps(summary, allow_nan=True))
+        print(jsonout.dumps(summary))
     else:
         _print_table(summary)
     return exitcodes.RUN_FAILED if result.diverged else exitcodes.OK
@@ -107,6 +107,10 @@ def _sim(args: argparse.Namespace) -> int:
 
     if args.read_every < 1:
         raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
+    for option, value in (("--speed", args.speed), ("--duration", args.duration),
+                          ("--offboard-timeout", args.offboard_timeout)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"{option} {value}: expected a finite number > 0")
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     scenario = load_scenario(args.scenario, seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
@@ -151,12 +155,17 @@ def _sim(args: argparse.Namespace) -> int:
                     stop.set()
 
         threading.Thread(target=watch_parent, daemon=True).start()
+    code = exitcodes.OK
     try:
         runner.run(duration_s=args.duration, stop=stop)
     except KeyboardInterrupt:
         pass
+    except LinkError as err:    # the ground's end went away (a pty closed, an adapter unplugged)
+        print(f"quadii sim: link error: {err}", file=sys.stderr)
+        code = exitcodes.LINK_ERROR
     finally:
-        transport.close()
+        with contextlib.suppress(LinkError, OSError):
+            transport.close()
     c = autopilot.counters
     print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
@@ -166,7 +175,7 @@ def _sim(args: argparse.Namespace) -> int:
     if isinstance(transport, FaultyTransport):  # link faults: what each fault did
         fs = transport.fault_stats
         print(f"quadii sim: link faults: to the ground {fs.tx.describe()}; from the ground {fs.rx.describe()}")
-    return exitcodes.OK
+    return code
 
 
 def _fmt_cm(values: object) -> str:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
-import json
 import logging
 import math
 import os
@@ -41,7 +40,9 @@ from link.signing import (
     rejection_counts,
     signing_config_from_args,
 )
+from link.statustext import printable
 from link.transport import Transport, UdpIn, open_transport
+from quadii import jsonout
 from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
@@ -356,7 +357,7 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
         if args.json:
-            print(json.dumps(summary, default=str))
+            print(jsonout.dumps(summary))
         else:
             _print_summary(summary)
         if outcome is Outcome.NO_VEHICLE and signing is not None and runner.codec.counters.unsigned_rejected:
@@ -441,7 +442,7 @@ def _print_summary(s: dict[str, object]) -> None:
              _log_line(s)]
     if s.get("link_error"):
         lines.append(f"link: {s['link_error']} (reopened {s.get('link_reopens', 0)} time(s))")
-    print("\n".join(lines))
+    print("\n".join(printable(line) for line in lines))     # failsafe reasons may quote the vehicle
 
 
 def _log_line(s: dict[str, object]) -> str:

@@ -11,6 +11,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from link.statustext import printable
 from quadii.ground.flight import FlightDirector, FlightEvent
 
 
@@ -52,7 +53,8 @@ class StatusView:
             return
         tv = f"{ev.t_vehicle:8.2f}" if ev.t_vehicle is not None else "       -"
         style = {"failsafe": "bold yellow", "error": "bold red", "phase": "bold cyan"}.get(ev.kind, "")
-        self.console.print(f"[{tv} s] {ev.kind:<10} {ev.text}", style=style, highlight=False,
+        # an event's text may quote the vehicle (STATUSTEXT, reasons): never raw on the terminal
+        self.console.print(f"[{tv} s] {ev.kind:<10} {printable(ev.text)}", style=style, highlight=False,
                            markup=False)
 
     def tick(self, d: FlightDirector) -> None:

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -98,8 +99,8 @@ class SimVehicleRunner:
                  speed: float = 1.0, lockstep_timeout_s: float = 0.1,
                  clock: Callable[[], float] = time.monotonic, pipeline: bool = True,
                  realtime_chunk_steps: int = REALTIME_CHUNK_STEPS) -> None:
-        if not speed > 0.0:
-            raise ValueError(f"speed = {speed!r}: expected a factor > 0")
+        if not (math.isfinite(speed) and speed > 0.0):
+            raise ValueError(f"speed = {speed!r}: expected a finite factor > 0")
         if realtime_chunk_steps < 1:
             raise ValueError(f"realtime_chunk_steps = {realtime_chunk_steps!r}: expected a number of steps >= 1")
         self.transport = transport
@@ -230,7 +231,8 @@ class SimVehicleRunner:
                             self._send_ahead(quiet)
                         self._out += ap.advance(quiet)
         except LinkError:
-            log.error("sim vehicle: link failed", exc_info=True)
+            # the caller says so in one line (quadii sim); the traceback only with -v
+            log.debug("sim vehicle: link failed", exc_info=True)
             raise
         finally:
             with contextlib.suppress(LinkError):

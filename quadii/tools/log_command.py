@@ -49,7 +49,7 @@ from typing import IO, Any
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from quadii import exitcodes
+from quadii import exitcodes, jsonout
 from quadii.flightlog import FlightLogData, LogError, read_log, recover_log
 from quadii.flightlog.topics import LOG_STATS_TOPIC, LOG_TOPIC
 
@@ -560,7 +560,7 @@ def run_log(args: argparse.Namespace) -> int:
     if cmd == "info":
         info = log_info(args.log)
         if args.json:
-            print(json.dumps(asdict(info), allow_nan=False, default=str))
+            print(jsonout.dumps(asdict(info)))
         else:
             print(format_info(info))
         return exitcodes.OK
