@@ -222,7 +222,7 @@ def _bad_inputs(tmp: Path) -> dict[str, tuple[Path, str]]:
         "directory": (tmp, "is a directory"),
         "heartbeat only": (hb, "no /vehicle/local_position"),
         "never left the ground": (grounded, "never left the ground"),
-        "MCAP magic then garbage": (junk, "without any readable record"),
+        "MCAP magic then garbage": (junk, "no MCAP header record after the magic"),
     }
 
 

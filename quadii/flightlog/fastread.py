@@ -43,6 +43,7 @@ from quadii.flightlog.float32 import channel_float32_fields, restore_float32
 from quadii.flightlog.reader import FlightLogData, TopicInfo
 
 MAGIC = b"\x89MCAP0\r\n"
+_OP_HEADER = 0x01
 _OP_FOOTER = 0x02
 _OP_CHANNEL = 0x04
 _OP_MESSAGE = 0x05
@@ -137,15 +138,47 @@ def _string(buf: bytes, o: int) -> tuple[str, int]:
     return buf[o + 4:o + 4 + n].decode(), o + 4 + n
 
 
+MAX_LOG_BYTES = 4 * 1024**3
+"""Largest log the fast reader reads whole into memory, bytes (4 GiB: hours of a full-content
+flight; ``quadii log recover`` and :func:`quadii.flightlog.read_log` stream bigger ones)."""
+
+
 def _read(path: str | os.PathLike[str]) -> bytes:
+    """The whole file, after its magic was checked: a device such as /dev/zero is refused after 8
+    bytes, and nothing reads more than MAX_LOG_BYTES."""
     try:
         with open(path, "rb") as f:
-            data = f.read()
+            head = f.read(len(MAGIC))
+            if head != MAGIC:
+                raise LogError(f"{path}: not an MCAP file (expected the MCAP magic bytes at the start)")
+            data = head + f.read(MAX_LOG_BYTES + 1 - len(MAGIC))
     except OSError as err:
         raise LogError(f"{path}: cannot read: {err.strerror or err}") from err
-    if not data.startswith(MAGIC):
-        raise LogError(f"{path}: not an MCAP file (expected the MCAP magic bytes at the start)")
+    if len(data) > MAX_LOG_BYTES:
+        raise LogError(f"{path}: larger than {MAX_LOG_BYTES} bytes: expected a flight log of at most "
+                       f"{MAX_LOG_BYTES // 1024**3} GiB (or a regular file, not a device)")
+    if len(data) > len(MAGIC) and data[len(MAGIC)] != _OP_HEADER:
+        # every MCAP file starts with its Header record (a writer killed at once leaves the magic alone)
+        raise LogError(f"{path}: damaged log: no MCAP header record after the magic (opcode "
+                       f"0x{data[len(MAGIC)]:02x}): expected a flight log as quadii writes it")
     return data
+
+
+@contextlib.contextmanager
+def corrupt_as_log_error(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Turn any failure while parsing the bytes of ``path`` into one LogError naming the file.
+
+    The bytes are untrusted (a bit flip, a foreign file behind the MCAP magic): a bad UTF-8
+    string, a JSON payload that does not parse, a length past the end or a chunk that does not
+    decompress must not escape as a traceback (UnicodeDecodeError, ZstdError, ...).
+    """
+    try:
+        yield
+    except LogError:
+        raise
+    except Exception as err:   # every parser failure on untrusted bytes means the same
+        raise LogError(f"{path}: damaged log ({type(err).__name__}: {str(err)[:120]}): expected a flight "
+                       "log as quadii writes it (`quadii log recover` keeps what precedes the damage)") from err
 
 
 def _string_map(buf: bytes, p: int) -> dict[str, str]:
@@ -185,10 +218,15 @@ def iter_topic_messages(path: str | os.PathLike[str], topics: Iterable[str],
     Raises LogError if the file cannot be read or is not MCAP. :func:`read_topics` is faster
     when the order across topics does not matter.
     """
-    wanted = set(topics)
+    data = _read(path)
+    with corrupt_as_log_error(path):
+        yield from _iter_records(data, set(topics), metadata)
+
+
+def _iter_records(data: bytes, wanted: set[str], metadata: dict[str, dict[str, str]] | None
+                  ) -> Iterator[tuple[str, int, dict[str, Any]]]:
     channel_topic: dict[int, str] = {}
     float32: dict[str, tuple[str, ...]] = {}
-    data = _read(path)
     end = len(data)
     o = len(MAGIC)
     while o + 9 <= end:
@@ -447,7 +485,7 @@ def read_topics(path: str | os.PathLike[str], topics: Iterable[str],
     skip = {topic: _skip_pattern(fields) for topic, fields in (skip_fields or {}).items() if fields}
     data = _read(path)
     meta: dict[str, dict[str, str]] = {}
-    with gc_paused():
+    with gc_paused(), corrupt_as_log_error(path):
         try:
             out = _read_topics(data, wanted, meta, use_index=True, skip=skip, raw_float32=raw,
                                float32=float32_fields)

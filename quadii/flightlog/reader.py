@@ -139,6 +139,11 @@ class FlightLogData:
         """Messages read, all topics."""
         return sum(len(m) for m in self.messages.values())
 
+    @property
+    def damage(self) -> str:
+        """What is wrong beyond being cut short, '' if nothing (see :func:`log_damage`)."""
+        return log_damage(self.clean, self.error, self.decode_errors, self.message_count)
+
     def last_log_time_ns(self) -> int | None:
         """The latest log time of any message read, ns (None if no message)."""
         return max((t for msgs in self.messages.values() for t, _ in msgs), default=None)
@@ -154,19 +159,39 @@ class FlightLogData:
         names: dict[int, str] = {}
         out = []
         for t, p in self.messages.get(f"/mavlink/{direction}", []):
-            msg_id = int(p["msg_id"])
-            name = p.get("msg_name")
-            if name is None:
-                name = names.get(msg_id)
+            try:
+                msg_id = int(p["msg_id"])
+                name = p.get("msg_name")
                 if name is None:
-                    name = names[msg_id] = message_name(msg_id)
-            wall = p["wall_time_s"] if "wall_time_s" in p else t / 1e9
-            out.append(RawFrame(
-                log_time_ns=t, wall_time_s=math.nan if wall is None else float(wall),
-                vehicle_time_s=p.get("vehicle_time_s"),
-                msg_id=msg_id, msg_name=str(name), sysid=int(p["sysid"]),
-                compid=int(p["compid"]), seq=int(p["seq"]), data=base64.b64decode(p["data_b64"])))
+                    name = names.get(msg_id)
+                    if name is None:
+                        name = names[msg_id] = message_name(msg_id)
+                wall = p["wall_time_s"] if "wall_time_s" in p else t / 1e9
+                out.append(RawFrame(
+                    log_time_ns=t, wall_time_s=math.nan if wall is None else float(wall),
+                    vehicle_time_s=p.get("vehicle_time_s"),
+                    msg_id=msg_id, msg_name=str(name), sysid=int(p["sysid"]),
+                    compid=int(p["compid"]), seq=int(p["seq"]), data=base64.b64decode(p["data_b64"], validate=True)))
+            except (KeyError, TypeError, ValueError, AttributeError):   # binascii.Error is a ValueError
+                self.decode_errors += 1       # a damaged payload that still parsed as JSON: skipped, counted
         return out
+
+
+def log_damage(clean: bool, error: str | None, decode_errors: int, messages: int) -> str:
+    """What is wrong with a log beyond being cut short, '' if nothing (clean, or readable up to its end).
+
+    A crash-cut log (``file ends early``) reads up to the cut and ``quadii log recover`` completes it;
+    a log with nothing readable after the magic, a corrupt chunk or undecodable messages is damaged.
+    """
+    if clean and not decode_errors:
+        return ""
+    if messages == 0 and not clean:
+        return f"nothing readable after the MCAP magic ({error or 'no records'})"
+    if decode_errors:
+        return f"{decode_errors} message(s) undecodable" + (f", {error}" if error and not clean else "")
+    if error and error.startswith("corrupt"):
+        return error
+    return ""
 
 
 def _open_for_reading(path: Path) -> IO[bytes]:

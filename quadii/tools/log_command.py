@@ -51,6 +51,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 
 from quadii import exitcodes, jsonout
 from quadii.flightlog import FlightLogData, LogError, read_log, recover_log
+from quadii.flightlog.reader import log_damage
 from quadii.flightlog.topics import LOG_STATS_TOPIC, LOG_TOPIC
 
 __all__ = [
@@ -425,7 +426,8 @@ def _csv_name(topic: str, taken: set[str]) -> str:
 
 
 def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
-               topics: Iterable[str] | None = None, binary: str = "hex") -> dict[str, tuple[Path, int]]:
+               topics: Iterable[str] | None = None, binary: str = "hex",
+               problems: list[str] | None = None) -> dict[str, tuple[Path, int]]:
     """Write one CSV per topic of a flight log into ``out_dir`` (created if missing).
 
     Args:
@@ -433,6 +435,8 @@ def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
         out_dir: the directory for the CSV files.
         topics: only these topics (default: all).
         binary: raw bytes (``*_b64`` fields) as ``"hex"`` (column ``*_hex``) or ``"base64"``.
+        problems: if given, what is wrong with a damaged log is appended (:func:`quadii.flightlog.reader.log_damage`);
+            what could be read is exported all the same.
 
     Returns:
         topic -> (CSV path, rows).
@@ -446,6 +450,8 @@ def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
     p = check_mcap_file(path)
     wanted = None if topics is None else list(topics)
     data = read_log(p, topics=wanted)
+    if data.damage and problems is not None:
+        problems.append(data.damage)
     if wanted is not None:
         missing = [t for t in wanted if t not in data.messages]
         if missing:
@@ -563,12 +569,21 @@ def run_log(args: argparse.Namespace) -> int:
             print(jsonout.dumps(asdict(info)))
         else:
             print(format_info(info))
-        return exitcodes.OK
+        damage = log_damage(info.clean, info.end_error, info.decode_errors, info.message_count)
+        if damage:    # the report above shows what could be read; the exit code says it is damaged
+            print(f"quadii: log error: {info.path}: damaged: {damage}", file=sys.stderr)
+            return exitcodes.BAD_INPUT
+        return exitcodes.OK if info.clean else exitcodes.RUN_FAILED    # 1: cut short (log recover)
     if cmd == "export":
-        written = export_csv(args.log, args.csv, topics=args.topic, binary=args.bytes)
+        problems: list[str] = []
+        written = export_csv(args.log, args.csv, topics=args.topic, binary=args.bytes, problems=problems)
         print(f"quadii log export: {len(written)} CSV file(s) in {args.csv}")
         for topic, (target, rows) in written.items():
             print(f"  {target.name:<34} {rows:>7} rows  ({topic})")
+        if problems:
+            print(f"quadii: log error: {args.log}: damaged: {problems[0]} (exported what could be read)",
+                  file=sys.stderr)
+            return exitcodes.BAD_INPUT
         return exitcodes.OK
     if cmd == "recover":
         source, out = recover(args.log, args.output, overwrite=args.force)

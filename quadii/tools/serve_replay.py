@@ -252,6 +252,9 @@ def load_serve_records(
     path = Path(log_path)
     data = read_log(path, topics=[RX_TOPIC])
     frames = data.frames("rx")
+    if data.damage:     # serving a damaged recording would feed a ground station garbage: refuse it
+        raise LogError(f"{path}: damaged: {data.damage}: expected a flight log as quadii writes it "
+                       "(`quadii log recover` keeps what precedes the damage)")
     if not frames:
         content = data.metadata.get("quadii", {}).get("log_content", "")
         if RX_TOPIC in data.metadata.get("quadii", {}).get("log_left_out", "").split(","):

@@ -1,0 +1,261 @@
+"""The small breaks of issue #12 item 7 and the first-contact items of #13 in the command line.
+
+Each is a one-line error with its exit code instead of a traceback, an unbounded read or a
+silent fallback. In-process through ``quadii.cli.main`` where no process or link is involved.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from link.messages import MavSeverity, Received, StatusText
+from link.statustext import StatusTextAssembler, printable
+from quadii import jsonout
+from quadii.cli import main
+from quadii.flightlog import LogError, read_log
+from quadii.flightlog.fastread import read_topics
+from quadii.ground import fly_command
+from quadii.tools.serve_replay import load_serve_records
+
+from .conftest import ROOT
+
+SAMPLE = ROOT / "logs" / "samples" / "paper-case1-sim.mcap"
+MAGIC = b"\x89MCAP0\r\n"
+
+
+@pytest.fixture
+def no_link(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Starting a vehicle or opening a link fails the test: these errors come before both."""
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a link was opened (or a vehicle started) before the inputs were checked")
+
+    monkeypatch.setattr(fly_command, "open_transport", refuse)
+    monkeypatch.setattr(fly_command, "simulated_vehicle", refuse)
+
+
+def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip()
+    assert err and err.count("\n") == 0 and "Traceback" not in err, err
+    return err
+
+
+# ------------------------------------------------------------------ numbers on the command line
+
+@pytest.mark.parametrize("args,option", [
+    (["--duration", "inf"], "--duration"),          # was: OverflowError traceback
+    (["--duration", "nan"], "--duration"),
+    (["--max-time", "nan"], "--max-time"),           # was: no time limit at all
+    (["--max-time", "inf"], "--max-time"),
+    (["--max-time", "-1"], "--max-time"),
+])
+def test_fly_refuses_non_finite_times(args: list[str], option: str, no_link: None,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["fly", "--sim", "--no-log", *args]) == 2
+    assert option in _one_line_error(capsys)
+
+
+@pytest.mark.parametrize("speed", ["0", "-1", "nan", "inf"])
+def test_sim_refuses_a_speed_that_is_not_a_finite_positive_factor(speed: str,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: ValueError traceback (0, negative, nan); inf ran a loop with no pacing at all."""
+    assert main(["sim", "--speed", speed, "--connect", "udpout:127.0.0.1:9"]) == 2
+    assert "--speed" in _one_line_error(capsys)
+
+
+def test_a_config_that_does_not_exist_is_an_error_not_the_defaults(no_link: None,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: `fly --config configs/grund.yaml` flew on the built-in ground settings and exited 0."""
+    assert main(["fly", "--sim", "--no-log", "--config", "configs/grund.yaml"]) == 2
+    err = _one_line_error(capsys)
+    assert "--config" in err and "grund.yaml" in err and "file not found" in err
+
+
+def test_shipped_configs_are_found_by_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: `quadii simulate paper-case1` said "file not found" while `fly --trajectory paper-case1` worked."""
+    monkeypatch.chdir(tmp_path)                      # not in the checkout: names, not relative paths
+    assert main(["simulate", "paper-case2", "--duration", "0.5", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["scenario"] == "paper-case2"
+    from quadii.configio import find_config
+
+    assert find_config("paper-table1", "vehicles", "--vehicle").name == "paper-table1.yaml"
+    assert find_config("paper-section5.yaml", "controllers", "--controller-config").is_file()
+    assert find_config("ground", "", "--config").name == "ground.yaml"
+    assert find_config("paper-case1-realistic", "scenarios", "--sim-scenario").is_file()
+
+
+def test_a_config_path_of_dev_zero_is_refused_quickly(no_link: None, capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: read without bound, OOM-killed at 24 GB."""
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
+    t0 = time.monotonic()
+    assert main(["fly", "--sim", "--no-log", "--config", "/dev/zero"]) == 2
+    assert time.monotonic() - t0 < 10.0
+    err = _one_line_error(capsys)
+    assert "/dev/zero" in err and "larger than" in err
+
+
+def test_a_log_path_of_dev_zero_is_refused_quickly() -> None:
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        read_topics("/dev/zero", ["/vehicle/local_position"])
+
+
+# ------------------------------------------------------------------ JSON
+
+def test_json_output_has_null_where_a_number_is_not_finite() -> None:
+    text = jsonout.dumps({"rms": [math.nan, 1.0, math.inf], "mb": -math.inf, "n": 3, "s": "x",
+                          "nested": {"t": (math.nan,)}})
+    assert json.loads(text) == {"rms": [None, 1.0, None], "mb": None, "n": 3, "s": "x", "nested": {"t": [None]}}
+
+
+def test_simulate_json_is_strict_json(capsys: pytest.CaptureFixture[str]) -> None:
+    """A run too short to score has no RMS: null, not NaN (which no JSON parser must accept)."""
+    assert main(["simulate", "paper-case1", "--duration", "0.5", "--json"]) == 0
+    out = capsys.readouterr().out
+
+    def refuse(constant: str) -> object:
+        raise AssertionError(f"{constant} in the JSON output")
+
+    summary = json.loads(out, parse_constant=refuse)
+    assert summary["rms_error_m"] == [None, None, None]
+
+
+# ------------------------------------------------------------------ vehicle text on the terminal
+
+def _statustext(text: str) -> Received:
+    return Received(message=StatusText(severity=MavSeverity.WARNING, text=text), sysid=1, compid=1, seq=0,
+                    msg_id=253, mavlink_version=2, signed=False, link_id=None, raw=b"")
+
+
+def test_status_texts_reach_the_terminal_without_control_characters() -> None:
+    """Was: ESC[2J cleared the operator's screen, ESC]0; retitled the window."""
+    (event,) = StatusTextAssembler().on_message(_statustext("\x1b[2J\x1b]0;owned\x07 Höhe 高度 ok\r"))
+    assert "\x1b" not in event.text and "\x07" not in event.text and "\r" not in event.text
+    assert event.text == "\\x1b[2J\\x1b]0;owned\\x07 Höhe 高度 ok\\x0d"
+    assert "\x1b" not in event.line
+
+
+def test_printable_keeps_printable_unicode_and_escapes_the_rest() -> None:
+    assert printable("Preflight Fail: Accel 0 uncalibrated ✓ é") == "Preflight Fail: Accel 0 uncalibrated ✓ é"
+    assert printable("a\u202eb\tc\x00") == "a\\u202eb c\\x00"      # a bidi override, a tab, a NUL
+
+
+def test_the_status_view_escapes_event_text() -> None:
+    import io
+
+    from quadii.ground.flight import FlightEvent
+    from quadii.ground.status import StatusView
+
+    out = io.StringIO()
+    view = StatusView(live=False, stream=out)
+    view.event(FlightEvent(0.0, 1.0, "statustext", "vehicle: \x1b[2Jgone"))
+    assert "\x1b" not in out.getvalue() and "\\x1b[2Jgone" in out.getvalue()
+
+
+# ------------------------------------------------------------------ damaged logs
+
+def _flipped(tmp_path: Path, seed: int) -> Path:
+    data = bytearray(SAMPLE.read_bytes())
+    rng = random.Random(seed)
+    for _ in range(40):
+        i = rng.randrange(len(MAGIC), len(data))
+        data[i] ^= 1 << rng.randrange(8)
+    path = tmp_path / f"flipped-{seed}.mcap"
+    path.write_bytes(bytes(data))
+    return path
+
+
+def test_a_bit_flipped_log_is_a_log_error_for_the_fast_reader(tmp_path: Path) -> None:
+    """Was: UnicodeDecodeError / ZstdError / JSONDecodeError tracebacks in replay and plot."""
+    errors = 0
+    for seed in range(6):
+        path = _flipped(tmp_path, seed)
+        try:
+            read_topics(path, ["/vehicle/local_position", "/ground/setpoint", "/mavlink/rx", "/ground/reference"])
+        except LogError as err:
+            errors += 1
+            assert str(path) in str(err) and "\n" not in str(err)
+    assert errors >= 3        # 40 flips in a 0.5 MB log: most runs hit a chunk that no longer decodes
+
+
+@pytest.mark.parametrize("tool", [["replay"], ["plot", "-o", "{out}"], ["log", "info"], ["log", "info", "--json"],
+                                  ["log", "export", "--csv", "{out}"]])
+def test_every_log_tool_says_a_damaged_log_in_one_line_exit_2(tmp_path: Path, tool: list[str],
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "garbage.mcap"
+    path.write_bytes(MAGIC + bytes(random.Random(1).randrange(256) for _ in range(20000)))
+    argv = [a.format(out=tmp_path / "out") for a in tool]
+    argv.insert(2 if tool[0] == "log" else 1, str(path))
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err and "Traceback" not in "\n".join(err) and str(path) in err[-1], err
+
+
+def test_log_info_on_magic_and_garbage_is_not_success(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: exit 0."""
+    path = tmp_path / "garbage.mcap"
+    path.write_bytes(MAGIC + b"\xcf" * 5000)
+    assert main(["log", "info", str(path)]) == 2
+    assert "nothing readable after the MCAP magic" in capsys.readouterr().err
+
+
+def test_serve_refuses_a_damaged_log(tmp_path: Path) -> None:
+    path = tmp_path / "garbage.mcap"
+    path.write_bytes(MAGIC + b"\x01" * 300)
+    with pytest.raises(LogError) as info:
+        load_serve_records(path)
+    assert str(path) in str(info.value)
+
+
+def test_damaged_frame_payloads_are_counted_not_raised() -> None:
+    data = read_log(SAMPLE, topics=["/mavlink/rx"])
+    t, payload = data.messages["/mavlink/rx"][0]
+    data.messages["/mavlink/rx"][0] = (t, {**payload, "data_b64": "%%% not base64"})
+    frames = data.frames("rx")
+    assert len(frames) == len(data.messages["/mavlink/rx"]) - 1 and data.decode_errors == 1
+    assert "undecodable" in data.damage
+
+
+# ------------------------------------------------------------------ the vehicle loses its link
+
+@pytest.mark.integration
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
+def test_quadii_sim_ends_in_one_line_when_its_pty_closes() -> None:
+    """Was: a LinkError traceback (logged with exc_info, then raised again)."""
+    master, slave = os.openpty()
+    name = os.ttyname(slave)
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "sim", "--connect", f"serial:{name}:57600"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert proc.stdout is not None
+        banner = proc.stdout.readline()
+        assert "quadii sim: vehicle" in banner, banner
+        time.sleep(0.3)
+        os.close(master)
+        os.close(slave)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 3, err
+    assert "Traceback" not in err and err.strip().count("\n") == 0 and "link error" in err, err
+    assert "stopped at t =" in out
+
+
+def test_the_sample_log_still_reads_clean() -> None:
+    assert shutil.which(sys.executable)
+    data = read_log(SAMPLE)
+    assert data.clean and not data.damage
