@@ -259,3 +259,68 @@ def test_the_sample_log_still_reads_clean() -> None:
     assert shutil.which(sys.executable)
     data = read_log(SAMPLE)
     assert data.clean and not data.damage
+
+
+# ------------------------------------------------------------------ the fly summary (#13)
+
+def _summary(**over: object) -> dict[str, object]:
+    s: dict[str, object] = {
+        "outcome": "completed", "exit_code": 0, "rms_error_m": [0.01, 0.02, 0.03], "max_error_m": [0.1, 0.1, 0.1],
+        "score_after_s": 10.0, "mb_estimate": 1.2e5, "mb_true": 1.348e5, "position_law": "ii", "failsafes": [],
+        "signing": {"enabled": False}, "log_path": None, "scored_samples": 2000, "trajectory_steps": 3000,
+    }
+    s.update(over)
+    return s
+
+
+def test_the_summary_gives_the_m_b_estimate_with_its_unit_and_the_truth(capsys: pytest.CaptureFixture[str]) -> None:
+    fly_command._print_summary(_summary())
+    out = capsys.readouterr().out
+    assert "m/b estimate 1.2e+05 kg rad^2/(N s^2) (true 1.348e+05, -11.0 %)" in out, out
+    fly_command._print_summary(_summary(mb_true=math.nan))          # a real vehicle: no truth to show
+    out = capsys.readouterr().out
+    assert "kg rad^2/(N s^2)" in out and "true" not in out
+
+
+def test_a_failed_run_says_why_there_is_no_score(capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: "RMS    -      -      -" without a word why."""
+    fly_command._print_summary(_summary(outcome="preflight_failed", exit_code=5, rms_error_m=[math.nan] * 3,
+                                        max_error_m=[math.nan] * 3, mb_estimate=math.nan, scored_samples=0,
+                                        trajectory_steps=0))
+    out = capsys.readouterr().out
+    assert "RMS" not in out and "no score: the flight ended (preflight_failed) before the trajectory phase" in out
+    assert "the position law never ran" in out
+
+
+def test_a_short_flight_is_too_short_to_score_not_an_rms_of_one_sample(capsys: pytest.CaptureFixture[str]) -> None:
+    fly_command._print_summary(_summary(scored_samples=1, trajectory_steps=1001))
+    out = capsys.readouterr().out
+    assert "RMS" not in out and "too short to score (1 sample(s)" in out, out
+
+
+# ------------------------------------------------------------------ log names (#13)
+
+def test_two_flights_in_the_same_second_get_different_log_names(tmp_path: Path) -> None:
+    """Was: the second flight's log collided with the first one's name (exit 2)."""
+    path = tmp_path / "20261218-080000-paper-table1.mcap"
+    first = fly_command.reserve_log_name(path)
+    second = fly_command.reserve_log_name(path)
+    assert first.path == path and second.path == tmp_path / "20261218-080000-paper-table1-2.mcap"
+    with first.take(first.path) as f:
+        f.write(b"x")
+    second.release()                       # never written: nothing left behind
+    assert path.read_bytes() == b"x" and not second.path.exists()
+
+
+@pytest.mark.integration
+def test_two_concurrent_default_logged_flights_both_fly(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--trajectory", "hover",
+           "--duration", "1", "--quiet", "--json"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=240) for p in procs]
+    for p, (out, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err
+    paths = {json.loads(out)["log_path"] for out, _ in outs}
+    assert len(paths) == 2 and all(Path(tmp_path, p).is_file() for p in paths), paths

@@ -23,7 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
@@ -46,6 +46,7 @@ from quadii import jsonout
 from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
+from quadii.flightlog import LogError
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
 from quadii.ground.flight import FlightDirector, Outcome
@@ -285,9 +286,19 @@ def run_fly(args: argparse.Namespace) -> int:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log = resolve_log_path(args.log, nominal.name) if not args.no_log else (None, False)
+    reserved = None
     if log_path is not None:
-        check_log_path(log_path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
+        def check(path: Path) -> None:
+            check_log_path(path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
+
+        if default_log:    # the default name is taken at once: another flight this second takes the next one
+            reserved = reserve_log_name(log_path, check)
+            log_path = reserved.path
+        else:
+            check(log_path)
     with contextlib.ExitStack() as stack:
+        if reserved is not None:
+            stack.callback(reserved.release)
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
         sim_attitude = "nominal" if args.controller == "nominal" else None
@@ -306,7 +317,8 @@ def run_fly(args: argparse.Namespace) -> int:
         director.flight_duration_s = args.duration
         if sim_scenario is not None:
             director.mb_true = sim_scenario.true.mass_over_thrust
-        recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn)
+        recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn,
+                             opener=reserved.take if reserved is not None else None)
         live = sys.stderr.isatty() and not args.quiet and not args.json
 
         def link_stats() -> tuple[int, int, int]:
@@ -356,6 +368,8 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
+        summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
+        summary["trajectory_steps"] = director.record.trajectory_steps
         if args.json:
             print(jsonout.dumps(summary))
         else:
@@ -400,16 +414,71 @@ def redacted_argv(argv: list[str]) -> list[str]:
     return out
 
 
+class ReservedLog:
+    """A default log name taken at start-up: the file is created (empty, exclusively) at once.
+
+    Two flights started in the same second pick the same ``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap``;
+    creating the file with O_EXCL makes the name this process's, and the next one takes
+    ``...-2.mcap``. The writer then opens it through :meth:`take`; :meth:`release` removes it
+    again if the flight ends before the log was written (nothing left behind).
+    """
+
+    def __init__(self, path: Path, file: IO[bytes]) -> None:
+        self.path = path
+        self._file: IO[bytes] | None = file
+
+    def take(self, path: Path) -> IO[bytes]:
+        """The writer's opener: the reserved file (for ``path``, the reserved one)."""
+        if self._file is None or path != self.path:
+            raise LogError(f"cannot create the flight log {path}: expected the reserved {self.path}")
+        file, self._file = self._file, None
+        return file
+
+    def release(self) -> None:
+        if self._file is not None:       # never handed to the writer: an empty file nobody wrote
+            self._file.close()
+            self._file = None
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+
+
+def reserve_log_name(path: Path, check: Callable[[Path], None] | None = None, tries: int = 1000) -> ReservedLog:
+    """Create ``path`` exclusively, or ``<stem>-2<suffix>``, ``-3``, ... if it is taken.
+
+    ``check`` (:func:`check_log_path`) runs on each free candidate first; its LogError ends the
+    search unless another flight took that name meanwhile.
+    """
+    for n in range(1, tries + 1):
+        candidate = path if n == 1 else path.with_name(f"{path.stem}-{n}{path.suffix}")
+        if candidate.exists():
+            continue
+        if check is not None:
+            try:
+                check(candidate)
+            except LogError:
+                if candidate.exists():       # taken between the two looks: the next name
+                    continue
+                raise
+        try:
+            fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise LogError(f"cannot create the flight log {candidate}: {err.strerror or err}") from err
+        return ReservedLog(candidate, os.fdopen(fd, "wb"))
+    raise LogError(f"cannot create the flight log {path}: it and {tries - 1} numbered variants exist")
+
+
 def _open_log(args: argparse.Namespace, log_path: Path | None, create_dirs: bool, stack: contextlib.ExitStack,
               director: FlightDirector, nominal: VehicleParams, controller: ControllerConfig,
-              conn: str) -> FlightRecorder | None:
+              conn: str, opener: Callable[[Path], IO[bytes]] | None = None) -> FlightRecorder | None:
     if log_path is None:
         return None
     from quadii.ground.flight_recorder import open_flight_recorder
 
     recorder = open_flight_recorder(log_path, director, nominal, controller, conn, argv=redacted_argv(sys.argv),
                                     sim_scenario=args.sim_scenario if args.sim else None,
-                                    create_dirs=create_dirs, content=args.log_content)
+                                    create_dirs=create_dirs, content=args.log_content, opener=opener)
     stack.callback(recorder.close)
     return recorder
 
@@ -427,16 +496,55 @@ def _signing_line(signing: object) -> str:
     return f"signing: on, frames rejected {describe_rejections(rejected) if isinstance(rejected, dict) else '-'}"
 
 
-def _print_summary(s: dict[str, object]) -> None:
+#: fewer scored samples than this (half a second at 100 Hz) make no score: an RMS of a few samples is noise
+MIN_SCORED_SAMPLES = 50
+
+MB_UNIT = "kg rad^2/(N s^2)"
+
+
+def _score_lines(s: dict[str, object]) -> list[str]:
+    """The tracking-error lines, or one line saying why there is no score."""
     def cm(v: object) -> str:
         if not isinstance(v, list):
             return "-"
         return " ".join("   -  " if not math.isfinite(float(x)) else f"{100 * float(x):6.2f}" for x in v)
 
+    n = s.get("scored_samples")
+    scored = n if isinstance(n, int) else 0
+    after = s.get("score_after_s")
+    if scored >= MIN_SCORED_SAMPLES:
+        return [f"tracking error (cm, x y z), trajectory phase after {after} s ({scored} samples):",
+                f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}"]
+    steps = s.get("trajectory_steps")
+    reached = isinstance(steps, int) and steps > 0
+    if not reached:
+        why = f"the flight ended ({s['outcome']}) before the trajectory phase"
+    elif s.get("outcome") != "completed":
+        why = (f"the flight ended ({s['outcome']}) with {scored} sample(s) scored (scoring starts {after} s into "
+               "the trajectory phase)")
+    else:
+        why = f"the trajectory phase was too short to score ({scored} sample(s) after the first {after} s; " \
+              f"fly longer, e.g. --duration {float(after) + 20:g})" if isinstance(after, (int, float)) else \
+              "the trajectory phase was too short to score"
+    return [f"tracking error: no score: {why}"]
+
+
+def _mb_line(s: dict[str, object]) -> str:
+    """The m/b estimate with its unit, and the true value when the simulation knows it."""
+    est, true = s.get("mb_estimate"), s.get("mb_true")
+    law = f", position law {s['position_law']}"
+    if not isinstance(est, float) or not math.isfinite(est):
+        return f"m/b estimate: - (the position law never ran){law}"
+    line = f"m/b estimate {est:.4g} {MB_UNIT}"
+    if isinstance(true, float) and math.isfinite(true) and true > 0:
+        line += f" (true {true:.4g}, {100.0 * (est / true - 1.0):+.1f} %)"
+    return line + law
+
+
+def _print_summary(s: dict[str, object]) -> None:
     lines = [f"outcome: {s['outcome']} (exit code {s['exit_code']})",
-             f"tracking error (cm, x y z), trajectory phase after {s['score_after_s']} s:",
-             f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}",
-             f"m/b estimate {float(s['mb_estimate']):.4g}, position law {s['position_law']}",  # type: ignore[arg-type]
+             *_score_lines(s),
+             _mb_line(s),
              f"failsafes: {_failsafe_kinds(s['failsafes'])}",
              _signing_line(s.get("signing")),
              _log_line(s)]
