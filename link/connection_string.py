@@ -35,6 +35,20 @@ Accepted forms
     spelling), ``/dev/ttyUSB0`` (baud rate from ``--baud`` or the default).
 ``COMn[:BAUD]`` or ``COMn[,BAUD]``
     A Windows serial port: ``COM3:57600``.
+MAVSDK's URLs (``mavsdk.System().connect(system_address=...)``), the same links:
+
+``udp://[HOST]:PORT``, ``udpin://[HOST]:PORT``
+    Listen on ``HOST:PORT`` = ``udpin:`` (an empty ``HOST`` is every interface, 0.0.0.0):
+    ``udp://:14540``, ``udpin://0.0.0.0:14540``.
+``udpout://HOST:PORT``
+    = ``udpout:HOST:PORT``.
+``tcp://HOST:PORT``, ``tcpout://HOST:PORT``
+    Connect as a TCP client = ``tcp:HOST:PORT``.
+``tcpin://[HOST]:PORT``
+    Listen for a TCP client = ``tcpin:`` (empty ``HOST``: 0.0.0.0).
+``serial://PATH[:BAUD]``
+    A serial device = ``serial:PATH[:BAUD]``: ``serial:///dev/ttyUSB0:57600``, ``serial://COM3:57600``.
+
 ``SCHEME://...``
     A pyserial URL, passed verbatim to ``serial.serial_for_url``: ``loop://``
     (bytes written are read back; handy for tests), ``socket://HOST:PORT``,
@@ -60,7 +74,9 @@ Rules and limits
 
 from __future__ import annotations
 
+import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -72,6 +88,7 @@ __all__ = [
     "PYSERIAL_URL_SCHEMES",
     "ConnectionKind",
     "ConnectionSpec",
+    "is_usb_cdc",
     "parse_connection_string",
 ]
 
@@ -90,7 +107,8 @@ PYSERIAL_URL_SCHEMES = frozenset({"loop", "socket", "rfc2217", "spy", "hwgrep", 
 ACCEPTED_FORMS = (
     "udpin:HOST:PORT, udp:HOST:PORT (= udpin), udpout:HOST:PORT, tcp:HOST:PORT, "
     "tcpin:HOST:PORT, serial:PATH[:BAUD], /dev/PATH[:BAUD], /dev/PATH[,BAUD], "
-    "COMn[:BAUD], or a pyserial URL such as loop://"
+    "COMn[:BAUD], MAVSDK's udp://[HOST]:PORT, udpin://, udpout://, tcp://, tcpin://, serial://PATH[:BAUD], "
+    "or a pyserial URL such as loop://"
 )
 """One-line summary of the accepted forms, used in error messages."""
 
@@ -150,6 +168,18 @@ class ConnectionSpec:
         return f"serial:{path}" if self.baud is None else f"serial:{path}:{self.baud}"
 
 
+_USB_CDC_NAME_RE = re.compile(r"^(ttyACM[0-9]+|cu\.usbmodem.*|tty\.usbmodem.*)$")
+
+
+def is_usb_cdc(path: str, realpath: Callable[[str], str] = os.path.realpath) -> bool:
+    """True if ``path`` is a USB CDC ACM serial device (``/dev/ttyACM0``, a ``/dev/serial/by-id/``
+    link to one, macOS ``/dev/cu.usbmodem*``): a virtual serial port of the flight controller's
+    own USB, whose speed is USB's, not the baud rate (which it ignores). A link budget of such a
+    device has no baud rate to check. ``realpath`` resolves symbolic links (injected in tests).
+    """
+    return bool(_USB_CDC_NAME_RE.match(os.path.basename(realpath(path))))
+
+
 def _bad(conn: str, reason: str) -> LinkError:
     return LinkError(f"bad connection string {conn!r}: {reason}; accepted forms: {ACCEPTED_FORMS}")
 
@@ -195,6 +225,26 @@ def _parse_serial(conn: str, rest: str) -> ConnectionSpec:
     return ConnectionSpec(kind="serial", path=path, baud=baud)
 
 
+_MAVSDK_SCHEMES: dict[str, ConnectionKind] = {
+    "udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcp", "tcpout": "tcp", "tcpin": "tcpin",
+    "serial": "serial",
+}
+
+
+def _parse_mavsdk(conn: str, scheme: str, rest: str) -> ConnectionSpec:
+    """A MAVSDK URL after its ``SCHEME://``: ``[HOST]:PORT`` or, for ``serial``, ``PATH[:BAUD]``."""
+    kind = _MAVSDK_SCHEMES[scheme]
+    if kind == "serial":
+        if not rest:
+            raise _bad(conn, "expected serial://PATH[:BAUD], e.g. serial:///dev/ttyUSB0:57600")
+        return _parse_serial(conn, rest)
+    if rest.startswith(":") and kind in _LISTENING_KINDS:
+        rest = "0.0.0.0" + rest          # MAVSDK: an empty bind host is every interface
+    if "/" in rest:
+        raise _bad(conn, f"expected {scheme}://HOST:PORT (no path after the port)")
+    return _parse_host_port(conn, kind, rest)
+
+
 def parse_connection_string(conn: str) -> ConnectionSpec:
     """Parse a connection string (see the module docstring for every form).
 
@@ -213,8 +263,8 @@ def parse_connection_string(conn: str) -> ConnectionSpec:
         scheme = url.group(1).lower()
         if scheme in PYSERIAL_URL_SCHEMES:
             return ConnectionSpec(kind="serial", path=text)
-        if scheme in _NET_PREFIXES or scheme == "serial":
-            raise _bad(conn, f"write {scheme}:... without '//'")
+        if scheme in _MAVSDK_SCHEMES:
+            return _parse_mavsdk(conn, scheme, text[url.end():])
         raise _bad(conn, f"unknown URL scheme {scheme!r}")
 
     prefix, sep, rest = text.partition(":")

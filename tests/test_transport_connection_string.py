@@ -77,7 +77,9 @@ def test_parse_accepted_forms(conn: str, expected: ConnectionSpec) -> None:
         ("udpin:127.0.0.1:14550:57600", "contains ':'"),
         ("udpin:[::1]:14550", "IPv6"),
         ("tcp:bad host:5760", "not a host name"),
-        ("udpin://127.0.0.1:14550", "without '//'"),
+        ("udpout://:14550", "expected udpout:HOST:PORT"),      # nobody to send to
+        ("udp://127.0.0.1:14550/path", "no path after the port"),
+        ("serial://", "expected serial://PATH"),
         ("http://example.com", "unknown URL scheme 'http'"),
         ("127.0.0.1:14550", "bare HOST:PORT is ambiguous"),
         ("ttyUSB0", "unrecognised form"),
@@ -134,3 +136,55 @@ def test_spec_is_frozen_and_flags_urls() -> None:
     assert not parse_connection_string("udpin:0.0.0.0:1").is_url
     with pytest.raises(AttributeError):
         spec.baud = 9600  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("conn", "expected"),
+    [   # MAVSDK's URLs (issue #13: they were rejected)
+        ("udp://:14540", ConnectionSpec("udpin", host="0.0.0.0", port=14540)),
+        ("udpin://0.0.0.0:14540", ConnectionSpec("udpin", host="0.0.0.0", port=14540)),
+        ("udpin://:14540", ConnectionSpec("udpin", host="0.0.0.0", port=14540)),
+        ("udpout://192.168.4.1:14550", ConnectionSpec("udpout", host="192.168.4.1", port=14550)),
+        ("serial:///dev/ttyUSB0:57600", ConnectionSpec("serial", path="/dev/ttyUSB0", baud=57600)),
+        ("serial:///dev/ttyACM0", ConnectionSpec("serial", path="/dev/ttyACM0")),
+        ("serial://COM3:57600", ConnectionSpec("serial", path="COM3", baud=57600)),
+        ("tcp://127.0.0.1:5760", ConnectionSpec("tcp", host="127.0.0.1", port=5760)),
+        ("tcpout://sitl:5760", ConnectionSpec("tcp", host="sitl", port=5760)),
+        ("tcpin://:5760", ConnectionSpec("tcpin", host="0.0.0.0", port=5760)),
+        ("UDPIN://0.0.0.0:14540", ConnectionSpec("udpin", host="0.0.0.0", port=14540)),
+    ],
+)
+def test_parse_mavsdk_urls(conn: str, expected: ConnectionSpec) -> None:
+    assert parse_connection_string(conn) == expected
+
+
+@pytest.mark.parametrize(("path", "resolved", "cdc"), [
+    ("/dev/ttyACM0", "/dev/ttyACM0", True),
+    ("/dev/serial/by-id/usb-Bitcraze_Crazyflie-if00", "/dev/ttyACM3", True),
+    ("/dev/cu.usbmodem01", "/dev/cu.usbmodem01", True),
+    ("/dev/ttyUSB0", "/dev/ttyUSB0", False),       # a USB-UART adapter: its baud rate is real
+    ("/dev/ttyAMA0", "/dev/ttyAMA0", False),
+])
+def test_usb_cdc_devices_are_recognised(path: str, resolved: str, cdc: bool) -> None:
+    from link.connection_string import is_usb_cdc
+
+    assert is_usb_cdc(path, realpath=lambda p: resolved if p == path else p) is cdc
+
+
+class _Serial:
+    baudrate = 57600      # what the transport opened with: the default, when the string gave none
+
+
+@pytest.mark.parametrize(("conn", "explicit", "expected"), [
+    ("/dev/ttyACM0", None, None),                 # USB CDC without a baud rate: no budget to check (#13)
+    ("serial:///dev/ttyACM1", None, None),
+    ("/dev/ttyACM0:57600", None, 57600),          # a baud rate given is checked
+    ("/dev/ttyACM0", 115200, 57600),
+    ("/dev/ttyUSB0", None, 57600),                # a UART adapter: its baud rate is the link's
+])
+def test_the_link_budget_of_a_usb_cdc_device_has_no_baud_limit(conn: str, explicit: int | None,
+                                                               expected: int | None) -> None:
+    from quadii.ground.fly_command import budget_baud
+
+    assert budget_baud(conn, explicit, _Serial()) == expected
+    assert budget_baud("udpin:0.0.0.0:14550", None, object()) is None

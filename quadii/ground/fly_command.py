@@ -29,6 +29,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO
 
+from link.connection_string import is_usb_cdc, parse_connection_string
 from link.faults import parse_fault_overrides
 from link.signing import (
     GROUND_UNSIGNED_OK,
@@ -71,7 +72,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     fly = sub.add_parser("fly", help="fly a trajectory offboard over MAVLink (--sim: the built-in vehicle)")
     where = fly.add_mutually_exclusive_group()
     where.add_argument("--connect", help="the vehicle: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-                                         "serial:/dev/ttyUSB0:115200, /dev/ttyACM0:921600, ...")
+                                         "serial:/dev/ttyUSB0:115200, /dev/ttyACM0:921600, ..., or MAVSDK's "
+                                         "udp://:14540, udpin://0.0.0.0:14540, udpout://HOST:PORT, tcp://HOST:PORT, "
+                                         "serial:///dev/ttyUSB0:57600")
     where.add_argument("--sim", action="store_true", help="start the loopback simulated vehicle and fly it")
     fly.add_argument("--vehicle", default=str(CONFIG_DIR / "vehicles" / "paper-table1.yaml"),
                      help="nominal vehicle parameters (what the controller is told)")
@@ -311,9 +314,8 @@ def run_fly(args: argparse.Namespace) -> int:
         runner_box: list[GroundRunner] = []
         # the runner may have replaced the transport by a reopened one: close whichever is current
         stack.callback(lambda: (runner_box[0].transport if runner_box else transport).close())
-        baud = getattr(transport, "baudrate", None)
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
-                                  baud=baud if isinstance(baud, int) else None, signed=signing is not None)
+                                  baud=budget_baud(conn, args.baud, transport), signed=signing is not None)
         director.flight_duration_s = args.duration
         if sim_scenario is not None:
             director.mb_true = sim_scenario.true.mass_over_thrust
@@ -380,6 +382,24 @@ def run_fly(args: argparse.Namespace) -> int:
         if runner.link_error and outcome is Outcome.FAILED:
             return 3
         return int(outcome)
+
+
+def budget_baud(conn: str, explicit_baud: int | None, transport: object) -> int | None:
+    """The baud rate the link budget is checked against; None when there is none to check.
+
+    Network links have none; a USB CDC ACM device (``/dev/ttyACM0``: the flight controller's own
+    USB) given without a baud rate has none either: it runs at USB speed whatever the baud rate
+    says, so the default 57600 must not fail the budget. A baud rate given in the string or by
+    ``--baud`` is always checked.
+    """
+    baud = getattr(transport, "baudrate", None)
+    if not isinstance(baud, int):
+        return None
+    spec = parse_connection_string(conn)
+    if (spec.kind == "serial" and not spec.is_url and spec.baud is None and explicit_baud is None
+            and spec.path is not None and is_usb_cdc(spec.path)):
+        return None
+    return baud
 
 
 def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
