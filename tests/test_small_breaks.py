@@ -105,6 +105,18 @@ def test_a_config_path_of_dev_zero_is_refused_quickly(no_link: None, capsys: pyt
     assert "/dev/zero" in err and "larger than" in err
 
 
+def test_a_waypoint_file_of_dev_zero_is_refused(tmp_path: Path) -> None:
+    from quadii.errors import ConfigError
+    from quadii.trajectory.waypoints import load_waypoints
+
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
+    link = tmp_path / "path.csv"
+    link.symlink_to("/dev/zero")
+    with pytest.raises(ConfigError, match="larger than"):
+        load_waypoints(link)
+
+
 def test_a_log_path_of_dev_zero_is_refused_quickly() -> None:
     if not Path("/dev/zero").exists():
         pytest.skip("no /dev/zero")

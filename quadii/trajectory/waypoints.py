@@ -65,13 +65,14 @@ and what was expected.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadii.configio import ConfigNode, as_number
+from quadii.configio import MAX_CONFIG_BYTES, ConfigNode, as_number, read_capped
 from quadii.errors import ConfigError
 from quadii.rotation import wrap_pi
 from quadii.trajectory.base import TrajectoryBase, as_vec3, check_finite
@@ -372,8 +373,9 @@ def _csv_number(path: Path, row: int, column: str, text: str) -> float:
 def _load_csv(path: Path) -> tuple[list[Waypoint], list[str], dict[str, str]]:
     """Waypoints, a label per waypoint (``row N``) and the header's name for each field."""
     try:
-        with path.open(newline="", encoding="utf-8") as f:
-            lines = list(enumerate(f, start=1))
+        # capped like every config read: a path of /dev/zero must not be read without bound
+        text = read_capped(path, MAX_CONFIG_BYTES, "waypoint file").decode("utf-8")
+        lines = list(enumerate(io.StringIO(text, newline=""), start=1))
     except FileNotFoundError as err:
         raise ConfigError(f"{path}: file not found") from err
     except (OSError, UnicodeDecodeError, ValueError) as err:   # ValueError: a NUL in the path
