@@ -112,7 +112,9 @@ def _sim(args: argparse.Namespace) -> int:
         if value is not None and not (math.isfinite(value) and value > 0.0):
             raise ConfigError(f"{option} {value}: expected a finite number > 0")
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
-    scenario = load_scenario(args.scenario, seed=args.seed)
+    from quadii.configio import find_config
+
+    scenario = load_scenario(find_config(args.scenario, "scenarios", "--scenario"), seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
     from link.faults import fault_rngs, parse_fault_overrides
     from link.transport import FaultyTransport, Transport

@@ -205,7 +205,7 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         if code is not None and code != 0:
             # it died on its own: say why (its stderr), or the flight's own error is all one sees
             err.seek(0)
-            text = err.read().decode(errors="replace").strip()
+            text = printable(err.read()[-4096:].decode(errors="replace").strip())   # its last words, one line
             print(f"quadii fly: the simulated vehicle exited with code {code}" + (f": {text}" if text else ""),
                   file=sys.stderr)
         if code is None:
