@@ -332,7 +332,7 @@ def test_two_concurrent_default_logged_flights_both_fly(tmp_path: Path) -> None:
     procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outs = [p.communicate(timeout=240) for p in procs]
-    for p, (out, err) in zip(procs, outs, strict=True):
+    for p, (_out, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err
     paths = {json.loads(out)["log_path"] for out, _ in outs}
     assert len(paths) == 2 and all(Path(tmp_path, p).is_file() for p in paths), paths
