@@ -87,6 +87,16 @@ def _controller_ref(scenario_path: str) -> str:
     return f"controller: {ref}"
 
 
+def _check_sim_numbers(args: argparse.Namespace) -> None:
+    """``quadii sim``'s numbers: a finite factor / time > 0 (inf and nan are refused, not run)."""
+    if args.read_every < 1:
+        raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
+    for option, value in (("--speed", args.speed), ("--duration", args.duration),
+                          ("--offboard-timeout", args.offboard_timeout)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"{option} {value}: expected a finite number > 0")
+
+
 def _sim(args: argparse.Namespace) -> int:
     import threading
 
@@ -105,12 +115,7 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
 
-    if args.read_every < 1:
-        raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
-    for option, value in (("--speed", args.speed), ("--duration", args.duration),
-                          ("--offboard-timeout", args.offboard_timeout)):
-        if value is not None and not (math.isfinite(value) and value > 0.0):
-            raise ConfigError(f"{option} {value}: expected a finite number > 0")
+    _check_sim_numbers(args)
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     from quadii.configio import find_config
 

@@ -288,17 +288,7 @@ def run_fly(args: argparse.Namespace) -> int:
     elif args.sim_fault:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
-    log_path, default_log = resolve_log_path(args.log, nominal.name) if not args.no_log else (None, False)
-    reserved = None
-    if log_path is not None:
-        def check(path: Path) -> None:
-            check_log_path(path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
-
-        if default_log:    # the default name is taken at once: another flight this second takes the next one
-            reserved = reserve_log_name(log_path, check)
-            log_path = reserved.path
-        else:
-            check(log_path)
+    log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
         if reserved is not None:
             stack.callback(reserved.release)
@@ -400,6 +390,27 @@ def budget_baud(conn: str, explicit_baud: int | None, transport: object) -> int 
             and spec.path is not None and is_usb_cdc(spec.path)):
         return None
     return baud
+
+
+def _prepare_log(args: argparse.Namespace, config: GroundConfig, nominal: VehicleParams
+                 ) -> tuple[Path | None, bool, ReservedLog | None]:
+    """The log path (None: --no-log), whether it is the default one, and its reservation.
+
+    Checked before anything connects (:func:`check_log_path`); the default name is taken at once,
+    so another flight started in the same second takes the next one.
+    """
+    if args.no_log:
+        return None, False, None
+    log_path, default_log = resolve_log_path(args.log, nominal.name)
+
+    def check(path: Path) -> None:
+        check_log_path(path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
+
+    if not default_log:
+        check(log_path)
+        return log_path, False, None
+    reserved = reserve_log_name(log_path, check)
+    return reserved.path, True, reserved
 
 
 def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
