@@ -176,6 +176,20 @@ def test_the_status_view_escapes_event_text() -> None:
     assert "\x1b" not in out.getvalue() and "\\x1b[2Jgone" in out.getvalue()
 
 
+def test_an_event_is_one_line_when_stderr_is_not_a_terminal() -> None:
+    """Was: rich cut events at 80 columns, mid-sentence, in a file or a pipe."""
+    import io
+
+    from quadii.ground.flight import FlightEvent
+    from quadii.ground.status import StatusView
+
+    out = io.StringIO()
+    text = "geofence: position (3.21, 0.10, 1.00) m outside the box [-3.0, -3.0, -0.5] .. [3.0, 3.0, 3.0] m " \
+           "for 3 samples -> land in place from the measured state"
+    StatusView(live=False, stream=out).event(FlightEvent(0.0, 1.0, "failsafe", text))
+    assert out.getvalue().count("\n") == 1 and text in out.getvalue()
+
+
 # ------------------------------------------------------------------ damaged logs
 
 def _flipped(tmp_path: Path, seed: int) -> Path:
@@ -292,6 +306,11 @@ def test_the_summary_gives_the_m_b_estimate_with_its_unit_and_the_truth(capsys: 
     fly_command._print_summary(_summary(mb_true=math.nan))          # a real vehicle: no truth to show
     out = capsys.readouterr().out
     assert "kg rad^2/(N s^2)" in out and "true" not in out
+
+
+def test_the_summary_says_what_to_do_next_with_the_log(capsys: pytest.CaptureFixture[str]) -> None:
+    fly_command._print_summary(_summary(log_path="logs/f.mcap", log_written=10, log_dropped=0))
+    assert "next: quadii plot logs/f.mcap" in capsys.readouterr().out
 
 
 def test_a_failed_run_says_why_there_is_no_score(capsys: pytest.CaptureFixture[str]) -> None:

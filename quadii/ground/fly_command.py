@@ -581,6 +581,10 @@ def _print_summary(s: dict[str, object]) -> None:
              _log_line(s)]
     if s.get("link_error"):
         lines.append(f"link: {s['link_error']} (reopened {s.get('link_reopens', 0)} time(s))")
+    path = s.get("log_path")
+    if path and not s.get("log_error"):
+        lines.append(f"next: quadii plot {path} (the paper's figures), quadii log info {path}, "
+                     f"quadii replay {path}")
     print("\n".join(printable(line) for line in lines))     # failsafe reasons may quote the vehicle
 
 

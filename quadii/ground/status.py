@@ -54,8 +54,9 @@ class StatusView:
         tv = f"{ev.t_vehicle:8.2f}" if ev.t_vehicle is not None else "       -"
         style = {"failsafe": "bold yellow", "error": "bold red", "phase": "bold cyan"}.get(ev.kind, "")
         # an event's text may quote the vehicle (STATUSTEXT, reasons): never raw on the terminal
+        # soft_wrap: one event, one line, also when stderr is a file or a pipe (rich would cut it at 80 columns)
         self.console.print(f"[{tv} s] {ev.kind:<10} {printable(ev.text)}", style=style, highlight=False,
-                           markup=False)
+                           markup=False, soft_wrap=True)
 
     def tick(self, d: FlightDirector) -> None:
         if self._live is None:
