@@ -6,6 +6,7 @@ silent fallback. In-process through ``quadii.cli.main`` where no process or link
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -355,3 +356,20 @@ def test_two_concurrent_default_logged_flights_both_fly(tmp_path: Path) -> None:
         assert p.returncode == 0, err
     paths = {json.loads(out)["log_path"] for out, _ in outs}
     assert len(paths) == 2 and all(Path(tmp_path, p).is_file() for p in paths), paths
+
+
+# ------------------------------------------------------------------ progress of the slow tools (#13)
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_plot_and_export_say_what_they_do_at_a_terminal(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Was: 7-11 s without a word."""
+    err = _Terminal()
+    monkeypatch.setattr(sys, "stderr", err)
+    assert main(["plot", str(SAMPLE), "-o", str(tmp_path / "plots")]) == 0
+    assert f"quadii plot: reading {SAMPLE}" in err.getvalue() and "drawing the figures" in err.getvalue()
+    assert main(["log", "export", str(SAMPLE), "--csv", str(tmp_path / "csv"), "--topic", "/ground/phase"]) == 0
+    assert f"quadii log export: reading {SAMPLE}" in err.getvalue()

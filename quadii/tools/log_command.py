@@ -575,6 +575,8 @@ def run_log(args: argparse.Namespace) -> int:
             return exitcodes.BAD_INPUT
         return exitcodes.OK if info.clean else exitcodes.RUN_FAILED    # 1: cut short (log recover)
     if cmd == "export":
+        if sys.stderr.isatty():     # seconds for a long flight: say so at a terminal (a script's stderr stays clean)
+            print(f"quadii log export: reading {args.log} ...", file=sys.stderr, flush=True)
         problems: list[str] = []
         written = export_csv(args.log, args.csv, topics=args.topic, binary=args.bytes, problems=problems)
         print(f"quadii log export: {len(written)} CSV file(s) in {args.csv}")

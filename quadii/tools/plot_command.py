@@ -699,16 +699,31 @@ def plot_logs(paths: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLik
 
 
 def _plot(paths: Sequence[str | os.PathLike[str]], out_dir: str | os.PathLike[str] | None, fmt: str, *,
-          time_origin: str, max_points: int) -> PlotResult:
+          time_origin: str, max_points: int, progress: Callable[[str], None] | None = None) -> PlotResult:
+    """``progress``, if given, hears what is being done (reading each log, drawing): plotting a long
+    flight takes seconds, and the operator must not wonder whether anything happens."""
     if isinstance(paths, str | os.PathLike):
         paths = [paths]
     if not paths:
         raise PlotInputError("no flight log to plot")
     if fmt not in FORMATS:
         raise PlotInputError(f"unknown figure format {fmt!r} (expected one of {', '.join(FORMATS)})")
-    flights = [load_flight(p) for p in paths]
-    return plot_flights(flights, default_out_dir(paths) if out_dir is None else out_dir, fmt,
-                        time_origin=time_origin, max_points=max_points)
+    flights = []
+    for p in paths:
+        if progress is not None:
+            progress(f"reading {p}{_size_text(p)}")
+        flights.append(load_flight(p))
+    target = default_out_dir(paths) if out_dir is None else out_dir
+    if progress is not None:
+        progress(f"drawing the figures into {target}")
+    return plot_flights(flights, target, fmt, time_origin=time_origin, max_points=max_points)
+
+
+def _size_text(path: str | os.PathLike[str]) -> str:
+    try:
+        return f" ({os.stat(path).st_size / 1e6:.1f} MB)"
+    except OSError:
+        return ""         # load_flight says what is wrong with it
 
 
 def add_plot_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -736,8 +751,13 @@ def run_plot(args: argparse.Namespace) -> int:
     Raises:
         PlotInputError: bad input (one line; the command line turns it into exit code 2).
     """
+    def progress(text: str) -> None:
+        print(f"quadii plot: {text} ...", file=sys.stderr, flush=True)
+
+    # progress for the operator at a terminal; a script's stderr keeps only notes and the one-line error
     result = _plot(args.logs, args.out_dir, args.format, time_origin=getattr(args, "time_origin", "takeoff"),
-                   max_points=getattr(args, "max_points", MAX_POINTS))
+                   max_points=getattr(args, "max_points", MAX_POINTS),
+                   progress=progress if sys.stderr.isatty() else None)
     for note in result.notes:
         print(f"quadii plot: note: {note}", file=sys.stderr)
     for path in result.files:
