@@ -58,6 +58,7 @@ def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     (["--max-time", "nan"], "--max-time"),           # was: no time limit at all
     (["--max-time", "inf"], "--max-time"),
     (["--max-time", "-1"], "--max-time"),
+    (["--baud", "0"], "--baud"),
 ])
 def test_fly_refuses_non_finite_times(args: list[str], option: str, no_link: None,
                                       capsys: pytest.CaptureFixture[str]) -> None:

@@ -79,8 +79,10 @@ SAMPLE_STEP_S = 0.002
 """Trajectory sampling step, s: five samples per 100 Hz position-loop step, and five per the
 shortest ramp or blend a config may give (``quadii.trajectory.limits.MIN_TIME_S``)."""
 
-MAX_SAMPLES = 400_000
-"""Most trajectory samples taken (about 1 s of CPU); a longer plan is sampled more coarsely."""
+MAX_SAMPLES = 100_000
+"""Most trajectory samples taken (about a second of CPU). A finite trajectory is sampled only up to
+its end (after it, its end point is held with zero derivatives), so only an endless one, whose
+kinds here are smooth sinusoids, is ever sampled more coarsely (past 200 s of flight)."""
 
 V_REF_MPS = 1.0
 """The velocity error by which the adaptation gains are judged, m/s."""
@@ -159,18 +161,20 @@ def _requirement(env: ThrustEnvelope, a: Vec3, j: Vec3) -> str:
 
 def check_trajectory(trajectory: Trajectory, duration_s: float, env: ThrustEnvelope, label: str,
                      hint: str = "") -> None:
-    """Sample ``trajectory`` on [0, duration_s] and refuse it if it leaves ``env``.
+    """Sample ``trajectory`` on [0, duration_s] (to its end if that comes first) and refuse it if it
+    leaves ``env``: every SAMPLE_STEP_S, at most MAX_SAMPLES samples, and the end point itself.
 
     ``label`` names it in the error (``"plan.yaml: trajectory (kind goto)"``); ``hint`` says which
     keys to change. Raises ConfigError (one line) at the first sample out of the envelope.
     """
     if not (math.isfinite(duration_s) and duration_s > 0.0):
         raise ConfigError(f"{label}: flight duration {duration_s!r}: expected a finite number of seconds > 0")
-    n = max(1, min(MAX_SAMPLES, math.ceil(duration_s / SAMPLE_STEP_S)))
-    dt = duration_s / n
+    horizon = min(duration_s, trajectory.duration)     # past a finite end: a hold, nothing to check
+    n = max(1, min(MAX_SAMPLES, math.ceil(horizon / SAMPLE_STEP_S)))
+    dt = horizon / n
     prev = trajectory.sample(0.0)
     for k in range(n + 1):
-        t = k * dt if k < n else duration_s
+        t = k * dt if k < n else horizon
         s = trajectory.sample(t) if k else prev
         need = _requirement(env, s.acceleration, s.jerk)
         if not need and k:

@@ -256,6 +256,8 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
     # a named file that does not exist is an error, never the built-in defaults (a typo would fly on them)
     config = load_ground_config(find_config(args.config, "", "--config"))
     _seconds("--max-time", args.max_time)
+    if args.baud is not None and not 0 < args.baud <= 100_000_000:
+        raise ConfigError(f"--baud {args.baud}: expected a baud rate in bit/s, 1 to 100000000")
     if _seconds("--duration", args.duration) is not None:
         config = replace(config, trajectory_duration_s=args.duration)
     sysid = getattr(args, "vehicle_sysid", None)
