@@ -188,7 +188,7 @@ def _sim(args: argparse.Namespace) -> int:
 def _fmt_cm(values: object) -> str:
     if not isinstance(values, list):
         return "-"
-    return "  ".join(f"{100.0 * float(v):7.2f}" for v in values)
+    return "  ".join(f"{100.0 * float(v):7.2f}" if math.isfinite(float(v)) else "      -" for v in values)
 
 
 def _print_table(s: dict[str, object]) -> None:
@@ -198,10 +198,12 @@ def _print_table(s: dict[str, object]) -> None:
     lines = [
         f"scenario {s['scenario']}  position law {s['position_law']}  attitude law {s['attitude_law']}"
         f"  seed {s['seed']}",
-        f"scored after {s['score_after_s']} s          x        y        z",
+        f"scored after {s['score_after_s']} s          x        y        z"
+        + ("" if isinstance(s["rms_error_m"], list) and all(math.isfinite(float(v)) for v in s["rms_error_m"])
+           else "   (no score: the run ended before the scoring window)"),
         f"  RMS error (cm)       {_fmt_cm(s['rms_error_m'])}",
         f"  max error (cm)       {_fmt_cm(s['max_error_m'])}",
-        f"  m/b estimate         {mb_est:.4g}  (true {mb_true:.4g}, "
+        f"  m/b estimate         {mb_est:.4g} kg rad^2/(N s^2)  (true {mb_true:.4g}, "
         f"{100.0 * (mb_est / mb_true - 1.0):+.1f} %)" if math.isfinite(mb_est) else "  m/b estimate -",
         f"  simulated {s['sim_seconds']:.1f} s in {s['wall_seconds']:.2f} s wall "
         f"({s['realtime_factor']:.0f}x real time)",

@@ -134,6 +134,13 @@ def test_json_output_has_null_where_a_number_is_not_finite() -> None:
     assert json.loads(text) == {"rms": [None, 1.0, None], "mb": None, "n": 3, "s": "x", "nested": {"t": [None]}}
 
 
+def test_simulate_table_says_why_there_is_no_score(capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: "RMS error (cm)  nan  nan  nan" and an m/b without its unit."""
+    assert main(["simulate", "paper-case1", "--duration", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "nan" not in out and "no score" in out and "kg rad^2/(N s^2)" in out, out
+
+
 def test_simulate_json_is_strict_json(capsys: pytest.CaptureFixture[str]) -> None:
     """A run too short to score has no RMS: null, not NaN (which no JSON parser must accept)."""
     assert main(["simulate", "paper-case1", "--duration", "0.5", "--json"]) == 0
