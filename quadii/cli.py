@@ -138,7 +138,8 @@ def _sim(args: argparse.Namespace) -> int:
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)
     runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed,
-                              realtime_chunk_steps=args.read_every)
+                              realtime_chunk_steps=args.read_every,
+                              console=None if args.quiet else (lambda text: print(f"quadii sim: {text}", flush=True)))
     if signing is not None:
         enable_signing(runner.codec, signing, VEHICLE_UNSIGNED_OK)
         autopilot.require_signed = True
@@ -260,6 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "times in simulated s (see link/faults.py)")
     from link.signing import add_signing_args
     add_signing_args(veh)
+    veh.add_argument("--quiet", action="store_true",
+                     help="no console events (armed, mode changes, failsafes, status texts) during the run")
     veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 

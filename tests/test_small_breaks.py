@@ -381,3 +381,35 @@ def test_plot_and_export_say_what_they_do_at_a_terminal(tmp_path: Path, monkeypa
     assert f"quadii plot: reading {SAMPLE}" in err.getvalue() and "drawing the figures" in err.getvalue()
     assert main(["log", "export", str(SAMPLE), "--csv", str(tmp_path / "csv"), "--topic", "/ground/phase"]) == 0
     assert f"quadii log export: reading {SAMPLE}" in err.getvalue()
+
+
+# ------------------------------------------------------------------ quadii sim's console (#13)
+
+def test_the_sim_vehicle_prints_console_events_as_px4_sitl_does() -> None:
+    """Was: nothing at all during a flight."""
+    from link.codec import MavlinkCodec
+    from link.messages import CommandLong, MavCmd
+    from link.modes import PX4_MODES
+    from link.transport import loopback_pair
+    from quadii.sim.scenario import load_scenario
+    from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
+    from quadii.simvehicle.runner import SimVehicleRunner
+
+    ap = SimAutopilot(SimulatedWorld(load_scenario(ROOT / "configs" / "scenarios" / "paper-case1.yaml")),
+                      SimVehicleConfig())
+    lines: list[str] = []
+    vehicle_end, ground_end = loopback_pair()
+    ground = MavlinkCodec(255, 190)
+    runner = SimVehicleRunner(vehicle_end, ap, lockstep=True, console=lines.append)
+    runner.run(duration_s=0.1)
+    assert lines == []                                   # nothing happened: nothing said
+    ground_end.send(ground.encode_all([CommandLong(1, 1, MavCmd.COMPONENT_ARM_DISARM, 0, 1.0, 0, 0, 0, 0, 0, 0)]))
+    runner.run(duration_s=0.1)
+    offboard = PX4_MODES["OFFBOARD"]                     # no setpoints streamed: refused
+    ground_end.send(ground.encode_all([CommandLong(1, 1, MavCmd.DO_SET_MODE, 0, 1.0, float(offboard[0]),
+                                                   float(offboard[1]), 0, 0, 0, 0)]))
+    runner.run(duration_s=0.1)
+    text = "\n".join(lines)
+    assert "] armed" in text and "INFO: Armed by external command" in text, text
+    assert "CRITICAL: Switching to Offboard rejected" in text, text

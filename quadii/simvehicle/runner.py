@@ -53,12 +53,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from link.codec import MavlinkCodec
-from link.messages import Message
+from link.messages import Message, StatusText
+from link.modes import PX4_MODES
 from link.transport import Transport
 from quadii.errors import LinkError
 from quadii.simvehicle.autopilot import SimAutopilot
 
 log = logging.getLogger(__name__)
+
+#: PX4 (main, sub) mode -> its name, for the console
+_MODE_NAMES = {mode: name for name, mode in PX4_MODES.items()}
 
 #: Fall this far behind real time (s) and the runner stops trying to catch up.
 MAX_LAG_S = 0.05
@@ -93,12 +97,16 @@ class SimVehicleRunner:
             its content is known already (see the module docstring).
         realtime_chunk_steps: in real time (``lockstep=False``), read the link every this many
             physics steps (1: every step); telemetry still leaves at its own step.
+        console: if given, hears the vehicle's console events as PX4 SITL prints them: every
+            STATUSTEXT it sends, and changes of armed state, mode and failsafe (one line each,
+            with the simulated time).
     """
 
     def __init__(self, transport: Transport, autopilot: SimAutopilot, *, lockstep: bool = False,
                  speed: float = 1.0, lockstep_timeout_s: float = 0.1,
                  clock: Callable[[], float] = time.monotonic, pipeline: bool = True,
-                 realtime_chunk_steps: int = REALTIME_CHUNK_STEPS) -> None:
+                 realtime_chunk_steps: int = REALTIME_CHUNK_STEPS,
+                 console: Callable[[str], None] | None = None) -> None:
         if not (math.isfinite(speed) and speed > 0.0):
             raise ValueError(f"speed = {speed!r}: expected a finite factor > 0")
         if realtime_chunk_steps < 1:
@@ -119,8 +127,34 @@ class SimVehicleRunner:
         self._locked = False                          # lockstep engaged (the ground answers)
         self._wall0 = 0.0                             # real-time pacing: wall s at step _steps0
         self._steps0 = 0
+        self.console = console
+        self._console_state = self._state()
+
+    def _state(self) -> tuple[bool, tuple[int, int], bool]:
+        ap = self.autopilot
+        return ap.armed, ap.mode, ap.failsafe
+
+    def _console_events(self) -> None:
+        """Tell ``console`` what the vehicle says (STATUSTEXT) and what changed (arming, mode, failsafe)."""
+        assert self.console is not None
+        t = self.autopilot.t
+        for m in self._out:
+            if isinstance(m, StatusText):
+                self.console(f"[{t:8.2f} s] {m.severity_name}: {m.text}")
+        state = self._state()
+        if state != self._console_state:
+            (armed0, mode0, fs0), (armed, mode, fs) = self._console_state, state
+            if armed != armed0:
+                self.console(f"[{t:8.2f} s] {'armed' if armed else 'disarmed'}")
+            if mode != mode0:
+                self.console(f"[{t:8.2f} s] mode {_MODE_NAMES.get(mode0, mode0)} -> {_MODE_NAMES.get(mode, mode)}")
+            if fs != fs0:
+                self.console(f"[{t:8.2f} s] failsafe {'on' if fs else 'cleared'}")
+            self._console_state = state
 
     def _flush(self) -> None:
+        if self.console is not None:
+            self._console_events()
         if self._out:
             data = self.codec.encode_all(self._out)
             self.stats.frames_out += len(self._out)
