@@ -16,6 +16,7 @@ import logging
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -97,9 +98,29 @@ def _check_sim_numbers(args: argparse.Namespace) -> None:
             raise ConfigError(f"{option} {value}: expected a finite number > 0")
 
 
-def _sim(args: argparse.Namespace) -> int:
-    import threading
+def _watch_parent(parent: int, stop: threading.Event) -> None:
+    """Set ``stop`` once the process that started us is gone (even by SIGKILL), checked every 0.5 s.
 
+    ``parent``: its pid as it gave it (``--stop-with-parent PID``), or 0 for our parent now. With
+    the pid given, a parent that died while we were still starting is noticed too (we were
+    re-parented before we could look). ``quadii fly --sim`` also has the kernel end us with it
+    (PR_SET_PDEATHSIG); this is the portable fallback.
+    """
+    expected = parent or os.getppid()
+    if os.getppid() != expected:
+        raise QuadiiError(f"the process that started this vehicle ({expected}) is gone: not starting")
+
+    def watch() -> None:
+        # the ground that started us died: the vehicle's own failsafe has had its chance;
+        # do not linger as an orphan
+        while not stop.wait(0.5):
+            if os.getppid() != expected:
+                stop.set()
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _sim(args: argparse.Namespace) -> int:
     from link.signing import (
         VEHICLE_UNSIGNED_OK,
         SignedPeerCheck,
@@ -116,6 +137,9 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle.runner import SimVehicleRunner
 
     _check_sim_numbers(args)
+    stop = threading.Event()
+    if args.stop_with_parent is not None:
+        _watch_parent(args.stop_with_parent, stop)
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     from quadii.configio import find_config
 
@@ -149,20 +173,8 @@ def _sim(args: argparse.Namespace) -> int:
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
           f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
           "Ctrl-C to stop", flush=True)
-    stop = threading.Event()
     gc.collect()
     gc.freeze()      # long-lived objects out of the collector's way (shorter pauses in the loop)
-    if args.stop_with_parent:
-        parent = os.getppid()
-
-        def watch_parent() -> None:
-            # the ground that started us died (even by SIGKILL): the vehicle's own failsafe has
-            # had its chance; do not linger as an orphan
-            while not stop.wait(0.5):
-                if os.getppid() != parent:
-                    stop.set()
-
-        threading.Thread(target=watch_parent, daemon=True).start()
     code = exitcodes.OK
     try:
         runner.run(duration_s=args.duration, stop=stop)
@@ -263,7 +275,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_signing_args(veh)
     veh.add_argument("--quiet", action="store_true",
                      help="no console events (armed, mode changes, failsafes, status texts) during the run")
-    veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
+    veh.add_argument("--stop-with-parent", nargs="?", type=int, const=0, metavar="PID", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 
     from quadii.ground.fly_command import add_fly_parser

@@ -6,6 +6,7 @@ silent fallback. In-process through ``quadii.cli.main`` where no process or link
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import math
@@ -413,3 +414,48 @@ def test_the_sim_vehicle_prints_console_events_as_px4_sitl_does() -> None:
     text = "\n".join(lines)
     assert "] armed" in text and "INFO: Armed by external command" in text, text
     assert "CRITICAL: Switching to Offboard rejected" in text, text
+
+
+# ------------------------------------------------------------------ the simulated vehicle dies with fly (#13)
+
+def _children(pid: int) -> list[int]:
+    out: list[int] = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        with contextlib.suppress(OSError):
+            out += [int(c) for c in Path(f"/proc/{pid}/task/{task}/children").read_text().split()]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="reads children from /proc (Linux)")
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_the_simulated_vehicle_dies_with_fly_in_its_first_second(sig: str) -> None:
+    """Was: SIGTERM (or SIGKILL) to fly --sim while the child started left it running, orphaned, with no limit."""
+    import signal
+
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--no-log",
+                             "--duration", "5"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids: list[int] = []
+    deadline = time.monotonic() + 60
+    while not kids and time.monotonic() < deadline and proc.poll() is None:
+        kids = _children(proc.pid)
+        time.sleep(0.005)
+    assert kids, "fly --sim started no vehicle"
+    os.kill(proc.pid, getattr(signal, sig))      # the child is still starting (imports, scenario)
+    proc.wait(timeout=30)
+    try:
+        end = time.monotonic() + 5.0
+        while _alive(kids[0]) and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not _alive(kids[0]), f"the simulated vehicle {kids[0]} outlived quadii fly ({sig})"
+    finally:
+        if _alive(kids[0]):
+            os.kill(kids[0], signal.SIGKILL)

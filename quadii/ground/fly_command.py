@@ -177,7 +177,7 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
     """
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
-           "--scenario", scenario, "--stop-with-parent"]
+           "--scenario", scenario, "--stop-with-parent", str(os.getpid())]
     key_dir = tempfile.TemporaryDirectory(prefix="quadii-key-") if signing_key is not None else None
     if key_dir is not None and signing_key is not None:
         key_path = Path(key_dir.name) / "signing.key"
@@ -196,7 +196,8 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
     out = tempfile.TemporaryFile()  # noqa: SIM115 (its banner says it listens; closed below)
     # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
-    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True)
+    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True,
+                             preexec_fn=_die_with_parent(os.getpid()))   # before any thread of ours starts
     try:
         wait_until_listening(child, out, err)
         yield f"udpout:127.0.0.1:{port}"
@@ -219,6 +220,25 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         out.close()
         if key_dir is not None:
             key_dir.cleanup()
+
+
+def _die_with_parent(parent: int) -> Callable[[], None] | None:
+    """Linux: a ``preexec_fn`` that has the kernel send the child SIGTERM when we die, SIGKILL
+    included (PR_SET_PDEATHSIG), and ends it at once if we are already gone. Elsewhere None: the
+    child's own ``--stop-with-parent`` watch is the fallback (within 0.5 s)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl      # looked up before the fork
+    pr_set_pdeathsig = 1
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:        # we died between the fork and the prctl
+            os._exit(1)
+
+    return preexec
 
 
 def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO[bytes],
