@@ -323,6 +323,21 @@ def test_the_summary_says_what_to_do_next_with_the_log(capsys: pytest.CaptureFix
     assert "next: quadii plot logs/f.mcap" in capsys.readouterr().out
 
 
+def test_the_battery_voltage_is_shown(capsys: pytest.CaptureFixture[str]) -> None:
+    """Was: not shown anywhere (only the preflight's refusal mentioned it)."""
+    fly_command._print_summary(_summary(battery_v=3.871))
+    assert "battery: 3.87 V" in capsys.readouterr().out
+    from types import SimpleNamespace
+
+    from quadii.ground.status import StatusView
+
+    director = SimpleNamespace(last_state=None, last_reference=None, last_setpoint=None, phase=SimpleNamespace(
+        value="trajectory"), mode_name="OFFBOARD", armed=True, last_command=None, law="ii", rtt_s=None,
+        record=SimpleNamespace(failsafes=[]), battery_v=3.871)
+    rows = StatusView(live=False, stream=io.StringIO()).table(director).columns   # type: ignore[arg-type]
+    assert "battery" in list(rows[0].cells) and "3.87 V" in list(rows[1].cells)
+
+
 def test_a_failed_run_says_why_there_is_no_score(capsys: pytest.CaptureFixture[str]) -> None:
     """Was: "RMS    -      -      -" without a word why."""
     fly_command._print_summary(_summary(outcome="preflight_failed", exit_code=5, rms_error_m=[math.nan] * 3,

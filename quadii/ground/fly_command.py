@@ -382,6 +382,7 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
+        summary["battery_v"] = getattr(director, "battery_v", None)    # the last SYS_STATUS voltage, V
         summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
         summary["trajectory_steps"] = director.record.trajectory_steps
         if args.json:
@@ -594,10 +595,17 @@ def _mb_line(s: dict[str, object]) -> str:
     return line + law
 
 
+def _battery_line(volts: object) -> str:
+    if isinstance(volts, float) and math.isfinite(volts):
+        return f"battery: {volts:.2f} V at the end (the vehicle's SYS_STATUS)"
+    return "battery: - (the vehicle reported none)"
+
+
 def _print_summary(s: dict[str, object]) -> None:
     lines = [f"outcome: {s['outcome']} (exit code {s['exit_code']})",
              *_score_lines(s),
              _mb_line(s),
+             _battery_line(s.get("battery_v")),
              f"failsafes: {_failsafe_kinds(s['failsafes'])}",
              _signing_line(s.get("signing")),
              _log_line(s)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -19,6 +20,10 @@ def _v(values: tuple[float, ...] | None, scale: float = 1.0, fmt: str = "{:+.3f}
     if values is None:
         return "-"
     return " ".join(fmt.format(scale * v) for v in values)
+
+
+def _volts(v: float | None) -> str:
+    return f"{v:.2f} V" if isinstance(v, float) and math.isfinite(v) else "-"
 
 
 class StatusView:
@@ -80,6 +85,7 @@ class StatusView:
             ("position (m, ENU)", _v(s.position if s else None)),
             ("error (cm)", _v(err, 100.0, "{:+6.2f}")),
             ("thrust (0..1)", f"{sp.thrust:.3f}" if sp else "-"),
+            ("battery", _volts(getattr(d, "battery_v", None))),
             ("m/b estimate", f"{d.last_command.mb_estimate:.4g}" if d.last_command else "-"),
             ("position law", d.law),
             ("link RTT", f"{1000 * d.rtt_s:.1f} ms" if d.rtt_s is not None else "-"),
