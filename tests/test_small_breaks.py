@@ -247,6 +247,17 @@ def test_log_info_on_magic_and_garbage_is_not_success(tmp_path: Path, capsys: py
     assert "nothing readable after the MCAP magic" in capsys.readouterr().err
 
 
+def test_log_info_on_a_log_cut_short_reports_it_and_exits_1(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """A crash-cut log is not damaged: it reads up to the cut (exit 1 says it was not closed cleanly)."""
+    data = SAMPLE.read_bytes()
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(data[: len(data) // 2])
+    assert main(["log", "info", str(path)]) == 1
+    captured = capsys.readouterr()
+    assert "closed cleanly: NO" in captured.out and "log recover" in captured.out and captured.err == ""
+
+
 def test_serve_refuses_a_damaged_log(tmp_path: Path) -> None:
     path = tmp_path / "garbage.mcap"
     path.write_bytes(MAGIC + b"\x01" * 300)

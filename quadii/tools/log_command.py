@@ -12,7 +12,9 @@
   second: a lockstep flight runs faster than the wall clock), the flight phases and failsafes,
   the messages the writer dropped (its own ``/ground/log_stats`` count and the gaps in the MCAP
   sequence numbers), whether the file was closed cleanly, and for imported logs what could not be
-  mapped.
+  mapped. Exit code 0: closed cleanly; 1: cut short (a crash; ``recover`` completes it); 2: damaged
+  (nothing readable after the magic, a corrupt chunk, undecodable messages), with one line on stderr.
+* ``export`` of a damaged log writes what it could read, then says so on stderr (exit code 2).
 * ``export``: one CSV per topic in DIR (``/vehicle/local_position`` ->
   ``vehicle_local_position.csv``), columns ``log_time_ns``, ``log_time_s`` (Unix s) and the
   payload flattened: nested objects as ``pose.position.x``, 3-vectors as ``.x .y .z``
@@ -535,7 +537,7 @@ def add_log_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ign
     sub.required = True
 
     info = sub.add_parser("info", help="duration, vehicle, controller, topics with counts and rates, phases, "
-                                       "failsafes, drops, clean close")
+                                       "failsafes, drops, clean close (exit code 0 clean, 1 cut short, 2 damaged)")
     info.add_argument("log", help="flight log (.mcap)")
     info.add_argument("--json", action="store_true", help="print one JSON object")
 
