@@ -324,9 +324,9 @@ def test_the_summary_gives_the_m_b_estimate_with_its_unit_and_the_truth(capsys: 
     fly_command._print_summary(_summary())
     out = capsys.readouterr().out
     assert "m/b estimate 1.2e+05 kg rad^2/(N s^2) (true 1.348e+05, -11.0 %)" in out, out
-    fly_command._print_summary(_summary(mb_true=math.nan))          # a real vehicle: no truth to show
+    fly_command._print_summary(_summary(mb_true=math.nan, mb_nominal=1.5e5))   # a real vehicle: no truth
     out = capsys.readouterr().out
-    assert "kg rad^2/(N s^2)" in out and "true" not in out
+    assert "kg rad^2/(N s^2) (-20.0 % from the nominal 1.5e+05)" in out and "true" not in out, out
 
 
 def test_the_summary_says_what_to_do_next_with_the_log(capsys: pytest.CaptureFixture[str]) -> None:

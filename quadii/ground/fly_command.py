@@ -383,6 +383,7 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
         summary["battery_v"] = getattr(director, "battery_v", None)    # the last SYS_STATUS voltage, V
+        summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
         summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
         summary["trajectory_steps"] = director.record.trajectory_steps
         if args.json:
@@ -590,8 +591,11 @@ def _mb_line(s: dict[str, object]) -> str:
     if not isinstance(est, float) or not math.isfinite(est):
         return f"m/b estimate: - (the position law never ran){law}"
     line = f"m/b estimate {est:.4g} {MB_UNIT}"
+    nominal = s.get("mb_nominal")
     if isinstance(true, float) and math.isfinite(true) and true > 0:
         line += f" (true {true:.4g}, {100.0 * (est / true - 1.0):+.1f} %)"
+    elif isinstance(nominal, float) and nominal > 0:     # a real vehicle: the truth is unknown
+        line += f" ({100.0 * (est / nominal - 1.0):+.1f} % from the nominal {nominal:.4g})"
     return line + law
 
 
