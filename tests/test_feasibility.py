@@ -162,3 +162,27 @@ def test_the_shipped_controller_passes_at_the_shipped_rates() -> None:
 def test_a_non_finite_flight_duration_is_refused() -> None:
     with pytest.raises(ConfigError, match="finite"):
         check_trajectory(named_trajectory("hover"), math.inf, _envelope(), "hover")
+
+
+def test_a_take_off_too_steep_for_the_vehicle_names_takeoff_speed_mps(tmp_path: Path, no_link: None,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    ground = tmp_path / "ground.yaml"
+    ground.write_text("takeoff_speed_mps: 5.0\n")
+    high = tmp_path / "high.yaml"
+    high.write_text("kind: hover\nposition_m: [0, 0, 2.5]\n")
+    code = main(["fly", "--sim", "--config", str(ground), "--trajectory", str(high), "--no-log"])
+    err = _one_line(capsys)
+    assert code == 2 and str(ground) in err and "takeoff_speed_mps = 5" in err, err
+
+
+@pytest.mark.parametrize("spec", [*NAMED_TRAJECTORIES, *(p.stem for p in SHIPPED_TRAJECTORIES)])
+def test_fly_accepts_every_shipped_trajectory_with_the_shipped_configs(spec: str) -> None:
+    import argparse
+
+    from quadii.ground.fly_command import add_fly_parser
+
+    parser = argparse.ArgumentParser()
+    add_fly_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["fly", "--sim", "--trajectory", spec])
+    config, _nominal, _controller, trajectory = fly_command._load(args)     # runs check_feasible
+    assert trajectory.duration > 0 and config.takeoff_speed_mps > 0

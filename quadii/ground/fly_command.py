@@ -57,7 +57,14 @@ from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR, load_scenario
 from quadii.simvehicle import READY_BANNER
-from quadii.trajectory import NAMED_TRAJECTORIES, StartFromState, Trajectory, load_trajectory, named_trajectory
+from quadii.trajectory import (
+    NAMED_TRAJECTORIES,
+    GoTo,
+    StartFromState,
+    Trajectory,
+    load_trajectory,
+    named_trajectory,
+)
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
 DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
@@ -145,10 +152,19 @@ def check_feasible(args: argparse.Namespace, config: GroundConfig, nominal: Vehi
 
     The trajectory is checked as the director flies it after the take-off: from rest at its
     start (a 3 s :class:`StartFromState` blend), for ``--duration`` or its length (an endless one
-    for ``trajectory_duration_s``). The take-off itself is timed by ``takeoff_speed_mps``.
+    for ``trajectory_duration_s``); the take-off as it is timed by ``takeoff_speed_mps`` (a
+    minimum-jerk climb of at least 2 s from the ground below the start).
     """
     env = check_controller(controller, nominal, config.telemetry_hz, str(args.controller_config))
     start = trajectory.sample(0.0)
+    # the take-off as the director times it, from the ground below the start (where the vehicle
+    # is, it does not know before it connects): a steep climb at a high takeoff_speed_mps
+    climb = max(start.position[2], 0.0)
+    t_climb = max(2.0, climb / config.takeoff_speed_mps)
+    ground = (start.position[0], start.position[1], 0.0)
+    check_trajectory(GoTo(ground, start.position, t_climb), t_climb, env,
+                     f"{args.config}: takeoff_speed_mps = {config.takeoff_speed_mps:g} (a take-off of "
+                     f"{climb:.2f} m in {t_climb:.2f} s)", "a lower takeoff_speed_mps")
     plan = StartFromState(trajectory, start.position, (0.0, 0.0, 0.0), None, blend_s=3.0)
     duration = args.duration or (trajectory.duration if math.isfinite(trajectory.duration)
                                  else config.trajectory_duration_s)
