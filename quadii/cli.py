@@ -10,18 +10,23 @@ Every error a user can cause ends in one line on stderr and an exit code from
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
-import json
 import logging
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-from quadii import __version__, exitcodes
+from quadii import __version__, exitcodes, jsonout
 from quadii.errors import ConfigError, LinkError, QuadiiError
 from quadii.flightlog.errors import LogError
+
+if TYPE_CHECKING:
+    from quadii.sim.scenario import Scenario
 
 log = logging.getLogger("quadii")
 
@@ -30,13 +35,18 @@ CONTROLLER_PAIRS = {"ii": ("ii", "do"), "nominal": ("nominal", "nominal")}
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    from quadii.configio import find_config
     from quadii.sim.closed_loop import ClosedLoopSim
     from quadii.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, seed=args.seed, duration_s=args.duration)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise ConfigError(f"--duration {args.duration}: expected a finite number of seconds > 0")
+    scenario = load_scenario(find_config(args.scenario, "scenarios", "scenario"), seed=args.seed,
+                             duration_s=args.duration)
     if args.controller:
         pos_law, att_law = CONTROLLER_PAIRS[args.controller]
         scenario = scenario.with_laws(pos_law, att_law)
+    check_scenario_feasible(scenario)
     result = ClosedLoopSim(scenario).run()
     summary = {
         "scenario": scenario.name,
@@ -47,15 +57,70 @@ def _simulate(args: argparse.Namespace) -> int:
         **result.summary(),
     }
     if args.json:
-        print(json.dumps(summary, allow_nan=True))
+        print(jsonout.dumps(summary))
     else:
         _print_table(summary)
     return exitcodes.RUN_FAILED if result.diverged else exitcodes.OK
 
 
-def _sim(args: argparse.Namespace) -> int:
-    import threading
+def check_scenario_feasible(scenario: Scenario) -> None:
+    """Refuse a scenario whose gains or trajectory the vehicle cannot fly (quadii.ground.feasibility).
 
+    Its own loop rates judge the gains; the trajectory is sampled as flown (from the initial
+    state) for the scenario's duration. Errors name the scenario and, for gains, its controller file.
+    """
+    from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
+    from quadii.trajectory import StartFromState
+
+    controller_file = f"{scenario.source} (its controller file, {_controller_ref(scenario.source)})"
+    env = check_controller(scenario.controller, scenario.nominal, scenario.rates.position_hz, controller_file,
+                           attitude_hz=scenario.rates.attitude_hz)
+    inner = scenario.trajectory.inner if isinstance(scenario.trajectory, StartFromState) else scenario.trajectory
+    check_trajectory(scenario.trajectory, scenario.duration_s, env,
+                     f"{scenario.source}: trajectory (kind {type(inner).__name__})", kind_hint(inner))
+
+
+def _controller_ref(scenario_path: str) -> str:
+    """What the scenario's ``controller:`` key says (for naming it in errors)."""
+    from quadii.configio import ConfigNode
+
+    ref = ConfigNode.load(scenario_path).raw("controller", "paper-section5.yaml")
+    return f"controller: {ref}"
+
+
+def _check_sim_numbers(args: argparse.Namespace) -> None:
+    """``quadii sim``'s numbers: a finite factor / time > 0 (inf and nan are refused, not run)."""
+    if args.read_every < 1:
+        raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
+    for option, value in (("--speed", args.speed), ("--duration", args.duration),
+                          ("--offboard-timeout", args.offboard_timeout)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ConfigError(f"{option} {value}: expected a finite number > 0")
+
+
+def _watch_parent(parent: int, stop: threading.Event) -> None:
+    """Set ``stop`` once the process that started us is gone (even by SIGKILL), checked every 0.5 s.
+
+    ``parent``: its pid as it gave it (``--stop-with-parent PID``), or 0 for our parent now. With
+    the pid given, a parent that died while we were still starting is noticed too (we were
+    re-parented before we could look). ``quadii fly --sim`` also has the kernel end us with it
+    (PR_SET_PDEATHSIG); this is the portable fallback.
+    """
+    expected = parent or os.getppid()
+    if os.getppid() != expected:
+        raise QuadiiError(f"the process that started this vehicle ({expected}) is gone: not starting")
+
+    def watch() -> None:
+        # the ground that started us died: the vehicle's own failsafe has had its chance;
+        # do not linger as an orphan
+        while not stop.wait(0.5):
+            if os.getppid() != expected:
+                stop.set()
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _sim(args: argparse.Namespace) -> int:
     from link.signing import (
         VEHICLE_UNSIGNED_OK,
         SignedPeerCheck,
@@ -71,10 +136,14 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
 
-    if args.read_every < 1:
-        raise ConfigError(f"--read-every {args.read_every}: expected a number of physics steps >= 1")
+    _check_sim_numbers(args)
+    stop = threading.Event()
+    if args.stop_with_parent is not None:
+        _watch_parent(args.stop_with_parent, stop)
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
-    scenario = load_scenario(args.scenario, seed=args.seed)
+    from quadii.configio import find_config
+
+    scenario = load_scenario(find_config(args.scenario, "scenarios", "--scenario"), seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
     from link.faults import fault_rngs, parse_fault_overrides
     from link.transport import FaultyTransport, Transport
@@ -93,7 +162,8 @@ def _sim(args: argparse.Namespace) -> int:
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)
     runner = SimVehicleRunner(transport, autopilot, lockstep=args.lockstep, speed=args.speed,
-                              realtime_chunk_steps=args.read_every)
+                              realtime_chunk_steps=args.read_every,
+                              console=None if args.quiet else (lambda text: print(f"quadii sim: {text}", flush=True)))
     if signing is not None:
         enable_signing(runner.codec, signing, VEHICLE_UNSIGNED_OK)
         autopilot.require_signed = True
@@ -103,26 +173,19 @@ def _sim(args: argparse.Namespace) -> int:
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
           f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
           "Ctrl-C to stop", flush=True)
-    stop = threading.Event()
     gc.collect()
     gc.freeze()      # long-lived objects out of the collector's way (shorter pauses in the loop)
-    if args.stop_with_parent:
-        parent = os.getppid()
-
-        def watch_parent() -> None:
-            # the ground that started us died (even by SIGKILL): the vehicle's own failsafe has
-            # had its chance; do not linger as an orphan
-            while not stop.wait(0.5):
-                if os.getppid() != parent:
-                    stop.set()
-
-        threading.Thread(target=watch_parent, daemon=True).start()
+    code = exitcodes.OK
     try:
         runner.run(duration_s=args.duration, stop=stop)
     except KeyboardInterrupt:
         pass
+    except LinkError as err:    # the ground's end went away (a pty closed, an adapter unplugged)
+        print(f"quadii sim: link error: {err}", file=sys.stderr)
+        code = exitcodes.LINK_ERROR
     finally:
-        transport.close()
+        with contextlib.suppress(LinkError, OSError):
+            transport.close()
     c = autopilot.counters
     print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
@@ -132,13 +195,13 @@ def _sim(args: argparse.Namespace) -> int:
     if isinstance(transport, FaultyTransport):  # link faults: what each fault did
         fs = transport.fault_stats
         print(f"quadii sim: link faults: to the ground {fs.tx.describe()}; from the ground {fs.rx.describe()}")
-    return exitcodes.OK
+    return code
 
 
 def _fmt_cm(values: object) -> str:
     if not isinstance(values, list):
         return "-"
-    return "  ".join(f"{100.0 * float(v):7.2f}" for v in values)
+    return "  ".join(f"{100.0 * float(v):7.2f}" if math.isfinite(float(v)) else "      -" for v in values)
 
 
 def _print_table(s: dict[str, object]) -> None:
@@ -148,10 +211,12 @@ def _print_table(s: dict[str, object]) -> None:
     lines = [
         f"scenario {s['scenario']}  position law {s['position_law']}  attitude law {s['attitude_law']}"
         f"  seed {s['seed']}",
-        f"scored after {s['score_after_s']} s          x        y        z",
+        f"scored after {s['score_after_s']} s          x        y        z"
+        + ("" if isinstance(s["rms_error_m"], list) and all(math.isfinite(float(v)) for v in s["rms_error_m"])
+           else "   (no score: the run ended before the scoring window)"),
         f"  RMS error (cm)       {_fmt_cm(s['rms_error_m'])}",
         f"  max error (cm)       {_fmt_cm(s['max_error_m'])}",
-        f"  m/b estimate         {mb_est:.4g}  (true {mb_true:.4g}, "
+        f"  m/b estimate         {mb_est:.4g} kg rad^2/(N s^2)  (true {mb_true:.4g}, "
         f"{100.0 * (mb_est / mb_true - 1.0):+.1f} %)" if math.isfinite(mb_est) else "  m/b estimate -",
         f"  simulated {s['sim_seconds']:.1f} s in {s['wall_seconds']:.2f} s wall "
         f"({s['realtime_factor']:.0f}x real time)",
@@ -208,7 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "times in simulated s (see link/faults.py)")
     from link.signing import add_signing_args
     add_signing_args(veh)
-    veh.add_argument("--stop-with-parent", action="store_true", help=argparse.SUPPRESS)
+    veh.add_argument("--quiet", action="store_true",
+                     help="no console events (armed, mode changes, failsafes, status texts) during the run")
+    veh.add_argument("--stop-with-parent", nargs="?", type=int, const=0, metavar="PID", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 
     from quadii.ground.fly_command import add_fly_parser

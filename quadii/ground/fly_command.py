@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
-import json
 import logging
 import math
 import os
@@ -24,12 +23,13 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
 from typing import IO
 
+from link.connection_string import is_usb_cdc, parse_connection_string
 from link.faults import parse_fault_overrides
 from link.signing import (
     GROUND_UNSIGNED_OK,
@@ -41,10 +41,15 @@ from link.signing import (
     rejection_counts,
     signing_config_from_args,
 )
+from link.statustext import printable
 from link.transport import Transport, UdpIn, open_transport
+from quadii import jsonout
+from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
+from quadii.flightlog import LogError
 from quadii.ground.config import GroundConfig, load_ground_config
+from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
 from quadii.ground.flight import FlightDirector, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.runner import GroundRunner
@@ -52,7 +57,14 @@ from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR, load_scenario
 from quadii.simvehicle import READY_BANNER
-from quadii.trajectory import NAMED_TRAJECTORIES, Trajectory, load_trajectory, named_trajectory
+from quadii.trajectory import (
+    NAMED_TRAJECTORIES,
+    GoTo,
+    StartFromState,
+    Trajectory,
+    load_trajectory,
+    named_trajectory,
+)
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
 DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
@@ -67,7 +79,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     fly = sub.add_parser("fly", help="fly a trajectory offboard over MAVLink (--sim: the built-in vehicle)")
     where = fly.add_mutually_exclusive_group()
     where.add_argument("--connect", help="the vehicle: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-                                         "serial:/dev/ttyUSB0:115200, /dev/ttyACM0:921600, ...")
+                                         "serial:/dev/ttyUSB0:115200, /dev/ttyACM0:921600, ..., or MAVSDK's "
+                                         "udp://:14540, udpin://0.0.0.0:14540, udpout://HOST:PORT, tcp://HOST:PORT, "
+                                         "serial:///dev/ttyUSB0:57600")
     where.add_argument("--sim", action="store_true", help="start the loopback simulated vehicle and fly it")
     fly.add_argument("--vehicle", default=str(CONFIG_DIR / "vehicles" / "paper-table1.yaml"),
                      help="nominal vehicle parameters (what the controller is told)")
@@ -117,8 +131,46 @@ def _trajectory(spec: str) -> Trajectory:
         return named_trajectory(spec)
     path = Path(spec)
     if not path.exists():
-        raise ConfigError(f"--trajectory {spec!r}: no such file and not one of {', '.join(NAMED_TRAJECTORIES)}")
+        shipped = CONFIG_DIR / "trajectories" / f"{spec}.yaml"
+        if "/" in spec or not shipped.is_file():
+            raise ConfigError(f"--trajectory {spec!r}: no such file and not one of {', '.join(NAMED_TRAJECTORIES)} "
+                              "(or a file name in configs/trajectories)")
+        path = shipped
     return load_trajectory(path)
+
+
+def _seconds(option: str, value: float | None) -> float | None:
+    """A command-line duration: None (not given) or finite and > 0; inf and nan are refused."""
+    if value is not None and not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{option} {value}: expected a finite number of seconds > 0")
+    return value
+
+
+def check_feasible(args: argparse.Namespace, config: GroundConfig, nominal: VehicleParams,
+                   controller: ControllerConfig, trajectory: Trajectory) -> None:
+    """Refuse gains and a trajectory the vehicle cannot fly (:mod:`quadii.ground.feasibility`).
+
+    The trajectory is checked as the director flies it after the take-off: from rest at its
+    start (a 3 s :class:`StartFromState` blend), for ``--duration`` or its length (an endless one
+    for ``trajectory_duration_s``); the take-off as it is timed by ``takeoff_speed_mps`` (a
+    minimum-jerk climb of at least 2 s from the ground below the start).
+    """
+    env = check_controller(controller, nominal, config.telemetry_hz, str(args.controller_config))
+    start = trajectory.sample(0.0)
+    # the take-off as the director times it, from the ground below the start (where the vehicle
+    # is, it does not know before it connects): a steep climb at a high takeoff_speed_mps
+    climb = max(start.position[2], 0.0)
+    t_climb = max(2.0, climb / config.takeoff_speed_mps)
+    ground = (start.position[0], start.position[1], 0.0)
+    check_trajectory(GoTo(ground, start.position, t_climb), t_climb, env,
+                     f"{args.config}: takeoff_speed_mps = {config.takeoff_speed_mps:g} (a take-off of "
+                     f"{climb:.2f} m in {t_climb:.2f} s)", "a lower takeoff_speed_mps")
+    plan = StartFromState(trajectory, start.position, (0.0, 0.0, 0.0), None, blend_s=3.0)
+    duration = args.duration or (trajectory.duration if math.isfinite(trajectory.duration)
+                                 else config.trajectory_duration_s)
+    check_trajectory(plan, max(duration, plan.blend_s), env,
+                     f"--trajectory {args.trajectory} (kind {type(trajectory).__name__}, vehicle {args.vehicle})",
+                     kind_hint(trajectory))
 
 
 def _free_udp_port() -> int:
@@ -141,7 +193,7 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
     """
     port = _free_udp_port()
     cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
-           "--scenario", scenario, "--stop-with-parent"]
+           "--scenario", scenario, "--stop-with-parent", str(os.getpid())]
     key_dir = tempfile.TemporaryDirectory(prefix="quadii-key-") if signing_key is not None else None
     if key_dir is not None and signing_key is not None:
         key_path = Path(key_dir.name) / "signing.key"
@@ -160,7 +212,8 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
     out = tempfile.TemporaryFile()  # noqa: SIM115 (its banner says it listens; closed below)
     # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
-    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True)
+    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True,
+                             preexec_fn=_die_with_parent(os.getpid()))   # before any thread of ours starts
     try:
         wait_until_listening(child, out, err)
         yield f"udpout:127.0.0.1:{port}"
@@ -169,7 +222,7 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         if code is not None and code != 0:
             # it died on its own: say why (its stderr), or the flight's own error is all one sees
             err.seek(0)
-            text = err.read().decode(errors="replace").strip()
+            text = printable(err.read()[-4096:].decode(errors="replace").strip())   # its last words, one line
             print(f"quadii fly: the simulated vehicle exited with code {code}" + (f": {text}" if text else ""),
                   file=sys.stderr)
         if code is None:
@@ -183,6 +236,25 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         out.close()
         if key_dir is not None:
             key_dir.cleanup()
+
+
+def _die_with_parent(parent: int) -> Callable[[], None] | None:
+    """Linux: a ``preexec_fn`` that has the kernel send the child SIGTERM when we die, SIGKILL
+    included (PR_SET_PDEATHSIG), and ends it at once if we are already gone. Elsewhere None: the
+    child's own ``--stop-with-parent`` watch is the fallback (within 0.5 s)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl      # looked up before the fork
+    pr_set_pdeathsig = 1
+
+    def preexec() -> None:
+        prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:        # we died between the fork and the prctl
+            os._exit(1)
+
+    return preexec
 
 
 def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO[bytes],
@@ -217,11 +289,12 @@ def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO
 
 
 def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
-    cfg_path = Path(args.config)
-    config = load_ground_config(cfg_path) if cfg_path.exists() else GroundConfig()
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration {args.duration}: expected seconds > 0")
+    # a named file that does not exist is an error, never the built-in defaults (a typo would fly on them)
+    config = load_ground_config(find_config(args.config, "", "--config"))
+    _seconds("--max-time", args.max_time)
+    if args.baud is not None and not 0 < args.baud <= 100_000_000:
+        raise ConfigError(f"--baud {args.baud}: expected a baud rate in bit/s, 1 to 100000000")
+    if _seconds("--duration", args.duration) is not None:
         config = replace(config, trajectory_duration_s=args.duration)
     sysid = getattr(args, "vehicle_sysid", None)
     if sysid is not None:
@@ -229,11 +302,13 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
             raise ConfigError(f"--vehicle-sysid {sysid}: expected the vehicle's MAVLink system id, 1..255, not the "
                               f"ground's own ({config.system_id})")
         config = replace(config, vehicle_system_id=sysid)
-    nominal = load_vehicle(args.vehicle)
-    controller = load_controller_config(args.controller_config)
+    nominal = load_vehicle(find_config(args.vehicle, "vehicles", "--vehicle"))
+    controller = load_controller_config(find_config(args.controller_config, "controllers", "--controller-config"))
     if args.controller:
         controller = replace(controller, position_law=CONTROLLER_PAIRS[args.controller])
-    return config, nominal, controller, _trajectory(args.trajectory)
+    trajectory = _trajectory(args.trajectory)
+    check_feasible(args, config, nominal, controller, trajectory)
+    return config, nominal, controller, trajectory
 
 
 def run_fly(args: argparse.Namespace) -> int:
@@ -241,6 +316,8 @@ def run_fly(args: argparse.Namespace) -> int:
     config, nominal, controller, trajectory = _load(args)
     if not args.sim and not args.connect:
         raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    if args.sim:
+        args.sim_scenario = str(find_config(args.sim_scenario, "scenarios", "--sim-scenario"))
     sim_scenario = load_scenario(args.sim_scenario) if args.sim else None
     if sim_scenario is not None:
         # the child vehicle would refuse them too, but only after the ground gave up on its
@@ -249,10 +326,10 @@ def run_fly(args: argparse.Namespace) -> int:
     elif args.sim_fault:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
-    log_path, default_log = resolve_log_path(args.log, nominal.name) if not args.no_log else (None, False)
-    if log_path is not None:
-        check_log_path(log_path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
+    log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
+        if reserved is not None:
+            stack.callback(reserved.release)
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
         sim_attitude = "nominal" if args.controller == "nominal" else None
@@ -265,13 +342,13 @@ def run_fly(args: argparse.Namespace) -> int:
         runner_box: list[GroundRunner] = []
         # the runner may have replaced the transport by a reopened one: close whichever is current
         stack.callback(lambda: (runner_box[0].transport if runner_box else transport).close())
-        baud = getattr(transport, "baudrate", None)
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
-                                  baud=baud if isinstance(baud, int) else None, signed=signing is not None)
+                                  baud=budget_baud(conn, args.baud, transport), signed=signing is not None)
         director.flight_duration_s = args.duration
         if sim_scenario is not None:
             director.mb_true = sim_scenario.true.mass_over_thrust
-        recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn)
+        recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn,
+                             opener=reserved.take if reserved is not None else None)
         live = sys.stderr.isatty() and not args.quiet and not args.json
 
         def link_stats() -> tuple[int, int, int]:
@@ -321,8 +398,12 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
+        summary["battery_v"] = getattr(director, "battery_v", None)    # the last SYS_STATUS voltage, V
+        summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
+        summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
+        summary["trajectory_steps"] = director.record.trajectory_steps
         if args.json:
-            print(json.dumps(summary, default=str))
+            print(jsonout.dumps(summary))
         else:
             _print_summary(summary)
         if outcome is Outcome.NO_VEHICLE and signing is not None and runner.codec.counters.unsigned_rejected:
@@ -331,6 +412,45 @@ def run_fly(args: argparse.Namespace) -> int:
         if runner.link_error and outcome is Outcome.FAILED:
             return 3
         return int(outcome)
+
+
+def budget_baud(conn: str, explicit_baud: int | None, transport: object) -> int | None:
+    """The baud rate the link budget is checked against; None when there is none to check.
+
+    Network links have none; a USB CDC ACM device (``/dev/ttyACM0``: the flight controller's own
+    USB) given without a baud rate has none either: it runs at USB speed whatever the baud rate
+    says, so the default 57600 must not fail the budget. A baud rate given in the string or by
+    ``--baud`` is always checked.
+    """
+    baud = getattr(transport, "baudrate", None)
+    if not isinstance(baud, int):
+        return None
+    spec = parse_connection_string(conn)
+    if (spec.kind == "serial" and not spec.is_url and spec.baud is None and explicit_baud is None
+            and spec.path is not None and is_usb_cdc(spec.path)):
+        return None
+    return baud
+
+
+def _prepare_log(args: argparse.Namespace, config: GroundConfig, nominal: VehicleParams
+                 ) -> tuple[Path | None, bool, ReservedLog | None]:
+    """The log path (None: --no-log), whether it is the default one, and its reservation.
+
+    Checked before anything connects (:func:`check_log_path`); the default name is taken at once,
+    so another flight started in the same second takes the next one.
+    """
+    if args.no_log:
+        return None, False, None
+    log_path, default_log = resolve_log_path(args.log, nominal.name)
+
+    def check(path: Path) -> None:
+        check_log_path(path, create_dirs=default_log, min_free_mb=config.log_min_free_mb)
+
+    if not default_log:
+        check(log_path)
+        return log_path, False, None
+    reserved = reserve_log_name(log_path, check)
+    return reserved.path, True, reserved
 
 
 def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
@@ -365,16 +485,71 @@ def redacted_argv(argv: list[str]) -> list[str]:
     return out
 
 
+class ReservedLog:
+    """A default log name taken at start-up: the file is created (empty, exclusively) at once.
+
+    Two flights started in the same second pick the same ``logs/YYYYMMDD-HHMMSS-<vehicle>.mcap``;
+    creating the file with O_EXCL makes the name this process's, and the next one takes
+    ``...-2.mcap``. The writer then opens it through :meth:`take`; :meth:`release` removes it
+    again if the flight ends before the log was written (nothing left behind).
+    """
+
+    def __init__(self, path: Path, file: IO[bytes]) -> None:
+        self.path = path
+        self._file: IO[bytes] | None = file
+
+    def take(self, path: Path) -> IO[bytes]:
+        """The writer's opener: the reserved file (for ``path``, the reserved one)."""
+        if self._file is None or path != self.path:
+            raise LogError(f"cannot create the flight log {path}: expected the reserved {self.path}")
+        file, self._file = self._file, None
+        return file
+
+    def release(self) -> None:
+        if self._file is not None:       # never handed to the writer: an empty file nobody wrote
+            self._file.close()
+            self._file = None
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+
+
+def reserve_log_name(path: Path, check: Callable[[Path], None] | None = None, tries: int = 1000) -> ReservedLog:
+    """Create ``path`` exclusively, or ``<stem>-2<suffix>``, ``-3``, ... if it is taken.
+
+    ``check`` (:func:`check_log_path`) runs on each free candidate first; its LogError ends the
+    search unless another flight took that name meanwhile.
+    """
+    for n in range(1, tries + 1):
+        candidate = path if n == 1 else path.with_name(f"{path.stem}-{n}{path.suffix}")
+        if candidate.exists():
+            continue
+        if check is not None:
+            try:
+                check(candidate)
+            except LogError:
+                if candidate.exists():       # taken between the two looks: the next name
+                    continue
+                raise
+        try:
+            fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise LogError(f"cannot create the flight log {candidate}: {err.strerror or err}") from err
+        return ReservedLog(candidate, os.fdopen(fd, "wb"))
+    raise LogError(f"cannot create the flight log {path}: it and {tries - 1} numbered variants exist")
+
+
 def _open_log(args: argparse.Namespace, log_path: Path | None, create_dirs: bool, stack: contextlib.ExitStack,
               director: FlightDirector, nominal: VehicleParams, controller: ControllerConfig,
-              conn: str) -> FlightRecorder | None:
+              conn: str, opener: Callable[[Path], IO[bytes]] | None = None) -> FlightRecorder | None:
     if log_path is None:
         return None
     from quadii.ground.flight_recorder import open_flight_recorder
 
     recorder = open_flight_recorder(log_path, director, nominal, controller, conn, argv=redacted_argv(sys.argv),
                                     sim_scenario=args.sim_scenario if args.sim else None,
-                                    create_dirs=create_dirs, content=args.log_content)
+                                    create_dirs=create_dirs, content=args.log_content, opener=opener)
     stack.callback(recorder.close)
     return recorder
 
@@ -392,22 +567,75 @@ def _signing_line(signing: object) -> str:
     return f"signing: on, frames rejected {describe_rejections(rejected) if isinstance(rejected, dict) else '-'}"
 
 
-def _print_summary(s: dict[str, object]) -> None:
+#: fewer scored samples than this (half a second at 100 Hz) make no score: an RMS of a few samples is noise
+MIN_SCORED_SAMPLES = 50
+
+MB_UNIT = "kg rad^2/(N s^2)"
+
+
+def _score_lines(s: dict[str, object]) -> list[str]:
+    """The tracking-error lines, or one line saying why there is no score."""
     def cm(v: object) -> str:
         if not isinstance(v, list):
             return "-"
         return " ".join("   -  " if not math.isfinite(float(x)) else f"{100 * float(x):6.2f}" for x in v)
 
+    n = s.get("scored_samples")
+    scored = n if isinstance(n, int) else 0
+    after = s.get("score_after_s")
+    if scored >= MIN_SCORED_SAMPLES:
+        return [f"tracking error (cm, x y z), trajectory phase after {after} s ({scored} samples):",
+                f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}"]
+    steps = s.get("trajectory_steps")
+    reached = isinstance(steps, int) and steps > 0
+    if not reached:
+        why = f"the flight ended ({s['outcome']}) before the trajectory phase"
+    elif s.get("outcome") != "completed":
+        why = (f"the flight ended ({s['outcome']}) with {scored} sample(s) scored (scoring starts {after} s into "
+               "the trajectory phase)")
+    else:
+        why = f"the trajectory phase was too short to score ({scored} sample(s) after the first {after} s; " \
+              f"fly longer, e.g. --duration {float(after) + 20:g})" if isinstance(after, (int, float)) else \
+              "the trajectory phase was too short to score"
+    return [f"tracking error: no score: {why}"]
+
+
+def _mb_line(s: dict[str, object]) -> str:
+    """The m/b estimate with its unit, and the true value when the simulation knows it."""
+    est, true = s.get("mb_estimate"), s.get("mb_true")
+    law = f", position law {s['position_law']}"
+    if not isinstance(est, float) or not math.isfinite(est):
+        return f"m/b estimate: - (the position law never ran){law}"
+    line = f"m/b estimate {est:.4g} {MB_UNIT}"
+    nominal = s.get("mb_nominal")
+    if isinstance(true, float) and math.isfinite(true) and true > 0:
+        line += f" (true {true:.4g}, {100.0 * (est / true - 1.0):+.1f} %)"
+    elif isinstance(nominal, float) and nominal > 0:     # a real vehicle: the truth is unknown
+        line += f" ({100.0 * (est / nominal - 1.0):+.1f} % from the nominal {nominal:.4g})"
+    return line + law
+
+
+def _battery_line(volts: object) -> str:
+    if isinstance(volts, float) and math.isfinite(volts):
+        return f"battery: {volts:.2f} V at the end (the vehicle's SYS_STATUS)"
+    return "battery: - (the vehicle reported none)"
+
+
+def _print_summary(s: dict[str, object]) -> None:
     lines = [f"outcome: {s['outcome']} (exit code {s['exit_code']})",
-             f"tracking error (cm, x y z), trajectory phase after {s['score_after_s']} s:",
-             f"  RMS {cm(s['rms_error_m'])}   max {cm(s['max_error_m'])}",
-             f"m/b estimate {float(s['mb_estimate']):.4g}, position law {s['position_law']}",  # type: ignore[arg-type]
+             *_score_lines(s),
+             _mb_line(s),
+             _battery_line(s.get("battery_v")),
              f"failsafes: {_failsafe_kinds(s['failsafes'])}",
              _signing_line(s.get("signing")),
              _log_line(s)]
     if s.get("link_error"):
         lines.append(f"link: {s['link_error']} (reopened {s.get('link_reopens', 0)} time(s))")
-    print("\n".join(lines))
+    path = s.get("log_path")
+    if path and not s.get("log_error"):
+        lines.append(f"next: quadii plot {path} (the paper's figures), quadii log info {path}, "
+                     f"quadii replay {path}")
+    print("\n".join(printable(line) for line in lines))     # failsafe reasons may quote the vehicle
 
 
 def _log_line(s: dict[str, object]) -> str:

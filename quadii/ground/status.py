@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable
@@ -11,6 +12,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from link.statustext import printable
 from quadii.ground.flight import FlightDirector, FlightEvent
 
 
@@ -18,6 +20,10 @@ def _v(values: tuple[float, ...] | None, scale: float = 1.0, fmt: str = "{:+.3f}
     if values is None:
         return "-"
     return " ".join(fmt.format(scale * v) for v in values)
+
+
+def _volts(v: float | None) -> str:
+    return f"{v:.2f} V" if isinstance(v, float) and math.isfinite(v) else "-"
 
 
 class StatusView:
@@ -52,8 +58,10 @@ class StatusView:
             return
         tv = f"{ev.t_vehicle:8.2f}" if ev.t_vehicle is not None else "       -"
         style = {"failsafe": "bold yellow", "error": "bold red", "phase": "bold cyan"}.get(ev.kind, "")
-        self.console.print(f"[{tv} s] {ev.kind:<10} {ev.text}", style=style, highlight=False,
-                           markup=False)
+        # an event's text may quote the vehicle (STATUSTEXT, reasons): never raw on the terminal
+        # soft_wrap: one event, one line, also when stderr is a file or a pipe (rich would cut it at 80 columns)
+        self.console.print(f"[{tv} s] {ev.kind:<10} {printable(ev.text)}", style=style, highlight=False,
+                           markup=False, soft_wrap=True)
 
     def tick(self, d: FlightDirector) -> None:
         if self._live is None:
@@ -77,6 +85,7 @@ class StatusView:
             ("position (m, ENU)", _v(s.position if s else None)),
             ("error (cm)", _v(err, 100.0, "{:+6.2f}")),
             ("thrust (0..1)", f"{sp.thrust:.3f}" if sp else "-"),
+            ("battery", _volts(getattr(d, "battery_v", None))),
             ("m/b estimate", f"{d.last_command.mb_estimate:.4g}" if d.last_command else "-"),
             ("position law", d.law),
             ("link RTT", f"{1000 * d.rtt_s:.1f} ms" if d.rtt_s is not None else "-"),

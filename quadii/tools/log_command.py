@@ -12,7 +12,9 @@
   second: a lockstep flight runs faster than the wall clock), the flight phases and failsafes,
   the messages the writer dropped (its own ``/ground/log_stats`` count and the gaps in the MCAP
   sequence numbers), whether the file was closed cleanly, and for imported logs what could not be
-  mapped.
+  mapped. Exit code 0: closed cleanly; 1: cut short (a crash; ``recover`` completes it); 2: damaged
+  (nothing readable after the magic, a corrupt chunk, undecodable messages), with one line on stderr.
+* ``export`` of a damaged log writes what it could read, then says so on stderr (exit code 2).
 * ``export``: one CSV per topic in DIR (``/vehicle/local_position`` ->
   ``vehicle_local_position.csv``), columns ``log_time_ns``, ``log_time_s`` (Unix s) and the
   payload flattened: nested objects as ``pose.position.x``, 3-vectors as ``.x .y .z``
@@ -49,8 +51,9 @@ from typing import IO, Any
 from mcap.records import Channel, Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from quadii import exitcodes
+from quadii import exitcodes, jsonout
 from quadii.flightlog import FlightLogData, LogError, read_log, recover_log
+from quadii.flightlog.reader import log_damage
 from quadii.flightlog.topics import LOG_STATS_TOPIC, LOG_TOPIC
 
 __all__ = [
@@ -425,7 +428,8 @@ def _csv_name(topic: str, taken: set[str]) -> str:
 
 
 def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
-               topics: Iterable[str] | None = None, binary: str = "hex") -> dict[str, tuple[Path, int]]:
+               topics: Iterable[str] | None = None, binary: str = "hex",
+               problems: list[str] | None = None) -> dict[str, tuple[Path, int]]:
     """Write one CSV per topic of a flight log into ``out_dir`` (created if missing).
 
     Args:
@@ -433,6 +437,8 @@ def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
         out_dir: the directory for the CSV files.
         topics: only these topics (default: all).
         binary: raw bytes (``*_b64`` fields) as ``"hex"`` (column ``*_hex``) or ``"base64"``.
+        problems: if given, what is wrong with a damaged log is appended (:func:`quadii.flightlog.reader.log_damage`);
+            what could be read is exported all the same.
 
     Returns:
         topic -> (CSV path, rows).
@@ -446,6 +452,8 @@ def export_csv(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
     p = check_mcap_file(path)
     wanted = None if topics is None else list(topics)
     data = read_log(p, topics=wanted)
+    if data.damage and problems is not None:
+        problems.append(data.damage)
     if wanted is not None:
         missing = [t for t in wanted if t not in data.messages]
         if missing:
@@ -529,7 +537,7 @@ def add_log_parser(subparsers: argparse._SubParsersAction) -> None:  # type: ign
     sub.required = True
 
     info = sub.add_parser("info", help="duration, vehicle, controller, topics with counts and rates, phases, "
-                                       "failsafes, drops, clean close")
+                                       "failsafes, drops, clean close (exit code 0 clean, 1 cut short, 2 damaged)")
     info.add_argument("log", help="flight log (.mcap)")
     info.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -560,15 +568,26 @@ def run_log(args: argparse.Namespace) -> int:
     if cmd == "info":
         info = log_info(args.log)
         if args.json:
-            print(json.dumps(asdict(info), allow_nan=False, default=str))
+            print(jsonout.dumps(asdict(info)))
         else:
             print(format_info(info))
-        return exitcodes.OK
+        damage = log_damage(info.clean, info.end_error, info.decode_errors, info.message_count)
+        if damage:    # the report above shows what could be read; the exit code says it is damaged
+            print(f"quadii: log error: {info.path}: damaged: {damage}", file=sys.stderr)
+            return exitcodes.BAD_INPUT
+        return exitcodes.OK if info.clean else exitcodes.RUN_FAILED    # 1: cut short (log recover)
     if cmd == "export":
-        written = export_csv(args.log, args.csv, topics=args.topic, binary=args.bytes)
+        if sys.stderr.isatty():     # seconds for a long flight: say so at a terminal (a script's stderr stays clean)
+            print(f"quadii log export: reading {args.log} ...", file=sys.stderr, flush=True)
+        problems: list[str] = []
+        written = export_csv(args.log, args.csv, topics=args.topic, binary=args.bytes, problems=problems)
         print(f"quadii log export: {len(written)} CSV file(s) in {args.csv}")
         for topic, (target, rows) in written.items():
             print(f"  {target.name:<34} {rows:>7} rows  ({topic})")
+        if problems:
+            print(f"quadii: log error: {args.log}: damaged: {problems[0]} (exported what could be read)",
+                  file=sys.stderr)
+            return exitcodes.BAD_INPUT
         return exitcodes.OK
     if cmd == "recover":
         source, out = recover(args.log, args.output, overwrite=args.force)
