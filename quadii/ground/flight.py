@@ -159,6 +159,11 @@ class FlightDirector:
         return self.link.last_attitude
 
     @property
+    def battery_v(self) -> float | None:
+        """The vehicle's battery voltage from its latest SYS_STATUS, V (None before one)."""
+        return self.link.battery_v
+
+    @property
     def mode_name(self) -> str | None:
         """The vehicle's mode from its latest HEARTBEAT."""
         return self.link.mode_name

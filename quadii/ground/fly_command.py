@@ -398,7 +398,7 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
         summary["foreign_frames"] = director.stats.foreign_frames
         summary["link_reopens"] = runner.reopens
-        summary["battery_v"] = getattr(director, "battery_v", None)    # the last SYS_STATUS voltage, V
+        summary["battery_v"] = director.battery_v    # the last SYS_STATUS voltage, V
         summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
         summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
         summary["trajectory_steps"] = director.record.trajectory_steps

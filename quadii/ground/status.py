@@ -85,7 +85,7 @@ class StatusView:
             ("position (m, ENU)", _v(s.position if s else None)),
             ("error (cm)", _v(err, 100.0, "{:+6.2f}")),
             ("thrust (0..1)", f"{sp.thrust:.3f}" if sp else "-"),
-            ("battery", _volts(getattr(d, "battery_v", None))),
+            ("battery", _volts(d.battery_v)),
             ("m/b estimate", f"{d.last_command.mb_estimate:.4g}" if d.last_command else "-"),
             ("position law", d.law),
             ("link RTT", f"{1000 * d.rtt_s:.1f} ms" if d.rtt_s is not None else "-"),
