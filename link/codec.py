@@ -32,6 +32,13 @@ Design decisions, and the pymavlink traps they avoid:
   The price of restarting inside a corrupted frame: a false start whose claimed length
   runs past the end of the buffered data holds the frames behind it until enough bytes
   arrive to refute it (at most 279 bytes, i.e. one telemetry burst later).
+* Work per input byte is bounded, whatever the garbage (a flood must not buy a stalled
+  ground loop): a header refuted by its own bytes costs no CRC (a 0xFD with unknown
+  incompatibility flags is skipped by a regex in C; a MAVLink 1 payload longer than its
+  message, which no sender makes since MAVLink 1 has no extensions, is refuted at once,
+  and a run of 0xFE in one step); every other candidate start costs at most one CRC over
+  at most 279 bytes, and each start is examined once, however the bytes are split: the
+  vetting of an unknown-id frame remembers the candidates inside it that wait for data.
 * Only verified frames are unpacked, with the dialect's own generated struct and message
   class exactly as pymavlink's ``MAVLink.decode`` unpacks them (zero padding of truncated
   MAVLink 2 payloads, field order, arrays, string stripping), but without ``decode``
@@ -135,6 +142,11 @@ _NEW_STREAM_WINDOW = 60 * 100_000
 
 _MAP: dict[int, Any] = dict(_dialect.mavlink_map)
 _STX_RE = re.compile(b"[\xfd\xfe]")
+_STX_V2_BYTE = b"\xfd"
+# Where a frame may start: any 0xFE, and a 0xFD whose incompatibility flags (2 bytes on)
+# are 0 or 1. Every other 0xFD starts a header with unknown flags, except within the last
+# 9 bytes of the data, where the framer waits for the rest of the header (see _skip).
+_CANDIDATE_RE = re.compile(b"\xfe|\xfd(?=[\x00-\xff][\x00\x01])")
 
 
 class CodecError(QuadiiError, ValueError):
@@ -187,7 +199,8 @@ class CodecCounters:
         duplicates: frames repeating the previous sequence number of their sender.
         crc_errors: candidate frames with a bad CRC. A corrupted frame counts once, plus
             any false frame start found inside it while resynchronising.
-        bad_frames: v2 headers with unknown incompatibility flags.
+        bad_frames: headers that cannot start a frame: MAVLink 2 with unknown
+            incompatibility flags, MAVLink 1 with a payload longer than its message.
         garbage_bytes: bytes skipped while looking for a frame start.
         unknown_ids: delivered frames whose id is not in the dialect.
         decode_errors: frames with a valid CRC that pymavlink or the typed conversion
@@ -891,37 +904,79 @@ _mcrf4xx: Any = getattr(_dialect, "mcrf4xx", None)
 _frame_crc: Callable[[bytes, bytes], int] = _frame_crc_x25 if _mcrf4xx is None else _frame_crc_fast
 
 
-def _verified_frame_inside(buf: bytes, start: int, stop: int, n: int) -> int:
-    """Does a CRC-verified frame of the dialect start at an offset in ``[start, stop)``?
+_FE_RUN = re.compile(b"\xfe+")
 
-    1 yes, 0 no, -1 cannot tell yet: a candidate there claims more bytes than the ``n``
-    buffered. Used only to vet a frame with an id the dialect does not know (which has
-    no CRC to check), so its cost stays off the hot path.
+
+def _same_start_run(buf: bytes, pos: int, span: int) -> int:
+    """How many 0xFE bytes right after ``pos`` begin the same ``span`` bytes as ``pos``.
+
+    ``buf[pos]`` is a 0xFE whose candidate was just refuted by its first ``span`` bytes
+    alone. Inside a run of 0xFE, every later start whose ``span`` bytes still lie in the
+    run reads the same bytes and is refuted the same way: they are counted in one step
+    (one regex match in C for a whole flood). 0 when ``buf[pos + 1]`` is not 0xFE.
     """
-    pending = False
-    search = _STX_RE.search
-    p = start
-    while (match := search(buf, p, stop)) is not None:
-        p = match.start()
-        v2 = buf[p] == _STX_V2
-        hlen = _HEADER_V2 if v2 else _HEADER_V1
-        if p + hlen > n:
-            pending = True
-            p += 1
-            continue
-        iflags = buf[p + 2] if v2 else 0
-        signed = bool(iflags & _IFLAG_SIGNED)
-        msg_id = (buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16)) if v2 else buf[p + 5]
-        spec = _RX_SPECS.get(msg_id)
-        if spec is not None and not iflags & ~_IFLAG_SIGNED:
-            plen = buf[p + 1]
-            end = p + hlen + plen
-            if end + _CRC_LEN + (_SIGNATURE_LEN if signed else 0) > n:
-                pending = True
-            elif _frame_crc(buf[p + 1 : end], spec.crc_extra) == buf[end] | (buf[end + 1] << 8):
+    if pos + 1 >= len(buf) or buf[pos + 1] != _STX_V1:
+        return 0
+    match = _FE_RUN.match(buf, pos)
+    assert match is not None
+    return max(0, match.end() - span - pos)
+
+
+class _InsideVetting:
+    """Does a CRC-verified frame start inside an unknown-id frame? With memory across calls.
+
+    Used only to vet a frame with an id the dialect does not know (no CRC to check it by).
+    A candidate inside it that needs bytes not yet received is remembered with the stream
+    offset it needs, and is checked again only once that many bytes are there: fed a byte
+    at a time, each candidate is checked at most three times (header, frame, verdict), not
+    once per byte received (which made the vetting quadratic in the frame's length).
+    """
+
+    def __init__(self) -> None:
+        self._start = -1                           # stream offset of the frame vetted
+        self._pending: list[tuple[int, int]] = []  # (stream offset needed, candidate offset)
+
+    def verified_frame_inside(self, buf: bytes, base: int, pos: int, stop: int, n: int) -> int:
+        """1 if a verified frame of the dialect starts in ``buf[pos + 1 : stop]``, 0 if none
+        does, -1 if it cannot tell yet (a candidate there claims more than the ``n`` bytes
+        buffered). ``base`` is the stream offset of ``buf[0]``."""
+        if base + pos != self._start:
+            self._start = base + pos
+            self._pending = []
+            candidates: Iterable[int] = (m.start() for m in _STX_RE.finditer(buf, pos + 1, stop))
+        else:
+            ready = [p - base for need, p in self._pending if need <= base + n]
+            if not ready:
+                return -1
+            self._pending = [(need, p) for need, p in self._pending if need > base + n]
+            candidates = ready
+        for p in candidates:
+            verdict = _check_candidate(buf, p, n)
+            if verdict > 0:
+                self._start = -1
                 return 1
-        p += 1
-    return -1 if pending else 0
+            if verdict < 0:
+                self._pending.append((base - verdict, base + p))
+        return -1 if self._pending else 0
+
+
+def _check_candidate(buf: bytes, p: int, n: int) -> int:
+    """1: a CRC-verified frame of the dialect starts at ``buf[p]`` (a start byte); 0: no;
+    -(offset into ``buf`` needed) when the ``n`` bytes buffered cannot tell yet."""
+    v2 = buf[p] == _STX_V2
+    hlen = _HEADER_V2 if v2 else _HEADER_V1
+    if p + hlen > n:
+        return -(p + hlen)
+    iflags = buf[p + 2] if v2 else 0
+    msg_id = (buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16)) if v2 else buf[p + 5]
+    spec = _RX_SPECS.get(msg_id)
+    if spec is None or iflags & ~_IFLAG_SIGNED or (not v2 and buf[p + 1] > spec.size):
+        return 0
+    end = p + hlen + buf[p + 1]
+    need = end + _CRC_LEN + (_SIGNATURE_LEN if iflags & _IFLAG_SIGNED else 0)
+    if need > n:
+        return -need
+    return 1 if _frame_crc(buf[p + 1 : end], spec.crc_extra) == buf[end] | (buf[end + 1] << 8) else 0
 
 
 # ------------------------------------------------------------------------ codec
@@ -958,6 +1013,10 @@ class MavlinkCodec:
         # refuted), and whether the last byte consumed ended a verified frame.
         self._buf = b""
         self._in_sync = True
+        # Stream offset of self._buf[0] (bytes consumed so far), and the vetting of an
+        # unknown-id frame start that is waiting for data (kept across calls by offset).
+        self._offset = 0
+        self._vetting = _InsideVetting()
         self._events: deque[Received] = deque()
         self._counters = CodecCounters()
         self._senders: dict[tuple[int, int], _Sender] = {}
@@ -1120,7 +1179,6 @@ class MavlinkCodec:
         n = len(buf)
         pos = 0  # everything before pos is consumed
         in_sync = self._in_sync
-        search = _STX_RE.search
         specs = _RX_SPECS
         try:
             while pos < n:
@@ -1130,15 +1188,14 @@ class MavlinkCodec:
                         break
                     iflags = buf[pos + 2]
                     if iflags & ~_IFLAG_SIGNED:
-                        c.bad_frames += 1
-                        c.garbage_bytes += 1
-                        pos += 1
+                        pos = self._skip(buf, pos, pos + 1)
                         in_sync = False
                         continue
                     hlen = _HEADER_V2
                     msg_id = buf[pos + 7] | (buf[pos + 8] << 8) | (buf[pos + 9] << 16)
                     signed = bool(iflags & _IFLAG_SIGNED)
                     version = 2
+                    spec = specs.get(msg_id)
                 elif stx == _STX_V1:
                     if n - pos < _HEADER_V1:
                         break
@@ -1146,13 +1203,19 @@ class MavlinkCodec:
                     msg_id = buf[pos + 5]
                     signed = False
                     version = 1
+                    spec = specs.get(msg_id)
+                    if spec is not None and buf[pos + 1] > spec.size:
+                        # MAVLink 1 has no extensions: no sender makes a payload longer than
+                        # the message. Refuted by the header alone, as is every start of a
+                        # run of 0xFE whose header lies in the run.
+                        k = 1 + _same_start_run(buf, pos, _HEADER_V1)
+                        c.bad_frames += k
+                        c.garbage_bytes += k
+                        pos += k
+                        in_sync = False
+                        continue
                 else:
-                    # One scan to the nearest start byte (two find() calls could each run
-                    # to the end of a large buffer: quadratic on long garbage).
-                    match = search(buf, pos)
-                    nxt = match.start() if match is not None else n
-                    c.garbage_bytes += nxt - pos
-                    pos = nxt
+                    pos = self._skip(buf, pos, pos)
                     in_sync = False
                     continue
                 plen = buf[pos + 1]
@@ -1160,7 +1223,6 @@ class MavlinkCodec:
                 total = hlen + plen + _CRC_LEN + (_SIGNATURE_LEN if signed else 0)
                 if n - pos < total:
                     break
-                spec = specs.get(msg_id)
                 if spec is None:
                     # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where
                     # a verified frame ended and the next frame starts right after it (wait
@@ -1177,7 +1239,7 @@ class MavlinkCodec:
                         break
                     # Noise right after a good frame can look like such a header and claim
                     # exactly the frames behind it: an intact frame inside it refutes it.
-                    hidden = _verified_frame_inside(buf, pos + 1, pos + total, n)
+                    hidden = self._vetting.verified_frame_inside(buf, self._offset, pos, pos + total, n)
                     if hidden < 0:
                         break       # a candidate inside runs past the data: wait for it
                     if hidden:
@@ -1199,7 +1261,24 @@ class MavlinkCodec:
         finally:
             # Also when a user callback (allow_unsigned) raised: resume after the frame.
             self._in_sync = in_sync
+            self._offset += pos
             self._buf = buf[pos:] if pos else buf
+
+    def _skip(self, buf: bytes, pos: int, frm: int) -> int:
+        """Skip from ``pos`` to the next byte at or after ``frm`` that may start a frame;
+        count what was skipped. Every 0xFD skipped is a header with unknown incompatibility
+        flags (bad_frames), refuted by the regex in C rather than one by one in Python."""
+        n = len(buf)
+        match = _CANDIDATE_RE.search(buf, frm)
+        nxt = match.start() if match is not None else n
+        tail = n - _HEADER_V2 + 1       # a start from here on has no whole header yet
+        if nxt > tail:
+            match = _STX_RE.search(buf, max(frm, tail))
+            if match is not None:
+                nxt = min(nxt, match.start())
+        self._counters.garbage_bytes += nxt - pos
+        self._counters.bad_frames += buf.count(_STX_V2_BYTE, pos, nxt)
+        return nxt
 
     def _check_signature(self, frame: bytes, sysid: int, compid: int) -> str:
         """'' if the signature and timestamp are good, else the rejection reason

@@ -140,6 +140,11 @@ class ReferenceCodec(MavlinkCodec):
                 plen = buf[pos + 1]
                 hlen = 6
                 msg_id = buf[pos + 5]
+                known = codec_mod._MAP.get(msg_id)
+                if known is not None and plen > int(known.unpacker.size):
+                    c.bad_frames += 1          # MAVLink 1 has no extensions: no longer payload
+                    self._ref_skip(1)
+                    continue
                 signed = False
                 total = hlen + plen + 2
                 version = 1
@@ -190,7 +195,7 @@ class ReferenceCodec(MavlinkCodec):
             iflags = buf[p + 2] if hlen == 10 else 0
             msg_id = buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16) if hlen == 10 else buf[p + 5]
             cls = codec_mod._MAP.get(msg_id)
-            if cls is None or iflags & ~0x01:
+            if cls is None or iflags & ~0x01 or (hlen == 6 and buf[p + 1] > int(cls.unpacker.size)):
                 continue
             end = p + hlen + buf[p + 1]
             if end + 2 + (13 if iflags & 0x01 else 0) > len(buf):
@@ -639,8 +644,11 @@ def test_every_dialect_message_unpacks_like_pymavlink(monkeypatch: pytest.Monkey
     rng = random.Random(42)
     frames = []
     for seq, msg_id in enumerate(DIALECT_IDS * 4):
-        frames.append(craft(msg_id, random_payload(rng, msg_id), seq=seq % 256,
-                            v1=msg_id < 256 and rng.random() < 0.2))
+        v1 = msg_id < 256 and rng.random() < 0.2
+        payload = random_payload(rng, msg_id)
+        if v1:  # a MAVLink 1 payload longer than its message is refuted by the framer
+            payload = payload[: int(dialect.mavlink_map[msg_id].unpacker.size)]
+        frames.append(craft(msg_id, payload, seq=seq % 256, v1=v1))
     data = b"".join(frames)
 
     want = run_codec(ReferenceCodec(255, 190), [data], random.Random(0))
