@@ -141,6 +141,7 @@ _SIGNING_EPOCH_UNIX = 1_420_070_400
 _NEW_STREAM_WINDOW = 60 * 100_000
 
 _MAP: dict[int, Any] = dict(_dialect.mavlink_map)
+_MSG_HEARTBEAT = int(_dialect.MAVLINK_MSG_ID_HEARTBEAT)
 _STX_RE = re.compile(b"[\xfd\xfe]")
 _STX_V2_BYTE = b"\xfd"
 # Where a frame may start: any 0xFE, and a 0xFD whose incompatibility flags (2 bytes on)
@@ -213,6 +214,9 @@ class CodecCounters:
         unsigned_rejected: unsigned frames (MAVLink 1 included) rejected because signing
             is required for their message id.
         frames_sent, bytes_sent: frames produced by :meth:`MavlinkCodec.encode`.
+        foreign_dropped: CRC-valid frames of a system other than the one accepted (see
+            :meth:`MavlinkCodec.accept_only_system`), dropped before the signature check
+            and any decoding; per system in :attr:`MavlinkCodec.foreign_dropped`.
     """
 
     frames_received: int = 0
@@ -228,6 +232,7 @@ class CodecCounters:
     signature_errors: int = 0
     replayed: int = 0
     unsigned_rejected: int = 0
+    foreign_dropped: int = 0
     frames_sent: int = 0
     bytes_sent: int = 0
 
@@ -1025,6 +1030,13 @@ class MavlinkCodec:
         self._allow_unsigned: Callable[[int], bool] | None = None
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._clock: Callable[[], float] | None = None
+        # System filter (accept_only_system): the one system decoded, the HEARTBEAT rate
+        # left to the others, when each last had one through, and what was dropped.
+        self._only: int | None = None
+        self._foreign_hb_period = 1.0
+        self._foreign_hb_last: dict[int, float] = {}
+        self._foreign: dict[int, int] = {}
+        self._now: float | None = None
 
     # ------------------------------------------------------------------ state
 
@@ -1051,6 +1063,46 @@ class MavlinkCodec:
     def signing_timestamp(self) -> int:
         """Timestamp the next signed frame will carry (10 us units since 2015-01-01)."""
         return int(self._tx.signing.timestamp)
+
+    # ---------------------------------------------------------- system filter
+
+    def accept_only_system(self, sysid: int | None, *, heartbeat_period_s: float = 1.0) -> None:
+        """Decode only the frames of system ``sysid`` (None: of every system, the default).
+
+        A CRC-valid frame of any other system (our own echoed frames included) is counted
+        per system (:attr:`foreign_dropped`) and dropped before the signature check, the
+        sequence tracking and any decoding: a flood from another system costs framing
+        only. Exception: one HEARTBEAT per other system per ``heartbeat_period_s`` (s of
+        the ``now`` given to :meth:`receive_data`; none without it) is let through, so that
+        the user can still be told that another vehicle is on the link.
+        """
+        if sysid is not None and not 0 <= sysid <= 255:
+            raise CodecError(f"accept_only_system({sysid}): expected a system id 0..255 or None")
+        if not heartbeat_period_s > 0.0:
+            raise CodecError(f"heartbeat_period_s={heartbeat_period_s!r}: expected a number > 0 (s)")
+        self._only = sysid
+        self._foreign_hb_period = heartbeat_period_s
+
+    @property
+    def accepted_system(self) -> int | None:
+        """The one system decoded (:meth:`accept_only_system`), None for all."""
+        return self._only
+
+    @property
+    def foreign_dropped(self) -> dict[int, int]:
+        """Frames dropped by the system filter, per system id (a copy)."""
+        return dict(self._foreign)
+
+    def _drop_foreign(self, sysid: int, msg_id: int) -> bool:
+        """Whether the system filter drops a frame of ``sysid`` (counting it if so)."""
+        if msg_id == _MSG_HEARTBEAT and self._now is not None:
+            last = self._foreign_hb_last.get(sysid)
+            if last is None or not self._now - last < self._foreign_hb_period:
+                self._foreign_hb_last[sysid] = self._now
+                return False
+        self._counters.foreign_dropped += 1
+        self._foreign[sysid] = self._foreign.get(sysid, 0) + 1
+        return True
 
     # ---------------------------------------------------------------- signing
 
@@ -1142,10 +1194,15 @@ class MavlinkCodec:
 
     # ---------------------------------------------------------------- receive
 
-    def receive_data(self, data: bytes | bytearray | memoryview) -> None:
-        """Feed received bytes (any amount, any split). Never raises on bad input."""
+    def receive_data(self, data: bytes | bytearray | memoryview, now: float | None = None) -> None:
+        """Feed received bytes (any amount, any split). Never raises on bad input.
+
+        ``now``: the receive time, s of any monotonic clock; used only by the system
+        filter's HEARTBEAT rate (:meth:`accept_only_system`).
+        """
         if not data:
             return
+        self._now = now
         self._counters.bytes_received += len(data)
         chunk = data if type(data) is bytes else bytes(data)
         # Parse immutable bytes: a frame is then one slice (no copy at all when a datagram
@@ -1162,9 +1219,9 @@ class MavlinkCodec:
         self._events.clear()
         return out
 
-    def feed(self, data: bytes | bytearray | memoryview) -> list[Received]:
+    def feed(self, data: bytes | bytearray | memoryview, now: float | None = None) -> list[Received]:
         """:meth:`receive_data` then :meth:`events`."""
-        self.receive_data(data)
+        self.receive_data(data, now)
         return self.events()
 
     @property
@@ -1321,6 +1378,8 @@ class MavlinkCodec:
             seq, sysid, compid = frame[4], frame[5], frame[6]
         else:
             seq, sysid, compid = frame[2], frame[3], frame[4]
+        if self._only is not None and sysid != self._only and self._drop_foreign(sysid, msg_id):
+            return
         verified = False
         link_id: int | None = None
         if self._key is not None:

@@ -10,6 +10,12 @@ signed) and with correctly signed positions from another vehicle, system 42. Use
 pymavlink's generated MAVLink 2 code directly (not mavutil: its MAVLink 1 -> 2 switch
 would drop the wrong-key signing). Prints "ready" when it starts and the number of
 frames sent when it stops (SIGTERM or SECONDS).
+
+    python tests/intruder.py flood GROUND_PORT SECONDS [FRAMES_PER_S]
+
+Floods 127.0.0.1:GROUND_PORT with unsigned STATUSTEXT and flight-controller HEARTBEATs of
+systems 42..45 and echoes of the ground's own system 255 (default 20,000 frames/s, in
+datagrams of 40 frames), for tests/test_link_flood.py.
 """
 
 from __future__ import annotations
@@ -33,7 +39,42 @@ def _signer(sysid: int, compid: int, key: bytes | None, timestamp: int) -> Any:
     return m
 
 
+def flood(ground_port: int, seconds: float, rate: float) -> int:
+    """Foreign systems' STATUSTEXT and HEARTBEAT at ``rate`` frames/s (see the docstring)."""
+    frames = []
+    for sysid in (42, 43, 44, 45, 255):
+        m = _signer(sysid, 1, None, 0)
+        for msg in (mav.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3),
+                    *(mav.MAVLink_statustext_message(2, f"intruder {sysid}: land now {i}".encode(), 0, 0)
+                      for i in range(7))):
+            frames.append(msg.pack(m))
+            m.seq = (m.seq + 1) % 256
+    datagram = b"".join(frames)
+    per_s = rate / len(frames)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stop = False
+
+    def on_term(signum: int, frame: object) -> None:
+        nonlocal stop
+        stop = True
+
+    signal.signal(signal.SIGTERM, on_term)
+    sent = 0
+    t0 = time.monotonic()
+    print("ready", flush=True)
+    while not stop and time.monotonic() - t0 < seconds:
+        sock.sendto(datagram, ("127.0.0.1", ground_port))
+        sent += len(frames)
+        ahead = sent / len(frames) / per_s - (time.monotonic() - t0)
+        if ahead > 0:
+            time.sleep(ahead)
+    print(f"sent {sent}", flush=True)
+    return 0
+
+
 def main() -> int:
+    if sys.argv[1] == "flood":
+        return flood(int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]) if len(sys.argv) > 4 else 20000.0)
     vehicle_port, ground_port, key_hex, seconds = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], float(sys.argv[4])
     key = bytes.fromhex(key_hex)
     now_ts = int((time.time() - 1_420_070_400) * 100_000)

@@ -185,7 +185,8 @@ def test_nobody_else_flies_the_vehicle(tmp_path: Path) -> None:
     assert rejection_counts(base.runner.codec.counters) == {"unsigned": 0, "bad_signature": 0, "replayed": 0}
     ground_counts = rejection_counts(ground.codec.counters)
     assert ground_counts["unsigned"] > 0 and ground_counts["bad_signature"] > 0, ground_counts
-    assert director.stats.foreign_frames > 0                  # system 42, correctly signed, ignored
+    # system 42, correctly signed: dropped by the ground's codec before any decoding
+    assert ground.codec.foreign_dropped.get(42, 0) > 0 and director.stats.foreign_frames == 0
     assert any(e.startswith("statustext: ") and "Sign rej" in e for e in events)   # the vehicle said so
     log = read_log(tmp_path / "attacked.mcap", topics=["/ground/link", "/vehicle/statustext"])
     link = list(log.payloads("/ground/link"))

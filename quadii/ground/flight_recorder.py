@@ -111,9 +111,15 @@ class FlightRecorder:
         self._last_step_t = -float("inf")
         #: extra numeric counters for /ground/link (signing rejections, foreign frames), or None
         self.link_counters: Callable[[], Mapping[str, int]] | None = None
+        self._more_link_counters: list[Callable[[], Mapping[str, int]]] = []
         #: set from the writer thread (FlightLogWriter's on_error), shown once from the runner's
         self.write_error: str | None = None
         self._write_error_shown = False
+
+    def add_link_counters(self, source: Callable[[], Mapping[str, int]]) -> None:
+        """More numeric counters for every ``/ground/link`` message (the runner's codec
+        counters: frames of other systems dropped), besides :attr:`link_counters`."""
+        self._more_link_counters.append(source)
 
     def on_write_error(self, text: str) -> None:
         """The writer's ``on_error`` (writer thread): only a note; the runner's thread shows it."""
@@ -249,9 +255,12 @@ class FlightRecorder:
 
     def _link_stats(self, d: FlightDirector) -> None:
         rtt = d.rtt_s
+        counts: dict[str, int] = {}
+        for source in self._more_link_counters:
+            counts.update(source())
         self.writer.write("/ground/link", {
             "t_s": d.vehicle_time, "rtt_s": rtt, "rx_frames": d.stats.telemetry_samples,
-            "tx_frames": d.stats.setpoints_sent,
+            "tx_frames": d.stats.setpoints_sent, **counts,
             **(self.link_counters() if self.link_counters is not None else {})})
 
     def close(self) -> None:

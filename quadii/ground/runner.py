@@ -6,6 +6,13 @@ messages every few milliseconds, hands every raw frame and every event to the
 recorder (the flight log) and the status display, and turns the operator's
 interrupts into an abort (first) or the kill switch (second).
 
+Once the vehicle is known (the director has identified it, or ``vehicle_system_id`` names
+it), the codec decodes only its system's frames: those of every other system (our own
+echoes included) are dropped by the codec before any decoding, and only counted (the
+``foreign_dropped`` counters of ``/ground/link``); the one HEARTBEAT per second per other
+system the codec lets through (for the director's "another vehicle" warning) is not
+logged either.
+
 A transport that dies (a serial adapter unplugged, a pty closed: the transport raises
 :class:`~quadii.errors.LinkError`) is reported to the director at once
 (:meth:`FlightDirector.link_lost`: level, slow descent, then land), reopened for up to
@@ -91,6 +98,7 @@ class GroundRunner:
         #: reopen attempts made, and how many succeeded
         self.reopen_attempts = 0
         self.reopens = 0
+        self._counters_attached_to: object | None = None
 
     def interrupt(self) -> None:
         """The operator pressed Ctrl-C (or SIGTERM came): abort first, kill on the second."""
@@ -118,12 +126,44 @@ class GroundRunner:
             else:
                 self.director.kill(now)
 
+    def link_counters(self) -> dict[str, int]:
+        """Frames of other systems dropped by the codec: in total, and per system id
+        (``foreign_dropped_sys<id>``), for the log's ``/ground/link``."""
+        per_system = self.codec.foreign_dropped
+        counts = {"foreign_dropped": sum(per_system.values())}
+        counts.update({f"foreign_dropped_sys{sysid}": n for sysid, n in sorted(per_system.items())})
+        return counts
+
+    def _filter_systems(self) -> None:
+        """Decode only the vehicle's system once it is known (see the module docstring)."""
+        d = self.director
+        wanted = d.vehicle[0] if d.vehicle is not None else (d.config.vehicle_system_id or None)
+        if wanted != self.codec.accepted_system:
+            self.codec.accept_only_system(wanted)
+
+    def _attach_counters(self) -> None:
+        # the recorder may be set after construction (a runner hook): attach at each run
+        rec = self.recorder
+        add = getattr(rec, "add_link_counters", None)
+        if add is not None and self._counters_attached_to is not rec:
+            add(self.link_counters)
+            self._counters_attached_to = rec
+
+    def _record_in(self, rx: Received, wall: float) -> None:
+        """The frame into the log, unless it is another system's (the codec let it through
+        for the director's warning only)."""
+        only = self.codec.accepted_system
+        if self.recorder is not None and (only is None or rx.sysid == only):
+            self.recorder.frame_in(rx, wall)
+
     def run(self, max_wall_s: float | None = None) -> Outcome:
         """Fly until the director finishes (or ``max_wall_s`` passes: then abort, land, finish)."""
         d = self.director
         start = self.clock()
         deadline_hit = False
+        self._attach_counters()
         while not d.finished:
+            self._filter_systems()
             now = self.clock()
             if max_wall_s is not None and now - start > max_wall_s and not deadline_hit:
                 deadline_hit = True
@@ -137,10 +177,9 @@ class GroundRunner:
                     break
                 continue
             if data:
-                for rx in self.codec.feed(data):
+                for rx in self.codec.feed(data, self.clock()):
                     wall = self.clock()
-                    if self.recorder is not None:
-                        self.recorder.frame_in(rx, wall)
+                    self._record_in(rx, wall)
                     out = d.on_frame(rx, wall)
                     try:
                         self._send(out)
