@@ -59,7 +59,7 @@ import operator
 import re
 import struct
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -1148,6 +1148,23 @@ class MavlinkCodec:
         sig.link_id = link_id
         sig.timestamp = initial_timestamp
         sig.sign_outgoing = sign_outgoing
+
+    @property
+    def stream_timestamps(self) -> dict[tuple[int, int, int], int]:
+        """Last signing timestamp accepted per (link id, sysid, compid) stream (a copy)."""
+        return dict(self._stream_ts)
+
+    @property
+    def stream_count(self) -> int:
+        """Number of signed streams accepted so far (cheap: for a persister to notice a new one)."""
+        return len(self._stream_ts)
+
+    def restore_stream_timestamps(self, streams: Mapping[tuple[int, int, int], int]) -> None:
+        """Treat each stream's frames up to the given timestamp as seen (as after a restart,
+        from a state file): only newer ones are accepted. Never lowers a timestamp."""
+        for stream, ts in streams.items():
+            if ts > self._stream_ts.get(stream, -1):
+                self._stream_ts[stream] = int(ts)
 
     def _follow_clock(self) -> None:
         assert self._clock is not None

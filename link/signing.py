@@ -18,8 +18,12 @@ Policy (decided here, applied by :class:`link.codec.MavlinkCodec`):
 * the **ground** accepts unsigned RADIO_STATUS only: an unsigned HEARTBEAT could fake the
   vehicle's arm state and mode, which the ground confirms its commands from;
 * timestamps start from the wall clock when signing is set up and follow it (never going
-  backwards), so a restart of either side does not make its frames look replayed. No
-  timestamp file is kept: the clock is the persistence.
+  backwards), so a restart of either side does not make its frames look replayed;
+* with a key file, the timestamps of the streams accepted and our own are kept across
+  restarts in a state file beside it (:mod:`link.signing_state`), so a restart does not
+  reopen the replay window: a frame captured before it is refused after it, by the codec
+  and by the ``udpin`` peer check. With a passphrase (no file to keep them beside) a
+  restart accepts again a frame captured in the minute before: use a key file.
 
 :class:`SignedPeerCheck` guards a ``udpin`` transport: only a datagram carrying a frame
 signed with the key (and newer than any seen) may make its sender the peer that the
@@ -40,6 +44,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from link.codec import CodecCounters, MavlinkCodec, signing_timestamp, whole_v2_frames
+from link.signing_state import (
+    RESTART_MARGIN_S,
+    UNITS_PER_S,
+    SigningState,
+    StatePersister,
+    read_state,
+    state_path_for,
+)
 from quadii.errors import ConfigError
 
 __all__ = [
@@ -68,15 +80,19 @@ VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset({MSG_HEARTBEAT, MSG_RADIO_STATUS
 #: Message ids the ground accepts unsigned when signing is on.
 GROUND_UNSIGNED_OK: frozenset[int] = frozenset({MSG_RADIO_STATUS})
 _HEX = frozenset(string.hexdigits)
+# A new stream is accepted at most a minute behind our own timestamp (signing spec), units.
+_NEW_STREAM_WINDOW = 60 * UNITS_PER_S
 
 
 @dataclass(frozen=True, slots=True)
 class SigningConfig:
-    """A signing setup: the 32-byte key (never printed) and our link id (0..255)."""
+    """A signing setup: the 32-byte key (never printed), our link id (0..255), and where the
+    timestamps are kept across restarts (None: nowhere, see the module docstring)."""
 
     key: bytes = field(repr=False)
     link_id: int = 0
     source: str = "key"
+    state_path: Path | None = None
 
     def __post_init__(self) -> None:
         if len(self.key) != KEY_BYTES:
@@ -129,8 +145,11 @@ def signing_config_from_args(key_file: str | None, passphrase: str | None,
     if key_file is not None and passphrase is not None:
         raise ConfigError("--signing-key and --signing-passphrase: give one of them, not both")
     if key_file is not None:
-        return SigningConfig(load_key_file(key_file), link_id, source=f"file {key_file}")
+        return SigningConfig(load_key_file(key_file), link_id, source=f"file {key_file}",
+                             state_path=state_path_for(key_file))
     if passphrase is not None:
+        log.warning("signing with a passphrase keeps no timestamps across restarts: after one, a frame "
+                    "captured in the minute before is accepted again; use --signing-key FILE")
         return SigningConfig(key_from_passphrase(passphrase), link_id, source="passphrase")
     return None
 
@@ -148,12 +167,53 @@ def add_signing_args(parser: argparse.ArgumentParser) -> None:
 
 
 def enable_signing(codec: MavlinkCodec, config: SigningConfig, unsigned_ok: frozenset[int],
-                   clock: Callable[[], float] = time.time) -> None:
+                   clock: Callable[[], float] = time.time) -> StatePersister | None:
     """Sign everything ``codec`` sends and require signatures on what it receives, except the
     unsigned message ids in ``unsigned_ok``. Timestamps start from and follow ``clock``
-    (Unix s)."""
-    codec.setup_signing(config.key, link_id=config.link_id, initial_timestamp=signing_timestamp(clock()),
-                        allow_unsigned=unsigned_ok.__contains__, clock=clock)
+    (Unix s).
+
+    With ``config.state_path``: the timestamps kept there (raised by
+    :data:`~link.signing_state.RESTART_MARGIN_S`) are restored first, and the codec's
+    state is written back at most once a second from inside its clock readings (the
+    codec reads its clock for every frame it sends) and at interpreter exit. Returns the
+    persister (``close()`` it to write the last state at once), None without a state path.
+    """
+    own = f"{codec.system_id}/{codec.component_id}"
+    initial = signing_timestamp(clock())
+    persister: StatePersister | None = None
+    if config.state_path is not None:
+        saved = restart_floors(read_state(config.state_path))
+        initial = max(initial, saved.tx.get(own, 0))
+        persister = StatePersister(config.state_path, own,
+                                   lambda: (codec.signing_timestamp, codec.stream_timestamps),
+                                   stream_count=lambda: codec.stream_count)
+        codec_clock = _persisting_clock(clock, persister)
+    else:
+        saved, codec_clock = SigningState(), clock
+    codec.setup_signing(config.key, link_id=config.link_id, initial_timestamp=initial,
+                        allow_unsigned=unsigned_ok.__contains__, clock=codec_clock)
+    codec.restore_stream_timestamps(saved.streams)
+    return persister
+
+
+def restart_floors(state: SigningState | None) -> SigningState:
+    """The timestamps of a state file as a restarted process must take them: each raised by
+    :data:`~link.signing_state.RESTART_MARGIN_S` (what an unclean stop may not have written)."""
+    if state is None:
+        return SigningState()
+    margin = int(RESTART_MARGIN_S * UNITS_PER_S)
+    return SigningState({k: v + margin for k, v in state.tx.items()},
+                        {s: v + margin for s, v in state.streams.items()})
+
+
+def _persisting_clock(clock: Callable[[], float], persister: StatePersister) -> Callable[[], float]:
+    def reading() -> float:
+        now = clock()
+        persister.tick(now)
+        return now
+
+    reading.persister = persister  # type: ignore[attr-defined]  # lives as long as the codec
+    return reading
 
 
 def rejection_counts(counters: CodecCounters) -> dict[str, int]:
@@ -173,16 +233,29 @@ class SignedPeerCheck:
 
     True when the datagram holds at least one MAVLink 2 frame, from its first byte on,
     whose signature is good and whose timestamp is newer than any this check has accepted
-    from the same (link id, sysid, compid) stream. Only whole frames back to back are
-    looked at (a sender that signs writes whole frames per datagram). Sees every
-    datagram, so a replayed one can never win the peer.
+    from the same (link id, sysid, compid) stream, or, for a stream not seen, than the
+    timestamp kept for it in the state file (a :class:`SigningConfig` with a
+    ``state_path``, read once here) and at most a minute behind ``clock`` (Unix s). Only
+    whole frames back to back are looked at (a sender that signs writes whole frames per
+    datagram). Sees every datagram, so a replayed one can never win the peer, also after
+    a restart.
+
+    Args:
+        key: the key, or the signing setup (then its state file is read too).
+        clock: Unix wall clock, s.
     """
 
-    def __init__(self, key: bytes) -> None:
-        if len(key) != KEY_BYTES:
-            raise ConfigError(f"signing key is {len(key)} bytes: expected {KEY_BYTES}")
-        self._key = bytes(key)
+    def __init__(self, key: bytes | SigningConfig, clock: Callable[[], float] = time.time) -> None:
+        config = key if isinstance(key, SigningConfig) else None
+        raw = config.key if config is not None else key
+        assert isinstance(raw, bytes)
+        if len(raw) != KEY_BYTES:
+            raise ConfigError(f"signing key is {len(raw)} bytes: expected {KEY_BYTES}")
+        self._key = bytes(raw)
+        self._clock = clock
         self._last: dict[tuple[int, int, int], int] = {}
+        if config is not None and config.state_path is not None:
+            self._last.update(restart_floors(read_state(config.state_path)).streams)
 
     def __call__(self, data: bytes) -> bool:
         ok = False
@@ -193,7 +266,10 @@ class SignedPeerCheck:
                 continue
             stream = (frame[-13], frame[5], frame[6])
             ts = int.from_bytes(frame[-12:-6], "little")
-            if ts > self._last.get(stream, -1):
+            last = self._last.get(stream)
+            if last is None:
+                last = signing_timestamp(self._clock()) - _NEW_STREAM_WINDOW - 1
+            if ts > last:
                 self._last[stream] = ts
                 ok = True
         return ok

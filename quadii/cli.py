@@ -88,7 +88,7 @@ def _sim(args: argparse.Namespace) -> int:
     autopilot = SimAutopilot(world, config, wall_clock=time.monotonic)
     transport: Transport = open_transport(args.connect)
     if signing is not None and isinstance(transport, UdpIn):
-        transport.accept_peer = SignedPeerCheck(signing.key)   # only a sender with the key is answered
+        transport.accept_peer = SignedPeerCheck(signing)   # only a sender with the key is answered
     if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)

@@ -336,7 +336,7 @@ def run_fly(args: argparse.Namespace) -> int:
 def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
     """With signing, a ``udpin`` link answers only a sender that proves the key."""
     if signing is not None and isinstance(transport, UdpIn):
-        transport.accept_peer = SignedPeerCheck(signing.key)
+        transport.accept_peer = SignedPeerCheck(signing)
     return transport
 
 
