@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from link.codec import frame_length, message_name
-from quadii.errors import ConfigError
+from link.errors import ConfigError
 
 __all__ = [
     "STANDARD_BAUDS",

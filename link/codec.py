@@ -65,6 +65,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as _dialect
 
+from link.errors import QuadiiError
 from link.frames import (
     enu_to_ned,
     euler_enu_flu_to_ned_frd,
@@ -105,8 +106,7 @@ from link.messages import (
     Timesync,
     Unknown,
 )
-from quadii.errors import QuadiiError
-from quadii.types import Quat, Vec3
+from link.types import Quat, Vec3
 
 __all__ = [
     "DIALECT",

@@ -34,6 +34,7 @@ import logging
 from collections import deque
 from dataclasses import dataclass, replace
 
+from link.errors import ConfigError
 from link.messages import (
     CommandAck,
     CommandLong,
@@ -41,7 +42,6 @@ from link.messages import (
     MavResult,
     Received,
 )
-from quadii.errors import ConfigError
 
 __all__ = [
     "ARM_FORCE_MAGIC",

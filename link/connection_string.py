@@ -64,7 +64,7 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-from quadii.errors import LinkError
+from link.errors import LinkError
 
 __all__ = [
     "ACCEPTED_FORMS",

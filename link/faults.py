@@ -85,18 +85,16 @@ import random
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import KW_ONLY, asdict, dataclass, fields
-from typing import TYPE_CHECKING, Any, Literal, TypeAlias
+from typing import Literal, TypeAlias
 
 import numpy as np
 
-from quadii.errors import ConfigError, LinkError
-
-if TYPE_CHECKING:
-    from quadii.configio import ConfigNode
+from link.errors import ConfigError, LinkError
 
 __all__ = [
     "FAULT_KEYS",
     "NO_FAULTS",
+    "PROBABILITY_KEYS",
     "Clock",
     "FaultChannel",
     "FaultConfig",
@@ -107,8 +105,6 @@ __all__ = [
     "Rng",
     "corrupt_bytes",
     "fault_rngs",
-    "faults_from_config",
-    "parse_fault_overrides",
     "wait_step",
 ]
 
@@ -139,7 +135,8 @@ FAULT_KEYS: dict[str, str] = {
     "cuts": "more cuts: a list of {at_s, for_s} (--fault cuts=AT:FOR,AT:FOR)",
 }
 
-_PROBABILITIES = (
+#: The keys that are probabilities (0..1).
+PROBABILITY_KEYS = _PROBABILITIES = (
     "loss", "burst_loss_enter", "burst_loss_exit", "burst_loss_bad", "reorder", "duplicate", "corrupt_per_byte",
 )
 _LINK_FAULT_STREAM = 0x4C494E4B  # "LINK": keeps the fault draws apart from the world's disturbance draws
@@ -526,97 +523,3 @@ def fault_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
     """
     tx, rx = np.random.SeedSequence([seed, _LINK_FAULT_STREAM]).spawn(2)
     return np.random.default_rng(tx), np.random.default_rng(rx)
-
-
-# --------------------------------------------------------------------------------------
-# configuration: a scenario's ``link_faults:`` mapping and ``--fault KEY=VALUE``
-# --------------------------------------------------------------------------------------
-def faults_from_config(node: ConfigNode, base: FaultConfig = NO_FAULTS) -> FaultConfig:
-    """Read a ``link_faults:`` mapping (keys: :data:`FAULT_KEYS`); absent keys keep ``base``'s values.
-
-    Example (scenario YAML)::
-
-        link_faults:
-          loss: 0.05                  # independent, per packet
-          burst_loss_enter: 0.01      # Gilbert-Elliott bursts, mean 1/0.25 = 4 packets
-          burst_loss_exit: 0.25
-          delay_s: 0.02
-          jitter_s: 0.005             # uniform +-5 ms (jitter_distribution: normal for a Gaussian)
-          reorder: 0.01
-          duplicate: 0.01
-          corrupt_per_byte: 1.0e-4
-          cut_at_s: 10                # link down 10 s .. 12 s (simulated time), both directions
-          cut_for_s: 2
-          cuts: [{at_s: 30, for_s: 0.5}]
-
-    Raises:
-        ConfigError: A key is unknown or a value out of range; the message names
-            the file and the key (``scenario.yaml: link_faults.loss = 1.5: expected ...``).
-    """
-    values: dict[str, Any] = {}
-    for name in _PROBABILITIES:
-        values[name] = node.number(name, getattr(base, name), minimum=0.0, maximum=1.0)
-    for name in ("delay_s", "jitter_s", "cut_for_s"):
-        values[name] = node.number(name, getattr(base, name), minimum=0.0, unit="s")
-    values["reorder_delay_s"] = node.number("reorder_delay_s", base.reorder_delay_s, minimum=0.0,
-                                            exclusive_min=True, unit="s")
-    values["jitter_distribution"] = node.string("jitter_distribution", base.jitter_distribution,
-                                                choices=JITTER_DISTRIBUTIONS)
-    if node.raw("cut_at_s", None) is None:
-        values["cut_at_s"] = base.cut_at_s
-    else:
-        values["cut_at_s"] = node.number("cut_at_s", minimum=0.0, unit="s")
-    if node.raw("cuts", None) is None:
-        values["cuts"] = base.cuts
-    else:
-        cuts = []
-        for item in node.children("cuts"):
-            cuts.append((item.number("at_s", minimum=0.0, unit="s"),
-                         item.number("for_s", minimum=0.0, exclusive_min=True, unit="s")))
-            item.finish()
-        values["cuts"] = tuple(cuts)
-    node.finish()
-    try:
-        return FaultConfig(**values)
-    except FaultConfigError as err:
-        # a rule between keys (cut_at_s needs cut_for_s, bursts need an exit probability)
-        if err.value is None:
-            raise node.missing(err.field, err.expected) from None
-        raise node.error(err.field, err.value, err.expected) from None
-
-
-def parse_fault_overrides(items: Sequence[str], base: FaultConfig = NO_FAULTS,
-                          *, source: str = "--fault") -> FaultConfig:
-    """Apply ``KEY=VALUE`` overrides (``quadii sim --fault``) to ``base``; the last of a key wins.
-
-    Keys and ranges are those of :func:`faults_from_config`; ``cuts`` takes
-    ``AT:FOR[,AT:FOR...]`` in seconds (``cuts=`` removes them).
-
-    Raises:
-        ConfigError: Not ``KEY=VALUE``, an unknown key or a bad value, in one line
-            naming the key, e.g. ``--fault: unknown key bad: expected one of burst_loss_bad, ...``.
-    """
-    from quadii.configio import ConfigNode
-
-    mapping: dict[str, object] = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        key, value = key.strip(), value.strip()
-        if not sep or not key:
-            raise ConfigError(f"{source} {item!r}: expected KEY=VALUE, e.g. {source} loss=0.05 "
-                              f"(keys: {', '.join(FAULT_KEYS)})")
-        if key == "cuts":
-            mapping[key] = _parse_cuts(value, source)
-        else:
-            mapping[key] = value
-    return faults_from_config(ConfigNode(mapping, source), base)
-
-
-def _parse_cuts(text: str, source: str) -> list[dict[str, str]]:
-    cuts = []
-    for piece in filter(None, (p.strip() for p in text.split(","))):
-        at, sep, length = piece.partition(":")
-        if not sep:
-            raise ConfigError(f"{source} cuts={text}: expected AT_S:FOR_S[,AT_S:FOR_S...], e.g. cuts=10:2,30:0.5")
-        cuts.append({"at_s": at.strip(), "for_s": length.strip()})
-    return cuts

@@ -47,8 +47,7 @@ from __future__ import annotations
 
 import math
 
-from quadii.rotation import wrap_pi
-from quadii.types import Quat, Vec3
+from link.types import Quat, Vec3
 
 __all__ = [
     "Q_ENU_FROM_NED",
@@ -61,7 +60,14 @@ __all__ = [
     "ned_to_enu",
     "quat_enu_flu_to_ned_frd",
     "quat_ned_frd_to_enu_flu",
+    "wrap_pi",
 ]
+
+
+def wrap_pi(angle: float) -> float:
+    """Wrap an angle to [-pi, pi), rad (quadii re-exports it from :mod:`quadii.rotation`)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
 
 _S = math.sqrt(0.5)
 

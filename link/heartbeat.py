@@ -22,6 +22,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from link.errors import ConfigError
 from link.messages import (
     Heartbeat,
     MavAutopilot,
@@ -29,7 +30,6 @@ from link.messages import (
     MavType,
     Received,
 )
-from quadii.errors import ConfigError
 
 __all__ = [
     "HeartbeatSupervisor",

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import TypeAlias
 
-from quadii.types import IDENTITY_QUAT, ZERO3, AttitudeThrustSetpoint, Quat, Vec3
+from link.types import IDENTITY_QUAT, ZERO3, AttitudeThrustSetpoint, Quat, Vec3
 
 # --------------------------------------------------------------------------- enums
 # Values from MAVLink common.xml / minimal.xml (tests check them against the dialect).

@@ -30,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from link.commands import CommandResult, CommandSender, CommandStatus, arm_disarm
+from link.errors import ConfigError, ProtocolError
 from link.messages import (
     MAV_COMP_ID_AUTOPILOT1,
     CommandLong,
@@ -39,7 +40,6 @@ from link.messages import (
     MavModeFlag,
     Received,
 )
-from quadii.errors import ConfigError, ProtocolError
 
 __all__ = [
     "ARDUCOPTER_MODES",

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from quadii.errors import ConfigError
+from link.errors import ConfigError
 
 __all__ = ["SetpointStreamer"]
 

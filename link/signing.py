@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from link.codec import CodecCounters, MavlinkCodec, signing_timestamp, whole_v2_frames
+from link.errors import ConfigError
 from link.signing_state import (
     RESTART_MARGIN_S,
     UNITS_PER_S,
@@ -52,7 +53,6 @@ from link.signing_state import (
     read_state,
     state_path_for,
 )
-from quadii.errors import ConfigError
 
 __all__ = [
     "GROUND_UNSIGNED_OK",

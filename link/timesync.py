@@ -24,8 +24,8 @@ import logging
 from collections import deque
 from dataclasses import dataclass
 
+from link.errors import ConfigError
 from link.messages import Received, Timesync
-from quadii.errors import ConfigError
 
 __all__ = ["TimeSync", "TimesyncCounters", "TimesyncSample", "timesync_offset_rtt"]
 

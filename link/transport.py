@@ -89,6 +89,7 @@ from link.connection_string import (
     ConnectionSpec,
     parse_connection_string,
 )
+from link.errors import LinkError
 from link.faults import (
     NO_FAULTS,
     Clock,
@@ -100,7 +101,6 @@ from link.faults import (
     Rng,
     wait_step,
 )
-from quadii.errors import LinkError
 
 __all__ = [
     "Clock",

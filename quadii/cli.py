@@ -76,8 +76,9 @@ def _sim(args: argparse.Namespace) -> int:
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)   # bad key: fail first
     scenario = load_scenario(args.scenario, seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
-    from link.faults import fault_rngs, parse_fault_overrides
+    from link.faults import fault_rngs
     from link.transport import FaultyTransport, Transport
+    from quadii.fault_config import parse_fault_overrides
     faults = parse_fault_overrides(args.fault or [], scenario.link_faults)
     if args.lockstep and faults.delays_packets:
         print("quadii sim: warning: delay_s/jitter_s/reorder are in simulated time, which --lockstep holds still "

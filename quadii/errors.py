@@ -3,30 +3,15 @@
 Every error a user can cause (bad file, bad connection string, a vehicle that
 refuses a command) derives from :class:`QuadiiError`, so the command line can
 turn it into a one-line message and a documented exit code instead of a
-traceback.
+traceback. The base and the errors the link raises are defined in
+:mod:`link.errors` (the link package stands alone) and re-exported here.
 """
 
 from __future__ import annotations
 
+from link.errors import ConfigError, LinkError, ProtocolError, QuadiiError
 
-class QuadiiError(Exception):
-    """Base class of every error quadii raises on purpose."""
-
-
-class ConfigError(QuadiiError):
-    """A configuration or scenario file is malformed.
-
-    The message names the file, the key path, the value found and what was
-    expected, e.g. ``vehicle.yaml: mass_kg = -1.0: expected a number > 0 (kg)``.
-    """
-
-
-class LinkError(QuadiiError):
-    """A transport cannot be opened, or failed while in use."""
-
-
-class ProtocolError(QuadiiError):
-    """The peer broke the MAVLink protocol, or refused what was asked."""
+__all__ = ["ConfigError", "ControlError", "LinkError", "ProtocolError", "QuadiiError"]
 
 
 class ControlError(QuadiiError):

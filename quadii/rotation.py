@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import math
 
+# defined with the frame conversions (the link stands alone), re-exported here
+from link.frames import wrap_pi as wrap_pi
 from quadii.types import Quat, Vec3
-
-
-def wrap_pi(angle: float) -> float:
-    """Wrap an angle to [-pi, pi), rad."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def quat_from_euler(phi: float, theta: float, psi: float) -> Quat:

@@ -14,11 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-Vec3 = tuple[float, float, float]
-Quat = tuple[float, float, float, float]
+# The wire-facing types are the link's (it stands alone); quadii's code imports them from here.
+from link.types import IDENTITY_QUAT, ZERO3, AttitudeThrustSetpoint, Quat, Vec3
 
-ZERO3: Vec3 = (0.0, 0.0, 0.0)
-IDENTITY_QUAT: Quat = (1.0, 0.0, 0.0, 0.0)
+__all__ = ["IDENTITY_QUAT", "ZERO3", "AttitudeThrustSetpoint", "Quat", "ReferenceSample", "Vec3", "VehicleState"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,22 +58,3 @@ class ReferenceSample:
     yaw: float = 0.0
     yaw_rate: float = 0.0
     yaw_accel: float = 0.0
-
-
-@dataclass(frozen=True, slots=True)
-class AttitudeThrustSetpoint:
-    """What the ground sends the onboard attitude loop (SET_ATTITUDE_TARGET, in internal frames).
-
-    Attributes:
-        t: vehicle time this setpoint was computed for, s.
-        attitude: desired body FLU -> world ENU quaternion (w, x, y, z).
-        body_rates: desired body rates Omega_d (FLU, rad/s), the feed-forward of erratum 8.
-        thrust: normalized collective thrust, 0..1 (see VehicleParams.thrust_to_normalized).
-        collective: the collective input f_bar = sum of omega_i^2, rad^2/s^2 (eq. 10).
-    """
-
-    t: float
-    attitude: Quat
-    body_rates: Vec3
-    thrust: float
-    collective: float

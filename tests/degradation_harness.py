@@ -52,7 +52,7 @@ class FaultCase:
     Attributes:
         fault: the fault's family ("none", "loss", "latency", ...).
         level: the level as printed ("5 %", "50 ms +- 10", "1 s", ...).
-        faults: ``KEY=VALUE`` items of :func:`link.faults.parse_fault_overrides`.
+        faults: ``KEY=VALUE`` items of :func:`quadii.fault_config.parse_fault_overrides`.
         lockstep: lockstep simulation (else real time, ``speed`` 1).
         direction: "both", "up" (ground -> vehicle only) or "down" (vehicle -> ground only).
         fault_after_arm_s: the faults apply from this many simulated s after the vehicle armed (cut

@@ -34,8 +34,9 @@ import time
 from collections.abc import Callable
 from types import FrameType
 
-from link.faults import NO_FAULTS, fault_rngs, parse_fault_overrides
+from link.faults import NO_FAULTS, fault_rngs
 from link.transport import FaultyTransport, Transport, open_transport
+from quadii.fault_config import parse_fault_overrides
 from quadii.sim.scenario import CONFIG_DIR, load_scenario
 from quadii.sim.world import SimulatedWorld
 from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig

@@ -25,12 +25,12 @@ from link.faults import (
     FaultConfig,
     FaultConfigError,
     fault_rngs,
-    parse_fault_overrides,
 )
 from link.messages import Heartbeat, LocalPosition
 from link.transport import FaultyTransport, Rng, Transport, UdpIn, UdpOut, loopback_pair
 from quadii.cli import main
 from quadii.errors import ConfigError, LinkError
+from quadii.fault_config import parse_fault_overrides
 from quadii.sim.scenario import load_scenario
 
 from .conftest import ROOT, SCENARIOS

@@ -30,7 +30,6 @@ from pathlib import Path
 from types import FrameType
 from typing import IO
 
-from link.faults import parse_fault_overrides
 from link.signing import (
     GROUND_UNSIGNED_OK,
     SignedPeerCheck,
@@ -44,6 +43,7 @@ from link.signing import (
 from link.transport import Transport, UdpIn, open_transport
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
+from quadii.fault_config import parse_fault_overrides
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.flight import FlightDirector, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path

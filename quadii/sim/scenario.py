@@ -17,10 +17,11 @@ from typing import TypeVar
 
 import numpy as np
 
-from link.faults import NO_FAULTS, FaultConfig, faults_from_config  # the link_faults: mapping
+from link.faults import NO_FAULTS, FaultConfig
 from quadii.configio import ConfigNode
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError
+from quadii.fault_config import faults_from_config  # the link_faults: mapping
 from quadii.model.disturbances import DisturbanceModel, disturbance_from_config
 from quadii.model.params import (
     VehicleParams,
