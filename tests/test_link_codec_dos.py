@@ -1,7 +1,7 @@
 """The framer's work is bounded per input byte, whatever the garbage (issue #12, item 5).
 
 Work is counted, not timed: every CRC the framer computes goes through
-``link.codec._frame_crc``, which these tests wrap with a counter. A flood of start bytes
+``link.framing._frame_crc``, which these tests wrap with a counter. A flood of start bytes
 or a frame start that keeps the framer waiting must cost at most a few CRCs per byte
 received, however the bytes are split; the results stay exactly those of the plain
 reference framer of test_link_codec_perf_equivalence.py. Timings against pymavlink are in
@@ -18,7 +18,7 @@ from collections.abc import Callable
 import pytest
 from pymavlink.dialects.v20 import common as dialect
 
-from link import codec as codec_mod
+from link import framing
 from link.codec import MavlinkCodec
 from link.messages import Heartbeat, LocalPosition
 
@@ -31,13 +31,13 @@ FLOOD = 65536
 def crc_calls(monkeypatch: pytest.MonkeyPatch) -> Callable[[], int]:
     """Counts the CRCs the framer computes from now on."""
     count = [0]
-    real = codec_mod._frame_crc
+    real = framing._frame_crc
 
     def counting(body: bytes, extra: bytes) -> int:
         count[0] += 1
         return real(body, extra)
 
-    monkeypatch.setattr(codec_mod, "_frame_crc", counting)
+    monkeypatch.setattr(framing, "_frame_crc", counting)
     return lambda: count[0]
 
 

@@ -29,6 +29,7 @@ import pytest
 from pymavlink.dialects.v20 import common as dialect
 
 from link import codec as codec_mod
+from link import framing
 from link.codec import MavlinkCodec, signing_timestamp
 from link.messages import (
     AdaptiveBoundEstimate,
@@ -685,8 +686,8 @@ def test_pure_python_crc_fallback_gives_the_same_results(monkeypatch: pytest.Mon
     rng = random.Random(9)
     for _ in range(300):
         body, extra = rng.randbytes(rng.randrange(0, 280)), bytes((rng.randrange(256),))
-        assert codec_mod._frame_crc_x25(body, extra) == codec_mod._frame_crc(body, extra)
-    monkeypatch.setattr(codec_mod, "_frame_crc", codec_mod._frame_crc_x25)
+        assert framing._frame_crc_x25(body, extra) == framing._frame_crc(body, extra)
+    monkeypatch.setattr(framing, "_frame_crc", framing._frame_crc_x25)
     data = random_stream(11, 800)
     want = run_codec(ReferenceCodec(255, 190), [data], random.Random(0))
     got = run_codec(MavlinkCodec(255, 190), [data], random.Random(0))
