@@ -1,0 +1,1 @@
+"""The concrete transports, one module each; import them from :mod:`link.transport`."""
