@@ -153,7 +153,7 @@ def link_budget(
 
     Args:
         baud: serial line rate, bit/s (8N1 assumed).
-        uplink: ground -> vehicle streams, e.g. ``[(82, 100.0), (0, 1.0)]``.
+        uplink: ground -> vehicle streams, e.g. ``[(MsgId.SET_ATTITUDE_TARGET, 100.0), (MsgId.HEARTBEAT, 1.0)]``.
         downlink: vehicle -> ground streams.
         signed: add the 13-byte signature to every frame.
         margin: acceptable utilisation, 0 < margin <= 1 (default 0.8).

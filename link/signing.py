@@ -43,6 +43,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from link.catalogue import MsgId
 from link.codec import CodecCounters, MavlinkCodec, signing_timestamp, whole_v2_frames
 from link.errors import ConfigError
 from link.signing_state import (
@@ -73,12 +74,10 @@ log = logging.getLogger(__name__)
 
 #: Length of a MAVLink 2 signing key, bytes.
 KEY_BYTES = 32
-MSG_HEARTBEAT = 0
-MSG_RADIO_STATUS = 109
 #: Message ids the vehicle accepts unsigned when signing is on (PX4's list).
-VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset({MSG_HEARTBEAT, MSG_RADIO_STATUS})
+VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset({MsgId.HEARTBEAT, MsgId.RADIO_STATUS})
 #: Message ids the ground accepts unsigned when signing is on.
-GROUND_UNSIGNED_OK: frozenset[int] = frozenset({MSG_RADIO_STATUS})
+GROUND_UNSIGNED_OK: frozenset[int] = frozenset({MsgId.RADIO_STATUS})
 _HEX = frozenset(string.hexdigits)
 # A new stream is accepted at most a minute behind our own timestamp (signing spec), units.
 _NEW_STREAM_WINDOW = 60 * UNITS_PER_S

@@ -56,10 +56,9 @@ def test_the_blocker_does_catch_an_import_of_quadii() -> None:
 
 
 def test_quadii_reexports_the_same_classes() -> None:
+    from link.frames import wrap_pi
     from quadii import errors as q_errors
     from quadii import rotation, types
-
-    from link.frames import wrap_pi
 
     for name in ("QuadiiError", "ConfigError", "LinkError", "ProtocolError"):
         assert getattr(q_errors, name) is getattr(link_errors, name)

@@ -11,21 +11,28 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from link.messages import ExtendedSysState, Heartbeat, LandedState, StatusText, SysStatus
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, Vec3, VehicleState
 
 __all__ = [
     "attitude",
+    "attitude_target",
     "controller",
+    "extended_sys_state",
     "failsafe",
     "foxglove_time",
+    "heartbeat",
     "local_position",
+    "onboard_estimates",
     "phase",
     "pose_in_frame",
     "reference",
     "reference_pose",
     "setpoint",
     "state_messages",
+    "statustext",
+    "sys_status",
 ]
 
 Payload = dict[str, Any]
@@ -112,3 +119,60 @@ def phase(t_s: float | None, new: str, previous: str, reason: str = "") -> Paylo
 def failsafe(t_s: float | None, kind: str, reason: str, action: str) -> Payload:
     """``/ground/failsafe``: what happened (kind, reason) and what the ground did (action)."""
     return {"t_s": t_s, "kind": kind, "reason": reason, "action": action}
+
+
+# ---------------------------------------------------------------- vehicle messages
+# One builder per MAVLink message logged under /vehicle/*: the flight recorder (live) and
+# the log importer (tlog, ULog) both write these, so the payloads cannot drift apart.
+
+
+def heartbeat(m: Heartbeat, sysid: int, compid: int, mode: str) -> Payload:
+    """``/vehicle/heartbeat``: the raw fields, armed, and the mode name the caller decoded."""
+    return {"sysid": sysid, "compid": compid, "type": m.type, "autopilot": m.autopilot, "base_mode": m.base_mode,
+            "custom_mode": m.custom_mode, "system_status": m.system_status, "mavlink_version": m.mavlink_version,
+            "armed": m.armed, "mode": mode}
+
+
+def statustext(m: StatusText, sysid: int, compid: int) -> Payload:
+    """``/vehicle/statustext``: severity (number and name) and the text."""
+    return {"sysid": sysid, "compid": compid, "severity": m.severity, "severity_name": m.severity_name,
+            "text": m.text}
+
+
+def sys_status(m: SysStatus) -> Payload:
+    """``/vehicle/sys_status``: battery (V, A, %), load, link drop rate and errors, sensor bits."""
+    return {"battery_voltage_v": m.battery_voltage, "battery_current_a": m.battery_current,
+            "battery_remaining_pct": m.battery_remaining, "load": m.load, "drop_rate_comm": m.drop_rate_comm,
+            "errors_comm": m.errors_comm, "sensors_present": m.sensors_present,
+            "sensors_enabled": m.sensors_enabled, "sensors_health": m.sensors_health}
+
+
+def extended_sys_state(m: ExtendedSysState) -> Payload:
+    """``/vehicle/extended_sys_state``: landed state (number and name) and VTOL state."""
+    try:
+        name = LandedState(m.landed_state).name
+    except ValueError:
+        name = f"UNKNOWN_{m.landed_state}"
+    return {"landed_state": m.landed_state, "landed_state_name": name, "vtol_state": m.vtol_state}
+
+
+def attitude_target(t_s: float | None, q_wxyz: Quat, body_rates: Vec3, thrust: float, type_mask: int, *,
+                    euler: bool = True) -> Payload:
+    """``/vehicle/attitude_target``: the setpoint the vehicle says it tracks (ENU/FLU, rad/s, 0..1)."""
+    out: Payload = {"t_s": t_s, "q_wxyz": q_wxyz}
+    if euler:
+        out["euler_rad"] = euler_from_quat(q_wxyz)
+    out.update(body_rates_radps=body_rates, thrust=thrust, type_mask=type_mask)
+    return out
+
+
+def onboard_estimates(t_s: float | None, d_hat: Vec3 | None, eta_hat: Vec3 | None) -> Payload:
+    """``/vehicle/onboard_estimates``: the simulator's latest disturbance estimate and bound; one
+    not received yet is left out (the schema has no null for them)."""
+    out: Payload = {"t_s": t_s}
+    if d_hat is not None:
+        out["d_hat"] = d_hat
+    if eta_hat is not None:
+        out["eta_hat"] = eta_hat
+    return out
+

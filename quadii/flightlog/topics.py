@@ -44,6 +44,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from link.catalogue import MsgId
+
 __all__ = [
     "DERIVED_FIELDS",
     "DERIVED_TOPICS",
@@ -597,6 +599,23 @@ _SPECS: tuple[TopicSpec, ...] = (
 
 #: The catalogue: topic name -> spec.
 TOPICS: Mapping[str, TopicSpec] = with_topics({}, *_SPECS)
+
+#: The topic a decoded frame of each message of the link's catalogue (:class:`link.catalogue.MsgId`)
+#: goes to, in the flight recorder and the log importer (besides ``/mavlink/rx``/``/mavlink/tx``);
+#: the payloads are the builders of :mod:`quadii.flightlog.payloads`. ATTITUDE feeds
+#: ``/vehicle/attitude`` only in an imported log without ATTITUDE_QUATERNION.
+MESSAGE_TOPICS: Mapping[MsgId, str] = {
+    MsgId.LOCAL_POSITION_NED: "/vehicle/local_position",
+    MsgId.ATTITUDE_QUATERNION: "/vehicle/attitude",
+    MsgId.ATTITUDE: "/vehicle/attitude",
+    MsgId.HEARTBEAT: "/vehicle/heartbeat",
+    MsgId.SYS_STATUS: "/vehicle/sys_status",
+    MsgId.EXTENDED_SYS_STATE: "/vehicle/extended_sys_state",
+    MsgId.ATTITUDE_TARGET: "/vehicle/attitude_target",
+    MsgId.DEBUG_VECT: "/vehicle/onboard_estimates",
+    MsgId.STATUSTEXT: "/vehicle/statustext",
+    MsgId.SET_ATTITUDE_TARGET: "/ground/setpoint",
+}
 
 
 def topic_table_markdown(topics: Mapping[str, TopicSpec] = TOPICS) -> str:

@@ -33,7 +33,6 @@ from link.messages import (
     DisturbanceEstimate,
     ExtendedSysState,
     Heartbeat,
-    LandedState,
     LocalPosition,
     Message,
     Received,
@@ -47,7 +46,6 @@ from quadii.flightlog.topics import DERIVED_FIELDS, DERIVED_TOPICS
 from quadii.flightlog.writer import Opener
 from quadii.ground.flight import FlightDirector, FlightEvent
 from quadii.model.params import VehicleParams, dump_vehicle
-from quadii.rotation import euler_from_quat
 
 #: Flight logs go to ./logs (relative to where quadii runs) unless --log says otherwise.
 LOG_DIR = Path("logs")
@@ -149,33 +147,16 @@ class FlightRecorder:
         elif isinstance(m, AttitudeQuaternion):
             w.write("/vehicle/attitude", pl.attitude(m.t, m.attitude, m.body_rates, euler=self._euler))
         elif isinstance(m, Heartbeat):
-            w.write("/vehicle/heartbeat", {
-                "sysid": rx.sysid, "compid": rx.compid, "type": m.type, "autopilot": m.autopilot,
-                "base_mode": m.base_mode, "custom_mode": m.custom_mode, "system_status": m.system_status,
-                "mavlink_version": m.mavlink_version, "armed": m.armed,
-                "mode": self.director.mode_name or ""})
+            w.write("/vehicle/heartbeat", pl.heartbeat(m, rx.sysid, rx.compid, self.director.mode_name or ""))
         elif isinstance(m, SysStatus):
-            w.write("/vehicle/sys_status", {
-                "battery_voltage_v": m.battery_voltage, "battery_current_a": m.battery_current,
-                "battery_remaining_pct": m.battery_remaining, "load": m.load,
-                "drop_rate_comm": m.drop_rate_comm, "errors_comm": m.errors_comm,
-                "sensors_present": m.sensors_present, "sensors_enabled": m.sensors_enabled,
-                "sensors_health": m.sensors_health})
+            w.write("/vehicle/sys_status", pl.sys_status(m))
         elif isinstance(m, ExtendedSysState):
-            try:
-                name = LandedState(m.landed_state).name
-            except ValueError:
-                name = f"UNKNOWN_{m.landed_state}"
-            w.write("/vehicle/extended_sys_state", {"landed_state": m.landed_state, "landed_state_name": name,
-                                                    "vtol_state": m.vtol_state})
+            w.write("/vehicle/extended_sys_state", pl.extended_sys_state(m))
         elif isinstance(m, AttitudeTarget):
             if not self._diagnostic_due("/vehicle/attitude_target", m.t):
                 return
-            target: dict[str, object] = {"t_s": m.t, "q_wxyz": m.attitude}
-            if self._euler:
-                target["euler_rad"] = euler_from_quat(m.attitude)
-            target.update(body_rates_radps=m.body_rates, thrust=m.thrust, type_mask=m.type_mask)
-            w.write("/vehicle/attitude_target", target)
+            w.write("/vehicle/attitude_target", pl.attitude_target(m.t, m.attitude, m.body_rates, m.thrust,
+                                                                   m.type_mask, euler=self._euler))
         elif isinstance(m, (DisturbanceEstimate, AdaptiveBoundEstimate)):
             if isinstance(m, DisturbanceEstimate):
                 self._d_hat = m.d_hat
@@ -183,10 +164,9 @@ class FlightRecorder:
                 self._eta_hat = m.eta_hat
             if not self._diagnostic_due("/vehicle/onboard_estimates", m.t):
                 return
-            w.write("/vehicle/onboard_estimates", {"t_s": m.t, "d_hat": self._d_hat, "eta_hat": self._eta_hat})
+            w.write("/vehicle/onboard_estimates", pl.onboard_estimates(m.t, self._d_hat, self._eta_hat))
         elif isinstance(m, StatusText):
-            w.write("/vehicle/statustext", {"sysid": rx.sysid, "compid": rx.compid, "severity": m.severity,
-                                            "severity_name": m.severity_name, "text": m.text})
+            w.write("/vehicle/statustext", pl.statustext(m, rx.sysid, rx.compid))
 
     def _diagnostic_due(self, topic: str, t: float | None) -> bool:
         """Whether a diagnostic topic's message at vehicle time ``t`` (s) goes into the log."""

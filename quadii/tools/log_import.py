@@ -72,7 +72,6 @@ from link.messages import (
     DisturbanceEstimate,
     ExtendedSysState,
     Heartbeat,
-    LandedState,
     LocalPosition,
     MavAutopilot,
     MavModeFlag,
@@ -87,7 +86,7 @@ from link.messages import (
 from link.modes import PX4_MODES, detect_profile, px4_custom_mode
 from quadii.flightlog import FlightLogWriter, LogError
 from quadii.flightlog import payloads as pl
-from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.rotation import quat_from_euler
 from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 __all__ = [
@@ -380,13 +379,6 @@ def _open_writer(dst: Path, overwrite: bool, start_ns: int, quadii: Mapping[str,
                            overwrite=overwrite)
 
 
-def _landed_name(state: int) -> str:
-    try:
-        return LandedState(state).name
-    except ValueError:
-        return f"UNKNOWN_{state}"
-
-
 def _autopilot_name(autopilot: int | None) -> str:
     if autopilot is None:
         return "unknown autopilot"
@@ -399,10 +391,7 @@ def _autopilot_name(autopilot: int | None) -> str:
 
 def _heartbeat_payload(m: Heartbeat, sysid: int, compid: int) -> dict[str, Any]:
     profile = detect_profile(m)
-    return {"sysid": sysid, "compid": compid, "type": m.type, "autopilot": m.autopilot, "base_mode": m.base_mode,
-            "custom_mode": m.custom_mode, "system_status": m.system_status,
-            "mavlink_version": m.mavlink_version, "armed": m.armed,
-            "mode": profile.mode_name(m) if profile is not None else ""}
+    return pl.heartbeat(m, sysid, compid, profile.mode_name(m) if profile is not None else "")
 
 
 class _TlogMapper:
@@ -465,28 +454,20 @@ class _TlogMapper:
                 return False  # a camera, gimbal, radio... of the vehicle
             w("/vehicle/heartbeat", _heartbeat_payload(m, rx.sysid, rx.compid), t_ns)
         elif isinstance(m, StatusText):
-            w("/vehicle/statustext", {"sysid": rx.sysid, "compid": rx.compid, "severity": m.severity,
-                                      "severity_name": m.severity_name, "text": m.text}, t_ns)
+            w("/vehicle/statustext", pl.statustext(m, rx.sysid, rx.compid), t_ns)
         elif isinstance(m, SysStatus):
-            w("/vehicle/sys_status", {
-                "battery_voltage_v": m.battery_voltage, "battery_current_a": m.battery_current,
-                "battery_remaining_pct": m.battery_remaining, "load": m.load, "drop_rate_comm": m.drop_rate_comm,
-                "errors_comm": m.errors_comm, "sensors_present": m.sensors_present,
-                "sensors_enabled": m.sensors_enabled, "sensors_health": m.sensors_health}, t_ns)
+            w("/vehicle/sys_status", pl.sys_status(m), t_ns)
         elif isinstance(m, ExtendedSysState):
-            w("/vehicle/extended_sys_state", {"landed_state": m.landed_state,
-                                              "landed_state_name": _landed_name(m.landed_state),
-                                              "vtol_state": m.vtol_state}, t_ns)
+            w("/vehicle/extended_sys_state", pl.extended_sys_state(m), t_ns)
         elif isinstance(m, AttitudeTarget):
-            w("/vehicle/attitude_target", {"t_s": m.t, "q_wxyz": m.attitude, "euler_rad": euler_from_quat(m.attitude),
-                                           "body_rates_radps": m.body_rates, "thrust": m.thrust,
-                                           "type_mask": m.type_mask}, t_ns)
+            w("/vehicle/attitude_target", pl.attitude_target(m.t, m.attitude, m.body_rates, m.thrust, m.type_mask),
+              t_ns)
         elif isinstance(m, (DisturbanceEstimate, AdaptiveBoundEstimate)):
             if isinstance(m, DisturbanceEstimate):
                 self._d_hat = m.d_hat
             else:
                 self._eta_hat = m.eta_hat
-            w("/vehicle/onboard_estimates", {"t_s": m.t, "d_hat": self._d_hat, "eta_hat": self._eta_hat}, t_ns)
+            w("/vehicle/onboard_estimates", pl.onboard_estimates(m.t, self._d_hat, self._eta_hat), t_ns)
         else:
             return False
         return True
@@ -722,10 +703,9 @@ class _UlogMapper:
                 qa = quat_from_euler(*euler_ned_frd_to_enu_flu(euler[i][0], euler[i][1], euler[i][2]))
             r = frd_to_flu((rates[i][0], rates[i][1], rates[i][2])) if rates is not None else _NAN3
             ts = ti / 1e6
-            payload = {"t_s": ts, "q_wxyz": qa, "euler_rad": euler_from_quat(qa), "body_rates_radps": r,
-                       "thrust": thrust[i]}
             frame = AttitudeTarget(ts, qa, _finite_or_zero(r), thrust[i] if math.isfinite(thrust[i]) else 0.0,
                                    type_mask=0 if rates is not None else 7)
+            payload = pl.attitude_target(ts, qa, r, thrust[i], frame.type_mask)
             out.append(_Event(ti, 2, "/vehicle/attitude_target", payload, frame))
         self.events.append(out)
 
@@ -753,9 +733,7 @@ class _UlogMapper:
             hb = Heartbeat(type=_PX4_VEHICLE_TYPE.get(int(vtype_l[i]), int(MavType.QUADROTOR)),
                            autopilot=int(MavAutopilot.PX4), base_mode=base, custom_mode=custom,
                            system_status=int(MavState.ACTIVE if armed else MavState.STANDBY))
-            payload = {"sysid": 1, "compid": 1, "type": hb.type, "autopilot": hb.autopilot, "base_mode": base,
-                       "custom_mode": custom, "system_status": hb.system_status, "mavlink_version": 3,
-                       "armed": armed, "mode": mode}
+            payload = pl.heartbeat(hb, 1, 1, mode)
             out.append(_Event(at_us, 3, "/vehicle/heartbeat", payload, hb))
 
         for i, ti in enumerate(t):
@@ -772,8 +750,7 @@ class _UlogMapper:
         for msg in logged:
             sev = _severity(int(msg.log_level))
             text = str(msg.message)
-            payload = {"sysid": 1, "compid": 1, "severity": sev,
-                       "severity_name": StatusText(sev, "").severity_name, "text": text}
+            payload = pl.statustext(StatusText(sev, text), 1, 1)
             short = text.encode("utf-8")[:50].decode("utf-8", "ignore")
             out.append(_Event(int(msg.timestamp), 4, "/vehicle/statustext", payload, StatusText(sev, short)))
         if out:
