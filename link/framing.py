@@ -231,25 +231,10 @@ class Framer:
                 if n - pos < total:
                     break
                 if spec is None:
-                    # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where
-                    # a verified frame ended and the next frame starts right after it (wait
-                    # for that byte). While hunting for sync, a 0xFD almost always claims
-                    # an unknown 24-bit id; accepting it would eat the real frames behind it.
-                    if not in_sync or (
-                        n - pos > total and buf[pos + total] != STX_V2 and buf[pos + total] != STX_V1
-                    ):
-                        c.garbage_bytes += 1
-                        pos += 1
-                        in_sync = False
-                        continue
-                    if n - pos == total:
-                        break
-                    # Noise right after a good frame can look like such a header and claim
-                    # exactly the frames behind it: an intact frame inside it refutes it.
-                    hidden = self._vetting.verified_frame_inside(buf, self._offset, pos, pos + total, n)
-                    if hidden < 0:
-                        break       # a candidate inside runs past the data: wait for it
-                    if hidden:
+                    verdict = self._trust_unknown(buf, pos, total, in_sync)
+                    if verdict < 0:
+                        break       # wait for more data
+                    if not verdict:
                         c.garbage_bytes += 1
                         pos += 1
                         in_sync = False
@@ -270,6 +255,24 @@ class Framer:
             self._in_sync = in_sync
             self._offset += pos
             self._buf = buf[pos:] if pos else buf
+
+    def _trust_unknown(self, buf: bytes, pos: int, total: int, in_sync: bool) -> int:
+        """Whether the whole frame at ``pos`` with an id not in the dialect is one: 1 yes,
+        0 no (noise), -1 cannot tell yet (wait for more data)."""
+        n = len(buf)
+        # No CRC_EXTRA, so no CRC check: trust the frame only if it starts where a verified
+        # frame ended and the next frame starts right after it (wait for that byte). While
+        # hunting for sync, a 0xFD almost always claims an unknown 24-bit id; accepting it
+        # would eat the real frames behind it.
+        if not in_sync or (n - pos > total and buf[pos + total] != STX_V2 and buf[pos + total] != STX_V1):
+            return 0
+        if n - pos == total:
+            return -1
+        # Noise right after a good frame can look like such a header and claim exactly the
+        # frames behind it: an intact frame inside it refutes it (-1: a candidate inside
+        # runs past the data).
+        hidden = self._vetting.verified_frame_inside(buf, self._offset, pos, pos + total, n)
+        return -1 if hidden < 0 else 1 - hidden
 
     def _skip(self, buf: bytes, pos: int, frm: int) -> int:
         """Skip from ``pos`` to the next byte at or after ``frm`` that may start a frame;
