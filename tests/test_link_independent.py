@@ -91,3 +91,17 @@ def test_the_link_errors_raised_are_caught_as_quadii_errors() -> None:
     assert issubclass(FaultConfigError, LinkError)
     with pytest.raises(LinkError):
         open_transport("nonsense:1")
+
+
+def test_no_link_source_imports_quadii_even_lazily() -> None:
+    """Also imports inside functions (which importing the modules does not run)."""
+    import ast
+
+    offenders = []
+    for path in sorted((REPO / "link").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            offenders += [f"{path.relative_to(REPO)}:{node.lineno} {n}" for n in names
+                          if n == "quadii" or n.startswith("quadii.")]
+    assert offenders == []
