@@ -3,8 +3,8 @@
 This module holds the sans-I/O part: :class:`FaultConfig` (what to inject),
 :class:`FaultChannel` (one direction of a faulty link: admit a packet at time
 ``now``, hand out the packets due at time ``now``) and its
-:class:`FaultCounters`, plus the parsers for a scenario's ``link_faults:``
-mapping and ``quadii sim --fault KEY=VALUE``. The transports that use it live in
+:class:`FaultCounters`. (Reading them from a scenario's ``link_faults:`` mapping and
+``quadii sim --fault KEY=VALUE`` is quadii's: :mod:`quadii.fault_config`.) The transports that use it live in
 :mod:`link.transport` (which re-exports the public names): the in-process
 :func:`~link.transport.loopback_pair` and :class:`~link.transport.FaultyTransport`,
 a wrapper around any transport (e.g. a real UDP link between two processes) that
@@ -146,8 +146,8 @@ _POLL_STEP_S = 0.001  # seconds; how often a simulated clock is re-read while a 
 class FaultConfigError(LinkError, ConfigError):
     """A :class:`FaultConfig` value is out of range.
 
-    It is a :class:`~quadii.errors.LinkError` (what the transports have always
-    raised) and a :class:`~quadii.errors.ConfigError` (a user's bad input).
+    It is a :class:`~link.errors.LinkError` (what the transports have always
+    raised) and a :class:`~link.errors.ConfigError` (a user's bad input).
 
     Attributes:
         field: The offending field, e.g. ``"loss"`` or ``"cuts[1].for_s"``.

@@ -15,7 +15,7 @@ Contract shared by all transports
 ---------------------------------
 
 * ``send(data)`` hands ``data`` to the link in one piece (one datagram for
-  UDP). It raises :class:`~quadii.errors.LinkError` if the transport is closed
+  UDP). It raises :class:`~link.errors.LinkError` if the transport is closed
   or the link is dead. Where there is nobody to send to yet (``udpin`` before
   the first datagram, ``tcpin`` before a client) the packet is *dropped and
   counted* in ``stats.dropped`` rather than raising; transient UDP errors
