@@ -17,20 +17,23 @@ on a bad prefix unless ``robust_parsing`` is set. :class:`Framer`:
   noise right after a good frame can claim exactly the frames that follow. (A real
   unknown-id frame whose payload happens to hold a valid frame is given up for it.)
 * bounds its work per input byte, whatever the garbage (a flood must not buy a stalled
-  ground loop): a header refuted by its own bytes costs no CRC (a 0xFD with unknown
-  incompatibility flags is skipped by a regex in C; a MAVLink 1 payload longer than its
-  message, which no sender makes since MAVLink 1 has no extensions, is refuted at once,
-  and a run of 0xFE in one step); every other candidate start costs at most one CRC over
+  ground loop): a header refuted by its own bytes (a 0xFD with unknown incompatibility
+  flags; a 0xFE claiming a MAVLink 1 payload longer than its message, which no sender
+  makes since MAVLink 1 has no extensions) costs no CRC and no Python step: such starts
+  are skipped in C (a regex in a short buffer, an index of the plausible starts built by
+  numpy in a long one, a run of 0xFE in one step); every other candidate start costs at most one CRC over
   at most 279 bytes, and each start is examined once, however the bytes are split: the
   vetting of an unknown-id frame remembers the candidates inside it that wait for data.
 """
 
 from __future__ import annotations
 
+import bisect
 import re
 from collections.abc import Callable, Iterable
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import common as _dialect
 
 from link.decoding import RX_SPECS, RxSpec
@@ -72,6 +75,33 @@ _frame_crc: Callable[[bytes, bytes], int] = _frame_crc_x25 if _mcrf4xx is None e
 
 
 _FE_RUN = re.compile(b"\xfe+")
+_STX_V1_BYTE = b"\xfe"
+# From this many bytes on, skipping garbage uses an index of the plausible starts built by
+# numpy over the whole buffer (a few vector operations; below it, the regex is cheaper).
+_INDEX_MIN_BYTES = 256
+# MAVLink 1 payload size of each id (0..255) in the dialect; 256 (no limit) for an id not in it.
+_V1_MAX_PAYLOAD = np.array([RX_SPECS[i].size if i in RX_SPECS else 256 for i in range(256)], dtype=np.int16)
+
+
+def _plausible_starts(buf: bytes) -> list[int]:
+    """Offsets of every byte of ``buf`` that the framer cannot refute by its header alone:
+    a 0xFD with incompatibility flags 0 or 1, a 0xFE whose MAVLink 1 payload length fits its
+    message (or whose id is not in the dialect), and any start byte whose header is not
+    complete yet (the framer waits for it). The same rules as the framer's, vectorized."""
+    b = np.frombuffer(buf, dtype=np.uint8)
+    n = len(b)
+    pos = np.arange(n)
+    fd = b == STX_V2
+    fe = b == STX_V1
+    flags = np.zeros(n, dtype=np.uint8)
+    flags[:-2] = b[2:]
+    plen = np.zeros(n, dtype=np.int16)
+    plen[:-1] = b[1:]
+    v1_id = np.zeros(n, dtype=np.uint8)
+    v1_id[:-5] = b[5:]
+    ok_v2 = fd & ((pos > n - HEADER_V2) | ((flags & ~np.uint8(IFLAG_SIGNED)) == 0))
+    ok_v1 = fe & ((pos > n - HEADER_V1) | (plen <= _V1_MAX_PAYLOAD[v1_id]))
+    return np.flatnonzero(ok_v2 | ok_v1).tolist()  # type: ignore[no-any-return]
 
 
 def _same_start_run(buf: bytes, pos: int, span: int) -> int:
@@ -168,6 +198,9 @@ class Framer:
         # unknown-id frame start that is waiting for data (kept across calls by offset).
         self._offset = 0
         self._vetting = _InsideVetting()
+        # Of a large buffer full of garbage: where a frame may start (see _plausible_starts).
+        self._index: list[int] = []
+        self._index_of: bytes | None = None
 
     @property
     def buffered(self) -> int:
@@ -215,10 +248,13 @@ class Framer:
                         # MAVLink 1 has no extensions: no sender makes a payload longer than
                         # the message. Refuted by the header alone, as is every start of a
                         # run of 0xFE whose header lies in the run.
-                        k = 1 + _same_start_run(buf, pos, HEADER_V1)
-                        c.bad_frames += k
-                        c.garbage_bytes += k
-                        pos += k
+                        if n >= _INDEX_MIN_BYTES:
+                            pos = self._skip(buf, pos, pos + 1)
+                        else:
+                            k = 1 + _same_start_run(buf, pos, HEADER_V1)
+                            c.bad_frames += k
+                            c.garbage_bytes += k
+                            pos += k
                         in_sync = False
                         continue
                 else:
@@ -255,6 +291,8 @@ class Framer:
             self._in_sync = in_sync
             self._offset += pos
             self._buf = buf[pos:] if pos else buf
+            self._index_of = None          # (do not keep a large buffer alive)
+            self._index = []
 
     def _trust_unknown(self, buf: bytes, pos: int, total: int, in_sync: bool) -> int:
         """Whether the whole frame at ``pos`` with an id not in the dialect is one: 1 yes,
@@ -276,9 +314,20 @@ class Framer:
 
     def _skip(self, buf: bytes, pos: int, frm: int) -> int:
         """Skip from ``pos`` to the next byte at or after ``frm`` that may start a frame;
-        count what was skipped. Every 0xFD skipped is a header with unknown incompatibility
-        flags (bad_frames), refuted by the regex in C rather than one by one in Python."""
+        count what was skipped: every 0xFD skipped is a header with unknown incompatibility
+        flags, every 0xFE one claiming a MAVLink 1 payload longer than its message
+        (bad_frames), refuted in C rather than one by one in Python. ``buf[pos]`` is either
+        not a start byte or a start refuted by its header."""
         n = len(buf)
+        if n >= _INDEX_MIN_BYTES:
+            if self._index_of is not buf:
+                self._index = _plausible_starts(buf)
+                self._index_of = buf
+            i = bisect.bisect_left(self._index, frm)
+            nxt = self._index[i] if i < len(self._index) else n
+            self._counters.garbage_bytes += nxt - pos
+            self._counters.bad_frames += buf.count(_STX_V2_BYTE, pos, nxt) + buf.count(_STX_V1_BYTE, pos, nxt)
+            return nxt
         match = _CANDIDATE_RE.search(buf, frm)
         nxt = match.start() if match is not None else n
         tail = n - HEADER_V2 + 1       # a start from here on has no whole header yet

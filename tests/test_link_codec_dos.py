@@ -122,14 +122,19 @@ def _hostile_stream(seed: int) -> bytes:
             cls = dialect.mavlink_map[0]
             pieces.append(craft(0, bytes(int(cls.unpacker.size) + 3), v1=True))   # oversized v1, CRC good
         pieces.append(random_stream(seed * 100 + len(pieces), 20))
+    # and a tail of start bytes: what the framer holds at the end must be the same too
+    pieces.append(bytes(rng.choice([0xFD, 0xFE, 0x00, 0x02]) for _ in range(40)))
     return b"".join(pieces)
 
 
+@pytest.mark.parametrize("whole", [False, True], ids=["chunks", "whole"])
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_floods_give_exactly_the_reference_framers_results(seed: int) -> None:
+def test_floods_give_exactly_the_reference_framers_results(seed: int, whole: bool) -> None:
+    """In 2000 random chunks (short buffers: the regex skips garbage) and in one piece (a
+    buffer this large is skipped through numpy's index of the plausible starts)."""
     data = _hostile_stream(seed)
     rng = random.Random(seed)
-    cuts = sorted(rng.sample(range(1, len(data)), 400))
+    cuts = [] if whole else sorted(rng.sample(range(1, len(data)), 2000))
     chunks = [data[a:b] for a, b in zip([0, *cuts], [*cuts, len(data)], strict=True)]
     results = []
     for codec in (MavlinkCodec(255, 190), ReferenceCodec(255, 190)):
