@@ -134,10 +134,14 @@ class GroundRunner:
         counts.update({f"foreign_dropped_sys{sysid}": n for sysid, n in sorted(per_system.items())})
         return counts
 
+    def _vehicle_system(self) -> int | None:
+        """The vehicle's system id once it is known, else None."""
+        d = self.director
+        return d.vehicle[0] if d.vehicle is not None else (d.config.vehicle_system_id or None)
+
     def _filter_systems(self) -> None:
         """Decode only the vehicle's system once it is known (see the module docstring)."""
-        d = self.director
-        wanted = d.vehicle[0] if d.vehicle is not None else (d.config.vehicle_system_id or None)
+        wanted = self._vehicle_system()
         if wanted != self.codec.accepted_system:
             self.codec.accept_only_system(wanted)
 
@@ -151,8 +155,9 @@ class GroundRunner:
 
     def _record_in(self, rx: Received, wall: float) -> None:
         """The frame into the log, unless it is another system's (the codec let it through
-        for the director's warning only)."""
-        only = self.codec.accepted_system
+        for the director's warning only, or decoded it in the datagram that made the vehicle
+        known, before the filter was set)."""
+        only = self._vehicle_system()
         if self.recorder is not None and (only is None or rx.sysid == only):
             self.recorder.frame_in(rx, wall)
 
