@@ -54,6 +54,7 @@ from link.signing_state import (
     read_state,
     state_path_for,
 )
+from link.wire import NEW_STREAM_WINDOW
 
 __all__ = [
     "GROUND_UNSIGNED_OK",
@@ -79,8 +80,6 @@ VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset({MsgId.HEARTBEAT, MsgId.RADIO_ST
 #: Message ids the ground accepts unsigned when signing is on.
 GROUND_UNSIGNED_OK: frozenset[int] = frozenset({MsgId.RADIO_STATUS})
 _HEX = frozenset(string.hexdigits)
-# A new stream is accepted at most a minute behind our own timestamp (signing spec), units.
-_NEW_STREAM_WINDOW = 60 * UNITS_PER_S
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,7 +266,7 @@ class SignedPeerCheck:
             ts = int.from_bytes(frame[-12:-6], "little")
             last = self._last.get(stream)
             if last is None:
-                last = signing_timestamp(self._clock()) - _NEW_STREAM_WINDOW - 1
+                last = signing_timestamp(self._clock()) - NEW_STREAM_WINDOW - 1
             if ts > last:
                 self._last[stream] = ts
                 ok = True
