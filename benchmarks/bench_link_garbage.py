@@ -4,7 +4,8 @@ Command (from the repository root)::
 
     python benchmarks/bench_link_garbage.py [--size 65536] [--repeat 7] [--json out.json]
 
-Target (issue #12, item 5): a 64 KB datagram of 0xFE costs ``MavlinkCodec.receive_data``
+Target (issue #12, item 5): a 64 KB datagram of 0xFE costs ``MavlinkCodec.receive_data`` (a ground
+codec that accepts only system 1, as the runner sets it)
 at most 10x what ``MAVLink.parse_buffer`` (``robust_parsing`` on, so that it reads on past
 bad bytes as a ground station must) costs for it. Nothing is asserted: a miss prints
 ``MISS`` and the exit code is still 0. The other rows are reported for the record.
@@ -17,6 +18,9 @@ Inputs, ``--size`` bytes each, fed as one buffer to a fresh parser per round:
 * ``FD/FE mix``: random 0xFD and 0xFE bytes (every byte a start).
 * ``FD 00``: 0xFD 0x00 0xFF repeated (every third byte a start with valid flags).
 * ``valid``: real telemetry (LOCAL_POSITION_NED + ATTITUDE_QUATERNION frames back to back).
+* ``foreign``: STATUSTEXT and HEARTBEAT frames of systems 42..45 (tests/intruder.py's flood),
+  to a codec that accepts only system 1 (``accept_only_system``): framed and counted, not
+  decoded. pymavlink, which has no such filter, decodes them.
 
 Each cost is the best of ``--repeat`` rounds (the machines are shared and noise only ever
 slows a run), in ms per buffer; ``ratio`` is quadii / pymavlink.
@@ -40,7 +44,7 @@ if str(REPO) not in sys.path:  # run as a script from a checkout without `pip in
 from pymavlink.dialects.v20 import common as dialect  # noqa: E402
 
 from link.codec import MavlinkCodec  # noqa: E402
-from link.messages import AttitudeQuaternion, LocalPosition  # noqa: E402
+from link.messages import AttitudeQuaternion, Heartbeat, LocalPosition, StatusText  # noqa: E402
 
 TARGET_RATIO = 10.0
 TARGET_CASE = "0xFE flood"
@@ -58,6 +62,12 @@ def inputs(size: int, seed: int = 1) -> dict[str, bytes]:
         valid += tx.encode(LocalPosition(t=0.01 * i, position=(0.1, 0.2, 1.0), velocity=(0.01, 0.0, 0.0)))
         valid += tx.encode(AttitudeQuaternion(t=0.01 * i, attitude=(1.0, 0.0, 0.0, 0.0), body_rates=(0.0, 0.0, 0.1)))
         i += 1
+    foreign = bytearray()
+    senders = [MavlinkCodec(sysid, 1) for sysid in (42, 43, 44, 45)]
+    while len(foreign) < size:
+        for tx_f in senders:
+            foreign += tx_f.encode(Heartbeat(type=2, autopilot=12, base_mode=129, custom_mode=0, system_status=4))
+            foreign += tx_f.encode(StatusText(severity=2, text="intruder: land now"))
     return {
         "0xFE flood": b"\xfe" * size,
         "0xFD flood": b"\xfd" * size,
@@ -66,12 +76,14 @@ def inputs(size: int, seed: int = 1) -> dict[str, bytes]:
         "FD/FE mix": bytes(rng.choice((0xFD, 0xFE)) for _ in range(size)),
         "FD 00": (b"\xfd\x00\xff" * (size // 3 + 1))[:size],
         "valid": bytes(valid),
+        "foreign": bytes(foreign),
     }
 
 
 def _quadii(data: bytes) -> None:
     codec = MavlinkCodec(255, 190)
-    codec.receive_data(data)
+    codec.accept_only_system(1)      # as the ground runner once the vehicle is known
+    codec.receive_data(data, 0.0)
     codec.events()
 
 
