@@ -80,7 +80,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
-from quadii.errors import LinkError
+from link.errors import LinkError
 
 __all__ = [
     "ACCEPTED_FORMS",

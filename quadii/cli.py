@@ -145,8 +145,9 @@ def _sim(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(find_config(args.scenario, "scenarios", "--scenario"), seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
-    from link.faults import fault_rngs, parse_fault_overrides
+    from link.faults import fault_rngs
     from link.transport import FaultyTransport, Transport
+    from quadii.fault_config import parse_fault_overrides
     faults = parse_fault_overrides(args.fault or [], scenario.link_faults)
     if args.lockstep and faults.delays_packets:
         print("quadii sim: warning: delay_s/jitter_s/reorder are in simulated time, which --lockstep holds still "
@@ -157,7 +158,7 @@ def _sim(args: argparse.Namespace) -> int:
     autopilot = SimAutopilot(world, config, wall_clock=time.monotonic)
     transport: Transport = open_transport(args.connect)
     if signing is not None and isinstance(transport, UdpIn):
-        transport.accept_peer = SignedPeerCheck(signing.key)   # only a sender with the key is answered
+        transport.accept_peer = SignedPeerCheck(signing)   # only a sender with the key is answered
     if not faults.is_clean:  # both directions, seeded from the scenario seed, on simulated time (cut_at_s = world t)
         tx_rng, rx_rng = fault_rngs(scenario.seed)
         transport = FaultyTransport(transport, faults, tx_rng, clock=lambda: autopilot.t, rx_rng=rx_rng, epoch=0.0)

@@ -30,7 +30,6 @@ from types import FrameType
 from typing import IO
 
 from link.connection_string import is_usb_cdc, parse_connection_string
-from link.faults import parse_fault_overrides
 from link.signing import (
     GROUND_UNSIGNED_OK,
     SignedPeerCheck,
@@ -47,6 +46,7 @@ from quadii import jsonout
 from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
+from quadii.fault_config import parse_fault_overrides
 from quadii.flightlog import LogError
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
@@ -456,7 +456,7 @@ def _prepare_log(args: argparse.Namespace, config: GroundConfig, nominal: Vehicl
 def _signed_transport(transport: Transport, signing: SigningConfig | None) -> Transport:
     """With signing, a ``udpin`` link answers only a sender that proves the key."""
     if signing is not None and isinstance(transport, UdpIn):
-        transport.accept_peer = SignedPeerCheck(signing.key)
+        transport.accept_peer = SignedPeerCheck(signing)
     return transport
 
 
