@@ -106,12 +106,17 @@ def key_from_passphrase(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
+#: a key file is 32 raw bytes or 64 hex digits with white space around them: never more than this, bytes
+_KEY_FILE_MAX = 4096
+
+
 def load_key_file(path: str | Path) -> bytes:
     """Read a signing key file: exactly 32 raw bytes, or 64 hex characters (whitespace around
     them allowed). Raises :class:`ConfigError` naming the file and what was wrong."""
     p = Path(path)
     try:
-        data = p.read_bytes()
+        with p.open("rb") as f:
+            data = f.read(_KEY_FILE_MAX + 1)     # bounded: a path like /dev/zero must not read forever
         mode = p.stat().st_mode
     except OSError as err:
         raise ConfigError(f"signing key file {p}: cannot read it: {err.strerror or err}") from err

@@ -369,3 +369,12 @@ def test_autopilot_reports_link_rejections_every_2_s_while_they_grow() -> None:
     assert texts[-1][1] == "Sign rej: unsigned 9 bad 3 replay 1" and len(texts) == 2
     assert texts[1][0] - texts[0][0] >= 2.0
     assert ap.counters.link_rejected == counts
+
+
+def test_a_key_path_that_never_ends_is_read_bounded() -> None:
+    """#12.7: a key path of /dev/zero reads 4 KiB at most and is refused in one line."""
+    from link.errors import ConfigError
+    from link.signing import load_key_file
+
+    with pytest.raises(ConfigError, match="/dev/zero"):
+        load_key_file("/dev/zero")

@@ -372,6 +372,10 @@ class _TlogMapper:
         return True
 
 
+#: the largest telemetry log imported, bytes (read whole)
+TLOG_MAX_BYTES = 1 << 30
+
+
 def import_tlog(src: str | os.PathLike[str], dst: str | os.PathLike[str] | None = None, *,
                 overwrite: bool = False, sysid: int | None = None) -> ImportResult:
     """Import a MAVLink telemetry log (QGroundControl / MAVProxy ``.tlog``) into a quadii MCAP log.
@@ -389,9 +393,14 @@ def import_tlog(src: str | os.PathLike[str], dst: str | os.PathLike[str] | None 
     src_p = Path(src)
     dst_p = Path(dst) if dst is not None else default_output(src_p)
     try:
-        data = src_p.read_bytes()
+        with src_p.open("rb") as f:
+            # bounded: a path like /dev/zero must not read forever (a tlog is read whole)
+            data = f.read(TLOG_MAX_BYTES + 1)
     except OSError as err:
         raise LogError(f"cannot read {src_p}: {err.strerror or err}") from err
+    if len(data) > TLOG_MAX_BYTES:
+        raise LogError(f"{src_p} is larger than {TLOG_MAX_BYTES >> 30} GiB: expected a MAVLink telemetry log "
+                       "of one flight")
     if not data:
         raise LogError(f"{src_p} is empty (0 bytes): expected a MAVLink telemetry log")
     survey = _survey_tlog(data, sysid)
