@@ -27,16 +27,14 @@ from __future__ import annotations
 import logging
 import math
 
-from link.budget import LinkBudget
 from link.messages import (
     LocalPosition,
     Message,
     Received,
     SetAttitudeTarget,
 )
-from link.modes import VehicleProfile, profile_by_name
+from link.modes import profile_by_name
 from quadii.control.base import PositionCommand
-from quadii.control.factory import PositionController
 from quadii.control.gains import ControllerConfig
 from quadii.errors import ControlError
 from quadii.ground import preflight
@@ -54,14 +52,14 @@ from quadii.ground.failsafes import (
 )
 from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
+from quadii.ground.flight_view import FlightView
 from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
-from quadii.ground.summary import flight_summary
 from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
 from quadii.ground.vehicle_link import VehicleLink
 from quadii.model.params import VehicleParams
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.trajectory import Trajectory
-from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, VehicleState
+from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
 __all__ = ["FLYING", "FlightDirector", "FlightEvent", "FlightRecord", "FlightStats", "Outcome", "Phase",
            "TrackingScore"]
@@ -72,7 +70,7 @@ log = logging.getLogger(__name__)
 BLIND_SEND_PERIOD_S = 0.02
 
 
-class FlightDirector:
+class FlightDirector(FlightView):
     """One flight. See the module docstring.
 
     Args:
@@ -125,90 +123,6 @@ class FlightDirector:
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
         self.mb_true: float | None = None
-
-    # ================================================================== what it shows
-    @property
-    def finished(self) -> bool:
-        return self.phase in (Phase.DONE, Phase.FAILED)
-
-    @property
-    def position_controller(self) -> PositionController:
-        """The position law in use (it changes when the I&I law faults)."""
-        return self.step.controller
-
-    @property
-    def law(self) -> str:
-        return self.step.law
-
-    @property
-    def profile(self) -> VehicleProfile | None:
-        return self.link.profile
-
-    @property
-    def vehicle(self) -> tuple[int, int] | None:
-        """The flight controller flown (system, component), None until its HEARTBEAT."""
-        return self.link.vehicle
-
-    @property
-    def other_vehicles(self) -> dict[int, float]:
-        """Flight controllers heard other than the one flown: system id -> first heard, wall s."""
-        return self.link.other_vehicles
-
-    @property
-    def last_attitude(self) -> Quat | None:
-        return self.link.last_attitude
-
-    @property
-    def battery_v(self) -> float | None:
-        """The vehicle's battery voltage from its latest SYS_STATUS, V (None before one)."""
-        return self.link.battery_v
-
-    @property
-    def mode_name(self) -> str | None:
-        """The vehicle's mode from its latest HEARTBEAT."""
-        return self.link.mode_name
-
-    @property
-    def armed(self) -> bool | None:
-        """The vehicle's latest HEARTBEAT's armed flag (None before one)."""
-        return self.link.armed
-
-    @property
-    def rtt_s(self) -> float | None:
-        """Round-trip time of the link from TIMESYNC (minimum-RTT filter), s."""
-        return self.link.rtt_s
-
-    @property
-    def recent_rtt_s(self) -> float | None:
-        """The link's round trip now (median of the latest 3 TIMESYNC exchanges), s; None before any."""
-        return self.link.recent_rtt_s
-
-    @property
-    def vehicle_time(self) -> float | None:
-        return self.last_state.t if self.last_state else None
-
-    @property
-    def telemetry_trusted(self) -> bool:
-        """False once the position stream is untrusted (too many rejections, or the law failed)."""
-        return not self._gate.untrusted
-
-    @property
-    def rejections(self) -> dict[str, int]:
-        """Position samples rejected by the gate, by reason."""
-        return {k.value: n for k, n in self._gate.counts.items()}
-
-    def take_events(self) -> list[FlightEvent]:
-        out = self.events
-        self.events = []
-        return out
-
-    def link_budget(self) -> LinkBudget | None:
-        """The serial link budget at the configured rates (None on network links)."""
-        return preflight.serial_link_budget(self.baud, self.config, self.signed)
-
-    def summary(self, score_after_s: float | None = None) -> dict[str, object]:
-        """Scores and what happened (the ``--json`` of ``quadii fly``; see :func:`flight_summary`)."""
-        return flight_summary(self, score_after_s)
 
     # ================================================================== events and phases
     def _event(self, now: float, kind: str, text: str) -> None:

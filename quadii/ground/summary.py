@@ -13,10 +13,10 @@ from quadii.ground.flight_state import TrackingScore
 from quadii.ground.phases import Outcome, Phase
 
 if TYPE_CHECKING:
-    from quadii.ground.flight import FlightDirector
+    from quadii.ground.flight_view import FlightView
 
 
-def _score(director: FlightDirector, after: float) -> TrackingScore:
+def _score(director: FlightView, after: float) -> TrackingScore:
     record = director.record
     if after == director.score_after_s:
         return record.score
@@ -31,7 +31,7 @@ def _score(director: FlightDirector, after: float) -> TrackingScore:
     return score
 
 
-def flight_summary(director: FlightDirector, score_after_s: float | None = None) -> dict[str, object]:
+def flight_summary(director: FlightView, score_after_s: float | None = None) -> dict[str, object]:
     """Scores and what happened, as a JSON-ready mapping (NaN where there is no value).
 
     Another ``score_after_s`` than the director's needs ``record.keep_samples``.
