@@ -93,6 +93,7 @@ from link.messages import (
     RadioStatus,
     Received,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
     SysStatus,
     Timesync,
@@ -469,6 +470,12 @@ def _dec_param_request_list(m: Any) -> Message:
     )
 
 
+def _dec_set_mode(m: Any) -> Message:
+    return SetMode(
+        target_system=int(m.target_system), base_mode=int(m.base_mode), custom_mode=int(m.custom_mode)
+    )
+
+
 def _dec_named_value_float(m: Any) -> Message:
     return NamedValueFloat(t=_s(m.time_boot_ms), name=_text(m, "name"), value=float(m.value))
 
@@ -515,6 +522,7 @@ _DECODERS: dict[int, Callable[[Any], Message]] = {
     int(_dialect.MAVLINK_MSG_ID_PARAM_SET): _dec_param_set,
     int(_dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ): _dec_param_request_read,
     int(_dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST): _dec_param_request_list,
+    int(_dialect.MAVLINK_MSG_ID_SET_MODE): _dec_set_mode,
     int(_dialect.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT): _dec_named_value_float,
     int(_dialect.MAVLINK_MSG_ID_DEBUG_VECT): _dec_debug_vect,
     int(_dialect.MAVLINK_MSG_ID_RADIO_STATUS): _dec_radio_status,
@@ -695,6 +703,10 @@ def _enc_param_request_list(m: ParamRequestList) -> Any:
     return _dialect.MAVLink_param_request_list_message(m.target_system, m.target_component)
 
 
+def _enc_set_mode(m: SetMode) -> Any:
+    return _dialect.MAVLink_set_mode_message(m.target_system, m.base_mode, m.custom_mode)
+
+
 def _enc_named_value_float(m: NamedValueFloat) -> Any:
     return _dialect.MAVLink_named_value_float_message(
         _ms(m.t), _chars(m.name, 10, "NAMED_VALUE_FLOAT name"), m.value
@@ -746,6 +758,7 @@ _ENCODERS: dict[type, Callable[[Any], Any]] = {
     ParamSet: _enc_param_set,
     ParamRequestRead: _enc_param_request_read,
     ParamRequestList: _enc_param_request_list,
+    SetMode: _enc_set_mode,
     NamedValueFloat: _enc_named_value_float,
     DebugVect: _enc_debug_vect,
     DisturbanceEstimate: _enc_disturbance,
@@ -772,6 +785,7 @@ _MSG_IDS: dict[type, int] = {
     ParamSet: int(_dialect.MAVLINK_MSG_ID_PARAM_SET),
     ParamRequestRead: int(_dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ),
     ParamRequestList: int(_dialect.MAVLINK_MSG_ID_PARAM_REQUEST_LIST),
+    SetMode: int(_dialect.MAVLINK_MSG_ID_SET_MODE),
     NamedValueFloat: int(_dialect.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT),
     DebugVect: int(_dialect.MAVLINK_MSG_ID_DEBUG_VECT),
     RadioStatus: int(_dialect.MAVLINK_MSG_ID_RADIO_STATUS),

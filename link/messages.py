@@ -586,6 +586,22 @@ class ParamRequestList:
 
 
 @dataclass(frozen=True, slots=True)
+class SetMode:
+    """SET_MODE (11), deprecated for MAV_CMD_DO_SET_MODE but still sent by ground stations
+    (MAVProxy's ``mode``). ArduPilot answers it with a COMMAND_ACK whose command is 11.
+
+    Attributes:
+        target_system: the vehicle.
+        base_mode: MAV_MODE_FLAG bits; CUSTOM_MODE_ENABLED (1) for ``custom_mode`` to count.
+        custom_mode: the autopilot's mode number (ArduPilot Copter: 20 = GUIDED_NOGPS).
+    """
+
+    target_system: int
+    base_mode: int
+    custom_mode: int
+
+
+@dataclass(frozen=True, slots=True)
 class NamedValueFloat:
     """NAMED_VALUE_FLOAT (251).
 
@@ -719,6 +735,7 @@ Message: TypeAlias = (
     | ParamSet
     | ParamRequestRead
     | ParamRequestList
+    | SetMode
     | NamedValueFloat
     | DebugVect
     | DisturbanceEstimate
