@@ -1,38 +1,59 @@
-"""The simulated vehicle's autopilot: a PX4-like MAVLink endpoint around :class:`SimulatedWorld`.
+"""The simulated vehicle's autopilot: a PX4-like or ArduPilot-like MAVLink endpoint around a world.
 
 Sans-I/O: :meth:`SimAutopilot.handle` takes one decoded frame and returns the
 replies; :meth:`SimAutopilot.tick` advances one physics step and returns the
 telemetry due at that step. Time is the simulated time of the world (the
 vehicle's ``time_boot_ms``); the runner decides how it relates to the wall clock.
 
-Behaviour, as PX4 does it unless said otherwise:
+The parts, one job each:
 
-* HEARTBEAT at 1 Hz from component 1, autopilot PX4 (12), type quadrotor; base_mode
-  has CUSTOM_MODE_ENABLED and SAFETY_ARMED when armed; custom_mode = main << 16 | sub << 24.
-* COMMAND_LONG always gets a COMMAND_ACK (NaN in unused parameters is fine):
-  ARM_DISARM (refuses to disarm in the air unless param2 = 21196), DO_SET_MODE
-  (OFFBOARD only while setpoints stream at >= 2 Hz; a request without
-  CUSTOM_MODE_ENABLED is ACKed ACCEPTED and ignored, as PX4 does), NAV_LAND,
-  SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES;
-  anything else is UNSUPPORTED.
-* SET_ATTITUDE_TARGET is applied only when well formed: finite unit quaternion,
-  finite rates, thrust in 0..1, addressed to this system, attitude not ignored.
-  Anything else is counted by reason and never reaches the attitude loop.
-* Offboard loss: in OFFBOARD, no valid setpoint for COM_OF_LOSS_T (0.5 s) ->
-  failsafe: AUTO.LAND (shown in HEARTBEAT), level attitude, controlled descent at
-  MPC_LAND_SPEED, disarm COM_DISARM_LAND after touchdown. Any mode other than
-  OFFBOARD in the air also descends: the micro vehicle has no onboard position loop.
+* :mod:`~quadii.simvehicle.personality`: PX4 or ArduPilot Copter: ids, mode numbers and names,
+  mode-request decoding, arming checks, parameter table, STATUSTEXT wording;
+* :mod:`~quadii.simvehicle.flightmodes`: mode kinds and the automatic transitions (a table);
+* :mod:`~quadii.simvehicle.setpoints`: SET_ATTITUDE_TARGET validity, stream liveness, lockstep answers;
+* :mod:`~quadii.simvehicle.failsafes`: offboard loss and (ArduPilot) GCS loss, in priority order;
+* :mod:`~quadii.simvehicle.vertical`: the onboard vertical loops (PX4 descent, ArduPilot altitude);
+* :mod:`~quadii.simvehicle.telemetry` / :mod:`~quadii.simvehicle.reports`: when and what it sends.
+
+Behaviour common to both personalities:
+
+* HEARTBEAT at 1 Hz from component 1, type quadrotor; base_mode has CUSTOM_MODE_ENABLED
+  and SAFETY_ARMED when armed.
+* COMMAND_LONG always gets a COMMAND_ACK (NaN in unused parameters is fine): ARM_DISARM
+  (refuses to disarm in the air unless param2 = 21196), DO_SET_MODE, NAV_LAND,
+  SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES; anything else is
+  UNSUPPORTED.
+* SET_ATTITUDE_TARGET is applied only when well formed (:func:`setpoint_problem`), addressed
+  to this system, in an offboard-kind mode and armed. Anything else is counted by reason and
+  never reaches the attitude loop.
 * Telemetry at configurable rates (SET_MESSAGE_INTERVAL): LOCAL_POSITION_NED and
   ATTITUDE_QUATERNION 100 Hz (one sensor sample, one timestamp), ATTITUDE 10 Hz,
   ATTITUDE_TARGET 50 Hz, DEBUG_VECT "DOBS"/"ETA" (D_hat, eta_hat) 50 Hz,
   SYS_STATUS 2 Hz, EXTENDED_SYS_STATE 5 Hz, HOME_POSITION 0.5 Hz, HEARTBEAT 1 Hz.
-* Parameter protocol over :mod:`quadii.simvehicle.params`; TIMESYNC answered.
+* Parameter protocol (PARAM_REQUEST_LIST / READ, PARAM_SET -> PARAM_VALUE echo); TIMESYNC answered.
 * MAVLink signing (:mod:`link.signing`): the runner's codec rejects unsigned, badly signed
   and replayed frames before they get here; with ``require_signed`` set the autopilot
   also drops any unsigned frame but HEARTBEAT and RADIO_STATUS itself (counted in
-  ``frames_ignored``), so a codec set up wrongly cannot let one through. The codec's
-  rejection counts (``link_rejections``) are reported every 2 s of vehicle time while
-  they grow: a STATUSTEXT warning to the ground and the log.
+  ``frames_ignored``). The codec's rejection counts (``link_rejections``) are reported every
+  2 s of vehicle time while they grow: a STATUSTEXT warning to the ground and the log.
+
+As PX4 (``autopilot="px4"``, the default): autopilot 12, custom_mode = main << 16 | sub << 24,
+starts in POSCTL; OFFBOARD only while setpoints stream at >= 2 Hz; a DO_SET_MODE without
+CUSTOM_MODE_ENABLED is ACKed ACCEPTED and ignored. Offboard loss: no valid setpoint for
+COM_OF_LOSS_T (0.5 s) -> AUTO.LAND, level, descent at MPC_LAND_SPEED, disarm COM_DISARM_LAND
+after touchdown. Any other mode in the air descends too: the micro vehicle has no onboard
+position loop. SET_MODE is not handled (PX4 ground stations use DO_SET_MODE).
+
+As ArduPilot Copter (``autopilot="ardupilot"``): autopilot 3, custom_mode = Copter mode
+number, starts in STABILIZE; DO_SET_MODE(1, mode) and SET_MODE change it (SET_MODE is ACKed
+with command 11, as ArduPilot does); "Arming motors" / "Disarming motors"; no arming in LAND.
+In GUIDED / GUIDED_NOGPS the thrust of SET_ATTITUDE_TARGET is a climb rate (0.5 = hold,
+1 = WPNAV_SPEED_UP, 0 = WPNAV_SPEED_DN) flown by the onboard altitude loop, unless GUID_OPTIONS
+bit 3 (8) is set: then it is thrust. On the ground a climb rate <= 0 keeps the motors idle.
+A rejected target (e.g. a non-unit quaternion) stops: level and hold altitude. No valid target
+for GUID_TIMEOUT (3 s): level and hold altitude until the next one. No ground HEARTBEAT for
+FS_GCS_TIMEOUT (5 s, FS_GCS_ENABLE != 0) in the air: LAND (LAND_SPEED, disarm on touchdown).
+ALT_HOLD levels and holds altitude; STABILIZE in the air (no pilot) descends level.
 """
 
 from __future__ import annotations
@@ -45,22 +66,13 @@ from dataclasses import dataclass, field
 
 from link.heartbeat import HeartbeatSupervisor, is_gcs_heartbeat
 from link.messages import (
-    AdaptiveBoundEstimate,
-    Attitude,
-    AttitudeQuaternion,
-    AttitudeTarget,
     AttitudeTargetMask,
-    AutopilotVersion,
     CommandAck,
     CommandLong,
-    DisturbanceEstimate,
     ExtendedSysState,
     Heartbeat,
-    HomePosition,
     LandedState,
-    LocalPosition,
     MavCmd,
-    MavModeFlag,
     MavResult,
     MavSeverity,
     MavState,
@@ -71,84 +83,57 @@ from link.messages import (
     ParamValue,
     Received,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
-    SysStatus,
 )
-from link.modes import PX4_MODES, px4_custom_mode
+from link.modes import PX4_MODES
 from link.timesync import TimeSync
-from quadii import __version__
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.world import SimulatedWorld
-from quadii.simvehicle.params import MAV_PARAM_TYPE_REAL32, ParamSpec, gains_from_params, parameter_specs
-from quadii.types import AttitudeThrustSetpoint
+from quadii.simvehicle import reports
+from quadii.simvehicle.failsafes import FailsafeInputs, FailsafeKind, GcsLoss, Trip, failsafes_for
+from quadii.simvehicle.flightmodes import Event, Kind, next_kind
+from quadii.simvehicle.params import GUID_OPTIONS_THRUST_AS_THRUST, ParamSpec, gains_from_params
+from quadii.simvehicle.personality import MAV_TYPE_QUADROTOR, Decision, ModeId, personality_by_name
+from quadii.simvehicle.setpoints import (
+    ANSWER_STAMP_MATCHES,
+    AnswerMatcher,
+    SetpointStream,
+    setpoint_problem,
+)
+from quadii.simvehicle.telemetry import (
+    DEFAULT_RATES_HZ,
+    DEFERRABLE_STREAMS,
+    MSG_ATTITUDE_TARGET,
+    MSG_AUTOPILOT_VERSION,
+    MSG_DEBUG_VECT,
+    MSG_EXTENDED_SYS_STATE,
+    MSG_HEARTBEAT,
+    MSG_HOME_POSITION,
+    MSG_LOCAL_POSITION_NED,
+    MSG_SYS_STATUS,
+    SENSOR_STREAMS,
+    StreamSchedule,
+)
+from quadii.simvehicle.vertical import AltitudeController, AltitudeGains, DescentLoop, tilt_cosine
+from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 log = logging.getLogger(__name__)
 
-# MAVLink message ids of the telemetry the vehicle streams
-MSG_HEARTBEAT = 0
-MSG_SYS_STATUS = 1
-MSG_ATTITUDE = 30
-MSG_ATTITUDE_QUATERNION = 31
-MSG_LOCAL_POSITION_NED = 32
-MSG_ATTITUDE_TARGET = 83
-MSG_AUTOPILOT_VERSION = 148
-MSG_DEBUG_VECT = 250
-MSG_HOME_POSITION = 242
-MSG_EXTENDED_SYS_STATE = 245
-
-#: time_boot_ms carries ms: a setpoint stamped within this of a position frame's time answers it, s
-ANSWER_STAMP_TOLERANCE_S = 0.0015
-_ANSWER_STAMP_TOLERANCE_MS = int(ANSWER_STAMP_TOLERANCE_S * 1000.0)     # the same, on whole ms
-#: position frames remembered for learning how the ground stamps its setpoints (5 s at 100 Hz)
-ANSWER_HISTORY_FRAMES = 500
-#: setpoints in a row stamped with the time of a frame we sent before we trust the stamps (a
-#: ground on its own clock matches one by chance, ten in a row only if it copies ours)
-ANSWER_STAMP_MATCHES = 10
-
-DEFAULT_RATES_HZ: dict[int, float] = {
-    MSG_LOCAL_POSITION_NED: 100.0,
-    MSG_ATTITUDE_QUATERNION: 100.0,
-    MSG_ATTITUDE: 10.0,
-    MSG_ATTITUDE_TARGET: 50.0,
-    MSG_DEBUG_VECT: 50.0,
-    MSG_SYS_STATUS: 2.0,
-    MSG_EXTENDED_SYS_STATE: 5.0,
-    MSG_HOME_POSITION: 0.5,
-}
-
-#: Streams no answer to LOCAL_POSITION_NED depends on: the echo of the ground's own command
-#: (ATTITUDE_TARGET), the onboard loop's internals (DEBUG_VECT) and HOME_POSITION. In lockstep
-#: they leave in a second datagram right after the position frame, so the vehicle encodes them
-#: and the ground decodes them while the other side computes (off the lockstep's critical path).
-DEFERRABLE_STREAMS = frozenset({MSG_ATTITUDE_TARGET, MSG_DEBUG_VECT, MSG_HOME_POSITION})
-#: Streams sampled from the telemetry sensor (one sample per step serves all of them).
-SENSOR_STREAMS = frozenset({MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE})
-
-
-def _send_rank(msg_id: int) -> int:
-    """Where a stream goes in a step's telemetry: LOCAL_POSITION_NED after the other streams the
-    ground's answer may use (the attitude of the same sample must be there when it answers), the
-    deferrable ones after it."""
-    return 2 if msg_id in DEFERRABLE_STREAMS else (1 if msg_id == MSG_LOCAL_POSITION_NED else 0)
-
+__all__ = [
+    "ANSWER_STAMP_MATCHES", "DEFERRABLE_STREAMS", "FORCE_DISARM_MAGIC", "LAND", "MSG_ATTITUDE_TARGET",
+    "OFFBOARD", "POSCTL", "SimAutopilot", "SimCounters", "SimVehicleConfig",
+]
 
 FORCE_DISARM_MAGIC = 21196.0
-MAV_TYPE_QUADROTOR = 2
-MAV_AUTOPILOT_PX4 = 12
-MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT = 2
-MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET = 128
-MAV_PROTOCOL_CAPABILITY_MAVLINK2 = 8192
-#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow, and
-#: MAV_SYS_STATUS_PREARM_CHECK (pre-arm checks pass, as PX4 reports it: MAVSDK's
-#: ``health.is_armable`` and QGC's "Ready To Fly" read it).
-SENSOR_BITS = 1 | 2 | 4 | 8 | 64 | 0x10000000
-#: The home of PX4 SITL (Zurich), for tools that want a global position.
-HOME_LAT_LON_ALT = (47.397742, 8.545594, 488.0)
-
 #: Rejected frames are reported at most this often, vehicle s.
 REJECTIONS_REPORT_S = 2.0
 #: Message ids accepted unsigned with signing on (HEARTBEAT, RADIO_STATUS; link.signing).
 UNSIGNED_OK = frozenset({MSG_HEARTBEAT, 109})
+#: ArduPilot's land detector needs this long on the ground before LAND disarms, s
+LAND_DETECTOR_S = 1.0
+#: the command id ArduPilot's COMMAND_ACK for a SET_MODE message carries (the message id)
+SET_MODE_ACK_COMMAND = 11
 
 OFFBOARD = PX4_MODES["OFFBOARD"]
 LAND = PX4_MODES["AUTO.LAND"]
@@ -160,10 +145,11 @@ class SimVehicleConfig:
     """How the simulated vehicle identifies itself and behaves.
 
     Attributes:
-        system_id, component_id: its MAVLink address (1, 1 like PX4).
-        offboard_timeout_s: COM_OF_LOSS_T default, s.
+        system_id, component_id: its MAVLink address (1, 1 like PX4 and ArduPilot).
+        offboard_timeout_s: COM_OF_LOSS_T default, s (PX4; ArduPilot has GUID_TIMEOUT, 3 s).
         rates_hz: telemetry rates by MAVLink message id, Hz (0 = off).
         battery_capacity_mah: for the battery model (SYS_STATUS).
+        autopilot: the personality, "px4" or "ardupilot".
     """
 
     system_id: int = 1
@@ -176,6 +162,7 @@ class SimVehicleConfig:
     ignore_commands: frozenset[int] = frozenset()
     fake_mode_change: bool = False
     disabled_streams: frozenset[int] = frozenset()
+    autopilot: str = "px4"
 
 
 @dataclass
@@ -199,8 +186,41 @@ class SimCounters:
         return sum(self.setpoints_rejected.values())
 
 
+@dataclass
+class FlightState:
+    """The vehicle's flight state in one record (what the flags and timers of a firmware hold).
+
+    Attributes:
+        armed, mode: motors and the personality's mode.
+        tripped: failsafes holding (their trip happened and has not been cleared).
+        ground_since: vehicle time the vehicle came to rest on the ground, s (None: flying).
+        took_off: it has been off the ground since it armed.
+        armed_at: vehicle time of the last arming, s.
+        descending: the descent / altitude loop owns the thrust (seeded; see ``_own_vertical``).
+        climb_rate: ArduPilot's climb-rate demand from the last target, m/s (None: thrust as thrust).
+        target: ArduPilot's last accepted attitude target (quaternion, body rates).
+        hold: ArduPilot: level and hold altitude (GUID_TIMEOUT or a rejected target).
+        yaw_hold: the heading flown while levelling, rad.
+        offboard_since: vehicle time the offboard mode was entered or the vehicle armed, s
+            (ArduPilot times GUID_TIMEOUT from it when no target came since).
+    """
+
+    armed: bool
+    mode: ModeId
+    tripped: set[FailsafeKind] = field(default_factory=set)
+    ground_since: float | None = None
+    took_off: bool = False
+    armed_at: float = 0.0
+    descending: bool = False
+    climb_rate: float | None = 0.0
+    target: tuple[Quat, Vec3] | None = None
+    hold: bool = False
+    yaw_hold: float = 0.0
+    offboard_since: float = 0.0
+
+
 class SimAutopilot:
-    """A PX4-like autopilot around a simulated world (see the module docstring)."""
+    """A PX4-like or ArduPilot-like autopilot around a simulated world (see the module docstring)."""
 
     def __init__(self, world: SimulatedWorld, config: SimVehicleConfig | None = None,
                  wall_clock: Callable[[], float] | None = None) -> None:
@@ -209,45 +229,27 @@ class SimAutopilot:
         self.world = world
         self._wall = wall_clock
         self.config = config or SimVehicleConfig()
+        self.personality = personality_by_name(self.config.autopilot)
         self.counters = SimCounters()
-        self.armed = world.motors_enabled
-        self.mode: tuple[int, int] = POSCTL
-        self.failsafe = False
+        self.state = FlightState(armed=world.motors_enabled, mode=self.personality.initial_mode,
+                                 ground_since=0.0 if world.state.on_ground else None,
+                                 took_off=not world.state.on_ground)
         self._specs: dict[str, ParamSpec] = {
-            s.name: s for s in parameter_specs(world.onboard.gains, self.config.offboard_timeout_s)}
+            s.name: s for s in self.personality.param_specs(world.onboard.gains, self.config.offboard_timeout_s)}
         self.params: dict[str, float] = {name: s.default for name, s in self._specs.items()}
+        self._param_names = list(self.params)
+        self._failsafes = failsafes_for(self.personality.name)
         self._hb = HeartbeatSupervisor(self._heartbeat(), accept=is_gcs_heartbeat,
                                        own_sysid=self.config.system_id)
         self._timesync = TimeSync(own_sysid=self.config.system_id, send_requests=False)
-        self._hb_due: float | None = None
-        self._every: dict[int, int] = {}
-        self._every_gcd = 1
-        #: (message id, period in steps) of the streams in sending order (see _send_rank)
-        self._streams: list[tuple[int, int]] = []
-        #: the step whose sensor telemetry telemetry_ahead() has produced already
-        self._sent_ahead: int | None = None
-        for msg_id, hz in self.config.rates_hz.items():
-            self._set_rate(msg_id, hz)
+        self._schedule = StreamSchedule(world.dt, self.config.rates_hz)
         self._pending: deque[Message] = deque()
-        self._setpoint_times: deque[float] = deque(maxlen=8)
-        self.last_setpoint_t: float | None = None
-        self._stream_start: float | None = None
-        self.awaiting_answer = False
-        #: the time of the position frame awaiting its answer, s (lockstep)
-        self._awaited_t = -math.inf
-        #: the ground stamps its setpoints with our telemetry's time (learned): match answers by time
-        self._answers_stamped = False
-        #: until then: the sent position frames' times (ms, newest last) and the matches in a row
-        self._sent_frame_ms: deque[int] = deque()
-        self._sent_frame_ms_set: set[int] = set()
-        self._stamp_matches = 0
-        self._ground_since: float | None = 0.0 if world.state.on_ground else None
-        self._armed_at: float = 0.0
-        self._took_off = not world.state.on_ground
-        self._descent_thrust = 0.0
-        self._descent_integral = 0.0
-        self._descent_yaw = 0.0
-        self._descending = False      # the descent loop has been seeded (see _start_descent)
+        self._stream = SetpointStream()
+        self._answers = AnswerMatcher()
+        self._descent = DescentLoop()
+        nominal = world.scenario.nominal
+        self._altitude = AltitudeController(nominal.thrust_to_normalized(nominal.hover_collective),
+                                            nominal.gravity_mps2, self._altitude_gains())
         self._used_mah = 0.0
         #: with signing: drop unsigned frames other than HEARTBEAT / RADIO_STATUS here too
         self.require_signed = False
@@ -261,46 +263,61 @@ class SimAutopilot:
         return self.world.t
 
     @property
+    def armed(self) -> bool:
+        return self.state.armed
+
+    @property
+    def mode(self) -> ModeId:
+        return self.state.mode
+
+    @property
+    def failsafe(self) -> bool:
+        """A failsafe holds (PX4: until disarmed or back in OFFBOARD)."""
+        return bool(self.state.tripped)
+
+    @property
+    def kind(self) -> Kind:
+        return self.personality.kind(self.state.mode)
+
+    @property
     def in_offboard(self) -> bool:
-        return self.mode == OFFBOARD
+        """In the mode the ground flies (PX4 OFFBOARD, ArduPilot GUIDED / GUIDED_NOGPS)."""
+        return self.kind is Kind.OFFBOARD
 
     @property
     def landed(self) -> bool:
-        return self._ground_since is not None
+        return self.state.ground_since is not None
+
+    @property
+    def last_setpoint_t(self) -> float | None:
+        return self._stream.last_t
+
+    @property
+    def awaiting_answer(self) -> bool:
+        """A position frame was sent and lockstep waits for the setpoint answering it."""
+        return self._answers.awaiting
 
     @property
     def landed_state(self) -> int:
         if self.landed:
             return int(LandedState.ON_GROUND)
-        if not self.in_offboard and self.armed:
+        kind = self.kind
+        if self.armed and (kind is Kind.LAND if self.personality.ardupilot else kind is not Kind.OFFBOARD):
             return int(LandedState.LANDING)
         return int(LandedState.IN_AIR)
 
     def setpoints_streaming(self, now: float) -> bool:
         """Valid setpoints at >= 2 Hz for more than a second (PX4's condition for OFFBOARD)."""
-        start = self._stream_start
-        last = self.last_setpoint_t
-        return start is not None and last is not None and now - last <= 0.5 and now - start > 1.0
+        return self._stream.streaming(now)
+
+    def mode_name(self) -> str:
+        return self.personality.mode_name(self.state.mode)
 
     def _heartbeat(self) -> Heartbeat:
-        base = int(MavModeFlag.CUSTOM_MODE_ENABLED) | 16          # custom mode, stabilize
-        if self.armed:
-            base |= int(MavModeFlag.SAFETY_ARMED)
-        if self.in_offboard:
-            base |= 8                                             # guided
-        status = MavState.CRITICAL if self.failsafe else (MavState.ACTIVE if self.armed else MavState.STANDBY)
-        return Heartbeat(type=MAV_TYPE_QUADROTOR, autopilot=MAV_AUTOPILOT_PX4, base_mode=base,
-                         custom_mode=px4_custom_mode(*self.mode), system_status=int(status))
-
-    def _set_rate(self, msg_id: int, hz: float) -> None:
-        physics_hz = 1.0 / self.world.dt
-        if hz <= 0.0:
-            self._every.pop(msg_id, None)
-        else:
-            self._every[msg_id] = max(1, round(physics_hz / min(hz, physics_hz)))
-        # no stream is due between multiples of the periods' gcd: skip those steps cheaply
-        self._every_gcd = math.gcd(*self._every.values()) if self._every else 1
-        self._streams = sorted(self._every.items(), key=lambda item: _send_rank(item[0]))
+        p, s = self.personality, self.state
+        status = MavState.CRITICAL if s.tripped else (MavState.ACTIVE if s.armed else MavState.STANDBY)
+        return Heartbeat(type=MAV_TYPE_QUADROTOR, autopilot=p.autopilot, base_mode=p.base_mode(s.mode, s.armed),
+                         custom_mode=p.custom_mode(s.mode), system_status=int(status))
 
     def _status(self, severity: MavSeverity, text: str) -> None:
         log.info("sim vehicle: %s", text)
@@ -318,13 +335,15 @@ class SimAutopilot:
         m = rx.message
         if isinstance(m, SetAttitudeTarget):
             self._on_setpoint(m)        # checks its own target (a wrong one is counted as rejected)
-        elif isinstance(m, (CommandLong, ParamRequestList, ParamRequestRead, ParamSet)):
+        elif isinstance(m, (CommandLong, ParamRequestList, ParamRequestRead, ParamSet, SetMode)):
             if m.target_system not in (0, self.config.system_id):
                 self.counters.frames_ignored += 1
             elif isinstance(m, CommandLong):
                 out += self._on_command(m, rx)
+            elif isinstance(m, SetMode):
+                out += self._on_set_mode(m)
             elif isinstance(m, ParamRequestList):
-                out += [self._param_value(name) for name in self.params]
+                out += [self._param_value(name) for name in self._param_names]
             elif isinstance(m, ParamRequestRead):
                 name = m.param_id if m.param_index < 0 else self._param_name(m.param_index)
                 if name in self.params:
@@ -335,94 +354,64 @@ class SimAutopilot:
         return out
 
     def _on_setpoint(self, m: SetAttitudeTarget) -> None:
-        reason = self._setpoint_problem(m)
+        ardupilot = self.personality.ardupilot
+        reason = setpoint_problem(m, self.config.system_id, ardupilot=ardupilot)
         if reason:
             self.counters.reject(reason)
             log.debug("setpoint rejected: %s", reason)
+            if ardupilot and reason != "wrong_target_system" and self.in_offboard and self.armed:
+                self._hold("rejected target")      # ArduPilot's handler stops: mode_guided.init
             return
         self.counters.setpoints_accepted += 1
-        now = self.t
-        if self.last_setpoint_t is None or now - self.last_setpoint_t > 0.5:
-            self._stream_start = now          # a new stream (>= 2 Hz means gaps of at most 0.5 s)
-        self._setpoint_times.append(now)
-        self.last_setpoint_t = now
-        if self._answers(m.t):      # (called for every setpoint: it learns the ground's stamps)
-            self.awaiting_answer = False
-        if self.in_offboard and self.armed and not self.failsafe:
-            self._apply(m)
+        self._stream.note(self.t)
+        self._answers.received(m.t)
+        if not (self.in_offboard and self.armed):
+            return
+        if ardupilot:
+            self._target_ardupilot(m)
+        elif not self.state.tripped:
+            self._fly(m.attitude, self._rates(m), self._thrust_px4(m))
 
-    def _await_answer_to(self, t: float) -> None:
-        """A position frame stamped ``t`` (s) is sent: lockstep waits for the setpoint answering it."""
-        self.awaiting_answer = True
-        self._awaited_t = t
-        if not self._answers_stamped:
-            ms = round(t * 1000.0)
-            self._sent_frame_ms.append(ms)
-            self._sent_frame_ms_set.add(ms)
-            if len(self._sent_frame_ms) > ANSWER_HISTORY_FRAMES:
-                self._sent_frame_ms_set.discard(self._sent_frame_ms.popleft())
-
-    def _answers(self, t: float) -> bool:
-        """Whether a setpoint stamped ``t`` (s) answers the awaited position frame.
-
-        quadii's ground stamps each setpoint with the time of the sample it answers; a setpoint
-        stamped earlier is a duplicate or a late answer to an older frame (a backlog the ground
-        works through after it stalled, or an answer after a lockstep timeout), and taking it
-        as the answer would leave the vehicle one frame behind the ground for the rest of the
-        flight (each one more). Once ``ANSWER_STAMP_MATCHES`` setpoints in a row carried the
-        time of a frame sent in the last ``ANSWER_HISTORY_FRAMES``, only a setpoint stamped at
-        or after the awaited frame answers it. A ground that stamps with its own clock
-        (MAVSDK, QGroundControl) is never learned, and any setpoint answers it.
-        """
-        tol = ANSWER_STAMP_TOLERANCE_S
-        if not self._answers_stamped:
-            ms = round(t * 1000.0)
-            sent = self._sent_frame_ms_set
-            if any(ms + d in sent for d in range(-_ANSWER_STAMP_TOLERANCE_MS, _ANSWER_STAMP_TOLERANCE_MS + 1)):
-                self._stamp_matches += 1
-                if self._stamp_matches >= ANSWER_STAMP_MATCHES:
-                    self._answers_stamped = True
-                    self._sent_frame_ms.clear()
-                    self._sent_frame_ms_set.clear()
-            else:
-                self._stamp_matches = 0
-            if not self._answers_stamped:
-                return True
-        return t >= self._awaited_t - tol
-
-    def _setpoint_problem(self, m: SetAttitudeTarget) -> str:
-        """Why a SET_ATTITUDE_TARGET must not be applied ('' if it may)."""
-        if m.target_system != self.config.system_id:
-            return "wrong_target_system"
-        q = m.attitude
-        if not all(math.isfinite(v) for v in q):
-            return "non_finite_quaternion"
-        norm = math.sqrt(sum(v * v for v in q))
-        if abs(norm - 1.0) > 1e-3:
-            return "non_unit_quaternion"
-        if m.type_mask & AttitudeTargetMask.ATTITUDE_IGNORE:
-            return "attitude_ignored"
-        if not all(math.isfinite(v) for v in m.body_rates):
-            return "non_finite_rates"
-        thrust_used = not m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE
-        if thrust_used and (not math.isfinite(m.thrust) or not 0.0 <= m.thrust <= 1.0):
-            return "thrust_out_of_range"
-        return ""
-
-    def _apply(self, m: SetAttitudeTarget) -> None:
-        onboard = self.world.onboard
-        rates = tuple(0.0 if m.type_mask & bit else r for bit, r in zip(
+    @staticmethod
+    def _rates(m: SetAttitudeTarget) -> Vec3:
+        r = tuple(0.0 if m.type_mask & bit else v for bit, v in zip(
             (AttitudeTargetMask.BODY_ROLL_RATE_IGNORE, AttitudeTargetMask.BODY_PITCH_RATE_IGNORE,
              AttitudeTargetMask.BODY_YAW_RATE_IGNORE), m.body_rates, strict=True))
-        thrust = m.thrust
+        return (r[0], r[1], r[2])
+
+    def _thrust_px4(self, m: SetAttitudeTarget) -> float:
         if m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE:
-            thrust = onboard.setpoint.thrust if onboard.setpoint else 0.0
-        nominal = self.world.scenario.nominal
-        onboard.set_setpoint(AttitudeThrustSetpoint(
-            t=self.t, attitude=m.attitude, body_rates=(rates[0], rates[1], rates[2]), thrust=thrust,
-            collective=nominal.normalized_to_collective(thrust)))
-        if thrust > 0.0 and self._ground_since is not None and not self.world.state.on_ground:
-            self._ground_since = None
+            sp = self.world.onboard.setpoint
+            return sp.thrust if sp else 0.0
+        return m.thrust
+
+    def _target_ardupilot(self, m: SetAttitudeTarget) -> None:
+        """GUIDED's SET_ATTITUDE_TARGET: thrust as a climb rate (GUID_OPTIONS bit 3 clear) or as thrust."""
+        s, p = self.state, self.params
+        thrust = min(max(m.thrust, 0.0), 1.0)
+        s.tripped.discard(FailsafeKind.OFFBOARD_LOSS)      # a new target ends the GUID_TIMEOUT hold
+        s.hold = False
+        s.target = (m.attitude, self._rates(m))
+        if int(p["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_AS_THRUST:
+            s.climb_rate = None
+            s.descending = False
+            self._fly(m.attitude, s.target[1], thrust)
+            return
+        if thrust == 0.5:
+            s.climb_rate = 0.0
+        elif thrust > 0.5:
+            s.climb_rate = (thrust - 0.5) * 2.0 * p["WPNAV_SPEED_UP"] / 100.0
+        else:
+            s.climb_rate = -(0.5 - thrust) * 2.0 * p["WPNAV_SPEED_DN"] / 100.0
+        self._guided_vertical(update=False)
+
+    def _fly(self, attitude: Quat, rates: Vec3, thrust: float) -> None:
+        """Hand one attitude + thrust setpoint to the onboard loop."""
+        self.world.onboard.set_setpoint(AttitudeThrustSetpoint(
+            t=self.t, attitude=attitude, body_rates=rates, thrust=thrust,
+            collective=self.world.scenario.nominal.normalized_to_collective(thrust)))
+        if thrust > 0.0 and self.state.ground_since is not None and not self.world.state.on_ground:
+            self.state.ground_since = None
 
     def _ack(self, cmd: CommandLong, rx: Received, result: MavResult) -> CommandAck:
         return CommandAck(command=cmd.command, result=int(result), target_system=rx.sysid,
@@ -436,29 +425,16 @@ class SimAutopilot:
         if c == MavCmd.COMPONENT_ARM_DISARM:
             return [self._ack(cmd, rx, self._arm_disarm(cmd))]
         if c == MavCmd.DO_SET_MODE:
-            return [self._ack(cmd, rx, self._set_mode(cmd))]
+            return [self._ack(cmd, rx, self._set_mode(cmd.param1, cmd.param2, cmd.param3))]
         if c == 21:   # MAV_CMD_NAV_LAND
             if not self.armed:
                 return [self._ack(cmd, rx, MavResult.DENIED)]
-            self._enter_descent("land command")
+            self._transition(Event.LAND_COMMAND, "land command")
             return [self._ack(cmd, rx, MavResult.ACCEPTED)]
-        if c == 511:  # MAV_CMD_SET_MESSAGE_INTERVAL
-            msg_id = int(cmd.param1) if math.isfinite(cmd.param1) else -1
-            if msg_id not in (*DEFAULT_RATES_HZ, MSG_HEARTBEAT):
-                return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
-            interval_us = cmd.param2
-            if not math.isfinite(interval_us):
-                return [self._ack(cmd, rx, MavResult.DENIED)]     # MAVSDK-style NaN: not an interval
-            if interval_us == 0:
-                hz = DEFAULT_RATES_HZ.get(msg_id, 1.0)
-            elif interval_us < 0:
-                hz = 0.0
-            else:
-                hz = 1e6 / interval_us
-            self._set_rate(msg_id, hz)
-            return [self._ack(cmd, rx, MavResult.ACCEPTED)]
-        if c in (512, 520):  # REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES
-            msg_id = MSG_AUTOPILOT_VERSION if c == 520 else (
+        if c == MavCmd.SET_MESSAGE_INTERVAL:
+            return [self._ack(cmd, rx, self._message_interval(cmd))]
+        if c in (MavCmd.REQUEST_MESSAGE, MavCmd.REQUEST_AUTOPILOT_CAPABILITIES):
+            msg_id = MSG_AUTOPILOT_VERSION if c == MavCmd.REQUEST_AUTOPILOT_CAPABILITIES else (
                 int(cmd.param1) if math.isfinite(cmd.param1) else -1)
             reply = self._one_message(msg_id)
             if reply is None:
@@ -467,67 +443,116 @@ class SimAutopilot:
         self.counters.commands_unsupported += 1
         return [self._ack(cmd, rx, MavResult.UNSUPPORTED)]
 
+    def _message_interval(self, cmd: CommandLong) -> MavResult:
+        msg_id = int(cmd.param1) if math.isfinite(cmd.param1) else -1
+        if msg_id not in (*DEFAULT_RATES_HZ, MSG_HEARTBEAT):
+            return MavResult.UNSUPPORTED
+        interval_us = cmd.param2
+        if not math.isfinite(interval_us):
+            return MavResult.DENIED     # MAVSDK-style NaN: not an interval
+        if interval_us == 0:
+            hz = DEFAULT_RATES_HZ.get(msg_id, 1.0)
+        elif interval_us < 0:
+            hz = 0.0
+        else:
+            hz = 1e6 / interval_us
+        self._schedule.set_rate(msg_id, hz)
+        return MavResult.ACCEPTED
+
+    def _decided(self, d: Decision) -> MavResult:
+        if d.text:
+            self._status(d.severity, d.text)
+        return d.result
+
     def _arm_disarm(self, cmd: CommandLong) -> MavResult:
         force = cmd.param2 == FORCE_DISARM_MAGIC
+        s, p = self.state, self.personality
         if cmd.param1 == 1.0:
-            if self.armed:
+            if s.armed:
                 return MavResult.ACCEPTED
-            if not self.landed and not force:
-                return MavResult.DENIED
-            self.armed = True
+            d = p.arm_check(s.mode, self.landed, force)
+            if d.result != MavResult.ACCEPTED:
+                return self._decided(d)
+            s.armed = True
             self.world.motors_enabled = True
-            self.failsafe = False
-            self._armed_at = self.t
-            self._took_off = False
-            self._status(MavSeverity.INFO, "Armed by external command")
+            s.tripped.clear()
+            s.armed_at = s.offboard_since = self.t
+            s.took_off = False
+            s.hold = False
+            s.target = None
+            s.climb_rate = 0.0
+            self._status(MavSeverity.INFO, p.armed_text())
             return MavResult.ACCEPTED
         if cmd.param1 == 0.0:
-            if not self.armed:
+            if not s.armed:
                 return MavResult.ACCEPTED
-            if not self.landed and not force:
-                self._status(MavSeverity.CRITICAL, "Disarming denied: not landed")
-                return MavResult.DENIED
+            d = p.disarm_check(self.landed, force)
+            if d.result != MavResult.ACCEPTED:
+                return self._decided(d)
             self._disarm("Disarmed by external command" + (" (forced)" if force else ""))
             return MavResult.ACCEPTED
         return MavResult.DENIED
 
     def _disarm(self, why: str) -> None:
-        self.armed = False
-        self._descending = False
+        s = self.state
+        s.armed = False
+        s.descending = False
         self.world.motors_enabled = False
         self.world.onboard.reset()
-        self.failsafe = False
-        if self.mode == LAND:
-            self.mode = POSCTL
-        self._status(MavSeverity.INFO, why)
+        s.tripped.clear()
+        after = next_kind(self.personality.transitions, self.kind, Event.DISARMED)
+        if after is not None:
+            s.mode = self.personality.mode_for(after)
+        self._status(MavSeverity.INFO, self.personality.disarmed_text(why))
 
-    def _set_mode(self, cmd: CommandLong) -> MavResult:
+    def _on_set_mode(self, m: SetMode) -> list[Message]:
+        """SET_MODE: ArduPilot changes mode and ACKs with command 11; PX4's simulator ignores it."""
+        if not self.personality.ardupilot:
+            self.counters.frames_ignored += 1
+            return []
+        result = self._set_mode(float(m.base_mode), float(m.custom_mode), 0.0)
+        return [CommandAck(command=SET_MODE_ACK_COMMAND, result=int(result), target_system=0, target_component=0)]
+
+    def _set_mode(self, base_mode: float, custom_mode: float, sub_mode: float) -> MavResult:
         if self.config.fake_mode_change:
             return MavResult.ACCEPTED
-        if not math.isfinite(cmd.param1) or not int(cmd.param1) & MavModeFlag.CUSTOM_MODE_ENABLED:
-            return MavResult.ACCEPTED          # PX4: ACK without effect (confirm from HEARTBEAT)
-        main = int(cmd.param2) if math.isfinite(cmd.param2) else -1
-        sub = int(cmd.param3) if math.isfinite(cmd.param3) else 0
-        wanted = (main, sub if main == 4 else 0)
-        if wanted not in PX4_MODES.values():
-            return MavResult.DENIED
-        if wanted == OFFBOARD:
-            if not self.setpoints_streaming(self.t):
+        d = self.personality.mode_request(base_mode, custom_mode, sub_mode)
+        if d.mode is None:
+            return self._decided(d)
+        kind = self.personality.kind(d.mode)
+        s = self.state
+        if kind is Kind.OFFBOARD:
+            if not self.personality.ardupilot and not self.setpoints_streaming(self.t):
                 self._status(MavSeverity.CRITICAL, "Switching to Offboard rejected: no setpoints")
                 return MavResult.TEMPORARILY_REJECTED
-            self.failsafe = False
-            self._descending = False
-        self.mode = wanted
-        if wanted == LAND and self.armed and not self.landed:
-            self._enter_descent("land mode")
+            s.tripped.discard(FailsafeKind.OFFBOARD_LOSS)
+            s.offboard_since = self.t
+            s.descending = False
+            if self.personality.ardupilot:
+                s.target, s.hold = None, True     # level and hold until the first target
+            else:
+                s.tripped.clear()
+        s.mode = d.mode
+        if kind is not Kind.OFFBOARD and self.armed and not self.landed:
+            self._start_descent(f"{self.mode_name()} mode")
         return MavResult.ACCEPTED
+
+    def _transition(self, event: Event, why: str) -> bool:
+        """Apply the personality's automatic transition for ``event``; False if it changes nothing."""
+        after = next_kind(self.personality.transitions, self.kind, event)
+        if after is None:
+            return False
+        self.state.mode = self.personality.mode_for(after)
+        if after is not Kind.OFFBOARD and self.armed and not self.landed:
+            self._start_descent(why)
+        return True
 
     def _on_param_set(self, m: ParamSet) -> list[Message]:
         spec = self._specs.get(m.param_id)
         if spec is None:
             return []
-        if math.isfinite(m.value) and spec.minimum <= m.value <= spec.maximum:
-            self.params[m.param_id] = float(m.value)
+        if spec.accepts(m.value):
+            self.params[m.param_id] = spec.stored(m.value)
             self._apply_params()
         else:
             self._status(MavSeverity.WARNING, f"{m.param_id}: {m.value} out of range")
@@ -536,14 +561,23 @@ class SimAutopilot:
     def _apply_params(self) -> None:
         onboard = self.world.onboard
         onboard.set_gains(gains_from_params(self.params, onboard.gains))
+        if self.personality.ardupilot:
+            self._altitude.gains = self._altitude_gains()
+
+    def _altitude_gains(self) -> AltitudeGains:
+        p = self.params
+        if not self.personality.ardupilot:
+            return AltitudeGains()
+        return AltitudeGains(pos_p=p["PSC_POSZ_P"], vel_p=p["PSC_VELZ_P"], vel_i=p["PSC_VELZ_I"],
+                             speed_up=p["WPNAV_SPEED_UP"] / 100.0, speed_down=p["WPNAV_SPEED_DN"] / 100.0)
 
     def _param_name(self, index: int) -> str:
-        names = list(self.params)
+        names = self._param_names
         return names[index] if 0 <= index < len(names) else ""
 
     def _param_value(self, name: str) -> ParamValue:
-        names = list(self.params)
-        return ParamValue(param_id=name, value=self.params[name], param_type=MAV_PARAM_TYPE_REAL32,
+        names = self._param_names
+        return ParamValue(param_id=name, value=self.params[name], param_type=self._specs[name].param_type,
                           param_count=len(names), param_index=names.index(name))
 
     # ------------------------------------------------------------------ time
@@ -568,37 +602,32 @@ class SimAutopilot:
         at that step gives them (and no sensor message again). Call only with ``n <= quiet_steps()``
         and the steps in between run by :meth:`advance`, nothing handled meanwhile.
         """
-        world = self.world
+        world, sched = self.world, self._schedule
         k = world.steps + n
         dt = world.dt
-        hb_due = self._hb_due
-        if n < 1 or k % self._every_gcd or hb_due is None or k * dt >= hb_due:
+        hb_due = sched.hb_due
+        if n < 1 or k % sched.gcd or hb_due is None or k * dt >= hb_due:
             return None
         if world.sensor.params.delay_s < (n + 1) * dt:
             return None
-        supervise_every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        supervise_every = sched.period(MSG_LOCAL_POSITION_NED, 10)
         if world.steps + (-world.steps % supervise_every) < k:
             return None          # the monitors run in between: what they raise must go out first
-        disabled = self.config.disabled_streams
-        due = [msg_id for msg_id, every in self._streams if k % every == 0 and msg_id not in disabled]
+        due = sched.due(k, self.config.disabled_streams)
         if not due or not all(msg_id in SENSOR_STREAMS or msg_id in DEFERRABLE_STREAMS for msg_id in due):
             return None
         if SENSOR_STREAMS.isdisjoint(due):
             return None
         meas = world.sensor.sample(k * dt)          # what world.telemetry() gives at step k
-        self._sent_ahead = k
+        sched.sent_ahead = k
         out: list[Message] = []
         if meas is None:
             return out
         for msg_id in due:
-            if msg_id == MSG_LOCAL_POSITION_NED:
-                out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                self._await_answer_to(meas.t)
-            elif msg_id == MSG_ATTITUDE_QUATERNION:
-                out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
-            elif msg_id == MSG_ATTITUDE:
-                phi, theta, psi = euler_from_quat(meas.attitude)
-                out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
+            if msg_id in SENSOR_STREAMS:
+                out.append(reports.sensor_message(msg_id, meas))
+                if msg_id == MSG_LOCAL_POSITION_NED:
+                    self._answers.sent(meas.t)
         return out
 
     def quiet_steps(self, after: int = 0) -> int:
@@ -607,19 +636,7 @@ class SimAutopilot:
         :meth:`advance` may run that many steps without :meth:`telemetry_now` missing anything
         (``after`` > 0: once the steps before them ran, with their telemetry taken).
         """
-        k = self.world.steps + after
-        n = -k % self._every_gcd                     # steps to the next multiple of the periods' gcd
-        hb_due = self._hb_due
-        if hb_due is None:
-            return 0
-        if n:
-            dt = self.world.dt
-            # the first step whose time (steps * dt, as SimulatedWorld.t) reaches the heartbeat
-            i = max(k, math.ceil(hb_due / dt) - 1)
-            while i * dt < hb_due:
-                i += 1
-            n = min(n, i - k)
-        return n
+        return self._schedule.quiet_steps(self.world.steps + after)
 
     def step(self) -> list[Message]:
         """The vehicle's own monitors, then one physics step; returns status texts raised."""
@@ -634,12 +651,12 @@ class SimAutopilot:
         if n < 0:
             raise ValueError(f"advance({n}): expected a number of steps >= 0")
         world = self.world
-        every = self._every.get(MSG_LOCAL_POSITION_NED, 10)
+        every = self._schedule.period(MSG_LOCAL_POSITION_NED, 10)
         dt = world.dt
         end = world.steps + n
         while world.steps < end:
             if world.steps % every == 0:
-                self._supervise()
+                self._supervise(every * dt)
             # up to the next supervision nothing outside the world acts on it: step it in one go
             run = min(end - world.steps, every - world.steps % every)
             world.advance(run)
@@ -657,43 +674,174 @@ class SimAutopilot:
         self._pending.clear()
         return out
 
-    def _supervise(self) -> None:
-        """Offboard-loss failsafe, descent, touchdown and auto-disarm (at the telemetry rate)."""
-        now, state = self.t, self.world.state
+    # ------------------------------------------------------------------ the vehicle's own loops
+    def _supervise(self, period: float) -> None:
+        """Failsafes, the onboard vertical loops, touchdown and auto-disarm (every ``period`` s)."""
+        now, state, s = self.t, self.world.state, self.state
         if self.link_rejections is not None and now >= self._rejections_due:
             self._rejections_due = now + REJECTIONS_REPORT_S
             self._report_link_rejections()
         on_ground = state.on_ground or (state.position[2] < 0.01 and abs(state.velocity[2]) < 0.05)
-        if on_ground and self._ground_since is None:
-            self._ground_since = now
+        if on_ground and s.ground_since is None:
+            s.ground_since = now
         elif not on_ground and state.position[2] > 0.05:
-            self._ground_since = None
-            self._took_off = True
-        if self.armed and self.in_offboard and not self.failsafe:
-            last = self.last_setpoint_t
-            timeout = self.params["COM_OF_LOSS_T"]
-            if last is None or now - last > timeout:
-                self.counters.failsafes += 1
-                self.failsafe = True
-                self.mode = LAND
-                self._status(MavSeverity.CRITICAL, "Failsafe: offboard setpoints lost, landing")
-                self._enter_descent("failsafe")
-        if self.armed and not self.in_offboard:
-            if self.landed:
-                since = self._ground_since if self._ground_since is not None else now
-                if self._took_off and now - since >= self.params["COM_DISARM_LAND"]:
-                    self._disarm("Landing detected, disarmed")
-                elif not self._took_off and self.params["COM_DISARM_PRFLT"] > 0.0 and \
-                        now - self._armed_at >= self.params["COM_DISARM_PRFLT"]:
-                    self._disarm("Disarmed: no take-off")
-                else:
-                    self.world.onboard.setpoint = None      # on the ground: motors idle
-                self._descending = False
+            s.ground_since = None
+            s.took_off = True
+        self._check_failsafes(now)
+        if not s.armed:
+            return
+        if self.personality.ardupilot:
+            self._fly_ardupilot(now, period)
+        else:
+            self._fly_px4(now, period)
+
+    def _check_failsafes(self, now: float) -> None:
+        s = self.state
+        if FailsafeKind.GCS_LOSS in s.tripped and GcsLoss.cleared(self._failsafe_inputs(now)):
+            s.tripped.discard(FailsafeKind.GCS_LOSS)
+            self._status(MavSeverity.WARNING, "GCS Failsafe Cleared")
+        if not s.armed:
+            return
+        inputs = self._failsafe_inputs(now)
+        for failsafe in self._failsafes:
+            trip = failsafe.check(inputs)
+            if trip is not None:
+                self._on_trip(trip)
+                return
+
+    def _failsafe_inputs(self, now: float) -> FailsafeInputs:
+        last_gcs = self._hb.last_seen
+        gcs_silence = math.inf if last_gcs is None else (self._wall() if self._wall else now) - last_gcs
+        silence = self._stream.silent_for(now)
+        if self.personality.ardupilot:     # GUID_TIMEOUT counts from the mode's start at the latest
+            silence = min(silence, now - self.state.offboard_since)
+        return FailsafeInputs(now=now, armed=self.armed, landed=self.landed, kind=self.kind,
+                              tripped=frozenset(self.state.tripped), setpoint_silence=silence,
+                              gcs_silence=gcs_silence, params=self.params)
+
+    def _on_trip(self, trip: Trip) -> None:
+        s = self.state
+        self.counters.failsafes += 1
+        s.tripped.add(trip.kind)
+        if trip.text:
+            self._status(trip.severity, trip.text)
+        if trip.event is Event.GCS_LOST and self.landed:
+            self._disarm("GCS failsafe on the ground")      # Copter: should_disarm_on_failsafe
+            return
+        if not self._transition(trip.event, trip.kind.value) and trip.event is Event.TARGETS_LOST:
+            self._hold("GUID_TIMEOUT")                      # ArduPilot: level and hold in the mode
+
+    def _fly_px4(self, now: float, period: float) -> None:
+        """PX4: any mode but OFFBOARD descends in the air; on the ground idle, then auto-disarm."""
+        s, p = self.state, self.params
+        if self.in_offboard:
+            return
+        if self.landed:
+            since = s.ground_since if s.ground_since is not None else now
+            if s.took_off and now - since >= p["COM_DISARM_LAND"]:
+                self._disarm("Landing detected, disarmed")
+            elif not s.took_off and p["COM_DISARM_PRFLT"] > 0.0 and now - s.armed_at >= p["COM_DISARM_PRFLT"]:
+                self._disarm("Disarmed: no take-off")
             else:
-                if not self._descending:
-                    # e.g. MAVSDK's offboard.stop() switches to HOLD (AUTO.LOITER) in the air
-                    self._start_descent(f"{self.mode_name()} in the air")
-                self._descend()
+                self.world.onboard.setpoint = None      # on the ground: motors idle
+            s.descending = False
+            return
+        if not s.descending:
+            # e.g. MAVSDK's offboard.stop() switches to HOLD (AUTO.LOITER) in the air
+            self._start_descent(f"{self.mode_name()} in the air")
+        thrust = self._descent.update(p["MPC_LAND_SPEED"], self.world.state.velocity[2], period)
+        self._fly(quat_from_euler(0.0, 0.0, s.yaw_hold), (0.0, 0.0, 0.0), thrust)
+
+    def _fly_ardupilot(self, now: float, period: float) -> None:
+        """ArduPilot Copter: GUIDED's targets, ALT_HOLD, LAND / STABILIZE descents, auto-disarm."""
+        s, p = self.state, self.params
+        kind = self.kind
+        if self.landed and self._idle_on_ground(kind):
+            self.world.onboard.setpoint = None          # spooled down on the ground
+            s.descending = False
+            since = s.ground_since if s.ground_since is not None else now
+            if kind is Kind.LAND and now - since >= LAND_DETECTOR_S:
+                self._disarm("Landed")
+            elif p["DISARM_DELAY"] > 0.0 and now - max(since, s.armed_at) >= p["DISARM_DELAY"]:
+                self._disarm("Auto disarm")
+            return
+        if kind is Kind.OFFBOARD:
+            self._guided_vertical(update=True, period=period)
+            return
+        climb = 0.0 if kind is Kind.ALT_HOLD else -p["LAND_SPEED"] / 100.0
+        self._level_vertical(climb, period)
+
+    def _idle_on_ground(self, kind: Kind) -> bool:
+        """On the ground with no demand to leave it (ArduPilot spools down: land_complete and no
+        positive thrust or climb rate)."""
+        s = self.state
+        if kind is not Kind.OFFBOARD or s.hold:
+            return True
+        if s.climb_rate is None:
+            sp = self.world.onboard.setpoint
+            return sp is None or sp.thrust <= 0.0
+        return s.climb_rate <= 0.0
+
+    def _hold(self, why: str) -> None:
+        """ArduPilot: level (keeping the heading) and hold altitude (climb rate 0)."""
+        s = self.state
+        if not s.hold:
+            log.info("sim vehicle: level and hold altitude (%s)", why)
+            s.yaw_hold = euler_from_quat(self.world.state.attitude)[2]
+        s.hold = True
+        s.target = None
+
+    def _guided_vertical(self, *, update: bool, period: float = 0.0) -> None:
+        """GUIDED with a climb-rate target (or holding): the attitude target, thrust from the altitude loop."""
+        s = self.state
+        if s.hold or s.target is None:
+            self._level_vertical(0.0, period if update else 0.0)
+            return
+        if s.climb_rate is None:
+            return                                      # thrust as thrust: applied on arrival
+        if self.landed and s.climb_rate <= 0.0:
+            return
+        attitude, rates = s.target
+        self._own_vertical()
+        alt = self._altitude
+        thrust = alt.update(s.climb_rate, self.world.state.position[2], self.world.state.velocity[2],
+                            tilt_cosine(attitude), period) if update else alt.thrust
+        self._fly(attitude, rates, thrust)
+
+    def _level_vertical(self, climb_rate: float, period: float) -> None:
+        """Level at the held heading, the altitude loop climbing at ``climb_rate`` m/s."""
+        s = self.state
+        self._own_vertical()
+        ws = self.world.state
+        thrust = self._altitude.update(climb_rate, ws.position[2], ws.velocity[2], 1.0, period)
+        self._fly(quat_from_euler(0.0, 0.0, s.yaw_hold), (0.0, 0.0, 0.0), thrust)
+
+    def _own_vertical(self) -> bool:
+        """The altitude loop takes the thrust over (bumpless from the thrust flown); False if it had it."""
+        s = self.state
+        if s.descending:
+            return False
+        s.descending = True
+        sp = self.world.onboard.setpoint
+        ws = self.world.state
+        s.yaw_hold = euler_from_quat(ws.attitude)[2]
+        self._altitude.reset(ws.position[2], sp.thrust if sp else None, tilt_cosine(ws.attitude))
+        return True
+
+    def _start_descent(self, why: str) -> None:
+        """Seed the descent loop from the current thrust and heading (PX4: any mode but OFFBOARD)."""
+        s = self.state
+        if self.personality.ardupilot:
+            s.descending = False           # the altitude loop re-seeds at its next update
+            self._own_vertical()
+            log.info("sim vehicle: onboard altitude loop (%s)", why)
+            return
+        s.descending = True
+        sp = self.world.onboard.setpoint
+        nominal = self.world.scenario.nominal
+        self._descent.seed(sp.thrust if sp else nominal.thrust_to_normalized(nominal.hover_collective))
+        s.yaw_hold = euler_from_quat(self.world.state.attitude)[2]
+        log.info("sim vehicle: descending (%s)", why)
 
     def _report_link_rejections(self) -> None:
         """Tell the ground (STATUSTEXT) and the log when the link has rejected more frames."""
@@ -706,147 +854,73 @@ class SimAutopilot:
             self._status(MavSeverity.WARNING, "Sign rej: unsigned {} bad {} replay {}".format(
                 counts.get("unsigned", 0), counts.get("bad_signature", 0), counts.get("replayed", 0)))
 
-    def _enter_descent(self, why: str) -> None:
-        if self.mode != LAND:
-            self.mode = LAND
-        self._start_descent(why)
-
-    def _start_descent(self, why: str) -> None:
-        """Seed the descent loop from the current thrust and heading (any mode but OFFBOARD)."""
-        self._descending = True
-        sp = self.world.onboard.setpoint
-        self._descent_thrust = sp.thrust if sp else self.world.scenario.nominal.thrust_to_normalized(
-            self.world.scenario.nominal.hover_collective)
-        self._descent_integral = 0.0
-        self._descent_yaw = euler_from_quat(self.world.state.attitude)[2]
-        log.info("sim vehicle: descending (%s)", why)
-
-    def _descend(self) -> None:
-        """Level attitude, thrust from a PI loop on the vertical speed (onboard estimate)."""
-        vz = self.world.state.velocity[2]
-        err = -self.params["MPC_LAND_SPEED"] - vz
-        dt = self._every.get(MSG_LOCAL_POSITION_NED, 10) * self.world.dt
-        self._descent_integral += 0.3 * err * dt
-        thrust = min(max(self._descent_thrust + 0.25 * err + self._descent_integral, 0.05), 0.95)
-        nominal = self.world.scenario.nominal
-        self.world.onboard.set_setpoint(AttitudeThrustSetpoint(
-            t=self.t, attitude=quat_from_euler(0.0, 0.0, self._descent_yaw), body_rates=(0.0, 0.0, 0.0),
-            thrust=thrust, collective=nominal.normalized_to_collective(thrust)))
-
     def _battery(self, dt: float, steps: int = 1) -> None:
-        """Battery drain over ``steps`` steps of ``dt`` s: about 4 A at full throttle (a 1S micro
-        quad), 0.1 A idle. One addition per step, so a stretch sums exactly as step by step."""
-        sp = self.world.onboard.setpoint
-        amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
-        drain = amps * dt / 3.6
+        """Battery drain over ``steps`` steps of ``dt`` s (:func:`reports.battery_amps`). One addition
+        per step, so a stretch sums exactly as step by step."""
+        drain = reports.battery_amps(self.world, self.armed) * dt / 3.6
         used = self._used_mah
         for _ in range(steps):
             used += drain
         self._used_mah = used
 
+    # ------------------------------------------------------------------ telemetry out
     def _telemetry(self, k: int) -> tuple[list[Message], list[Message]]:
         """(messages the ground's answer may depend on, deferrable ones) due at step ``k``."""
         out: list[Message] = []
+        sched = self._schedule
         now = self.t
-        if self._hb_due is None or now >= self._hb_due:
+        if sched.hb_due is None or now >= sched.hb_due:
             # our HEARTBEAT at 1 Hz of vehicle time, with the current arm state and mode
-            self._hb_due = now + self._hb.period - 1e-9
+            sched.hb_due = now + self._hb.period - 1e-9
             out.append(self._heartbeat())
             # the ground's heartbeat is supervised on the clock it is sent by (the wall clock in
             # lockstep, where vehicle time runs faster); what poll would send is ours, sent above
             self._hb.poll(self._wall() if self._wall else now)
-        if k % self._every_gcd:
-            return out, []
-        disabled = self.config.disabled_streams
-        due = [msg_id for msg_id, n in self._streams if k % n == 0 and msg_id not in disabled]
+        due = sched.due(k, self.config.disabled_streams)
         later: list[Message] = []
         if not due:
             return out, later
-        if self._sent_ahead == k:
+        if sched.sent_ahead == k:
             due = [msg_id for msg_id in due if msg_id not in SENSOR_STREAMS]   # sent already (telemetry_ahead)
-        self._sent_ahead = None
+        sched.sent_ahead = None
         meas = None
         if not SENSOR_STREAMS.isdisjoint(due):
             meas = self.world.telemetry()
         for msg_id in due:
             if msg_id in SENSOR_STREAMS:
-                if meas is None:
-                    continue
-                if msg_id == MSG_LOCAL_POSITION_NED:
-                    out.append(LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity))
-                    self._await_answer_to(meas.t)
-                elif msg_id == MSG_ATTITUDE_QUATERNION:
-                    out.append(AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates))
-                else:
-                    phi, theta, psi = euler_from_quat(meas.attitude)
-                    out.append(Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates))
+                if meas is not None:
+                    out.append(reports.sensor_message(msg_id, meas))
+                    if msg_id == MSG_LOCAL_POSITION_NED:
+                        self._answers.sent(meas.t)
                 continue
             dst = later if msg_id in DEFERRABLE_STREAMS else out
             msg = self._one_message(msg_id)
             if msg is not None:
                 dst.append(msg)
             if msg_id == MSG_DEBUG_VECT:
-                internals = self.world.onboard.controller.internals()
-                eta = internals.get("eta_hat")
-                if isinstance(eta, tuple):
-                    dst.append(AdaptiveBoundEstimate(t=now, eta_hat=(eta[0], eta[1], eta[2])))
+                bound = reports.bound_estimate(self.world)
+                if bound is not None:
+                    dst.append(bound)
         return out, later
 
     def _one_message(self, msg_id: int) -> Message | None:
         """One instance of a message (for streams and REQUEST_MESSAGE); None if unknown."""
-        now = self.t
         world = self.world
         if msg_id == MSG_HEARTBEAT:
             return self._heartbeat()
         if msg_id == MSG_AUTOPILOT_VERSION:
-            major, minor, patch = (int(x) for x in __version__.split(".")[:3])
-            return AutopilotVersion(
-                capabilities=MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
-                flight_sw_version=(major << 24) | (minor << 16) | (patch << 8) | 255,
-                flight_custom_version=b"quadii\x00\x00", uid=0x5155414449490001)
+            return reports.autopilot_version()
         if msg_id == MSG_HOME_POSITION:
-            lat, lon, alt = HOME_LAT_LON_ALT
-            return HomePosition(latitude=lat, longitude=lon, altitude=alt,
-                                position=world.scenario.initial.position, t=now)
+            return reports.home_position(world)
         if msg_id == MSG_SYS_STATUS:
-            remaining = max(0.0, 1.0 - self._used_mah / self.config.battery_capacity_mah)
-            volts = 3.5 + 0.7 * remaining
-            sp = world.onboard.setpoint
-            amps = 0.1 + (4.0 * sp.thrust if (sp and self.armed) else 0.0)
-            return SysStatus(sensors_present=SENSOR_BITS, sensors_enabled=SENSOR_BITS,
-                             sensors_health=SENSOR_BITS, load=0.2, battery_voltage=volts,
-                             battery_current=amps, battery_remaining=round(100 * remaining))
+            return reports.sys_status(world, self.armed, self._used_mah, self.config.battery_capacity_mah)
         if msg_id == MSG_EXTENDED_SYS_STATE:
             return ExtendedSysState(landed_state=self.landed_state)
         if msg_id == MSG_ATTITUDE_TARGET:
-            ref = world.onboard.setpoint
-            if ref is None:
-                return None
-            theta_d = world.onboard.attitude_reference(now)
-            q = quat_from_euler(*theta_d.euler) if theta_d else ref.attitude
-            return AttitudeTarget(t=now, attitude=q, body_rates=ref.body_rates, thrust=ref.thrust, type_mask=0)
+            return reports.attitude_target(world)
         if msg_id == MSG_DEBUG_VECT:
-            d_hat = world.onboard.controller.internals().get("D_hat")
-            if isinstance(d_hat, tuple):
-                return DisturbanceEstimate(t=now, d_hat=(d_hat[0], d_hat[1], d_hat[2]))
-            return None
-        if msg_id in (MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE):
+            return reports.disturbance_estimate(world)
+        if msg_id in SENSOR_STREAMS:
             meas = world.telemetry()
-            if meas is None:
-                return None
-            if msg_id == MSG_LOCAL_POSITION_NED:
-                return LocalPosition(t=meas.t, position=meas.position, velocity=meas.velocity)
-            if msg_id == MSG_ATTITUDE_QUATERNION:
-                return AttitudeQuaternion(t=meas.t, attitude=meas.attitude, body_rates=meas.body_rates)
-            phi, theta, psi = euler_from_quat(meas.attitude)
-            return Attitude(t=meas.t, roll=phi, pitch=theta, yaw=psi, body_rates=meas.body_rates)
+            return None if meas is None else reports.sensor_message(msg_id, meas)
         return None
-
-    def mode_name(self) -> str:
-        main, sub = self.mode
-        for name, parts in PX4_MODES.items():
-            if parts == (main, sub):
-                return name
-        return f"{main}.{sub}"
-
