@@ -62,11 +62,9 @@ import logging
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 
 from link.heartbeat import HeartbeatSupervisor, is_gcs_heartbeat
 from link.messages import (
-    AttitudeTargetMask,
     CommandAck,
     CommandLong,
     ExtendedSysState,
@@ -80,7 +78,6 @@ from link.messages import (
     ParamRequestList,
     ParamRequestRead,
     ParamSet,
-    ParamValue,
     Received,
     SetAttitudeTarget,
     SetMode,
@@ -88,13 +85,15 @@ from link.messages import (
 )
 from link.modes import PX4_MODES
 from link.timesync import TimeSync
-from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.world import SimulatedWorld
 from quadii.simvehicle import reports
-from quadii.simvehicle.failsafes import FailsafeInputs, FailsafeKind, GcsLoss, Trip, failsafes_for
-from quadii.simvehicle.flightmodes import Event, Kind, next_kind
-from quadii.simvehicle.params import GUID_OPTIONS_THRUST_AS_THRUST, ParamSpec, gains_from_params
-from quadii.simvehicle.personality import MAV_TYPE_QUADROTOR, Decision, ModeId, personality_by_name
+from quadii.simvehicle.config import SimCounters, SimVehicleConfig
+from quadii.simvehicle.failsafes import FailsafeInputs, GcsLoss, Trip, failsafes_for
+from quadii.simvehicle.flightmodes import Event, FailsafeKind, FlightState, Kind, ModeId, next_kind
+from quadii.simvehicle.flying import CopterFlight, Px4Flight
+from quadii.simvehicle.params import gains_from_params
+from quadii.simvehicle.paramserver import ParamServer
+from quadii.simvehicle.personality import MAV_TYPE_QUADROTOR, Decision, personality_by_name
 from quadii.simvehicle.setpoints import (
     ANSWER_STAMP_MATCHES,
     AnswerMatcher,
@@ -115,7 +114,6 @@ from quadii.simvehicle.telemetry import (
     SENSOR_STREAMS,
     StreamSchedule,
 )
-from quadii.simvehicle.vertical import AltitudeController, AltitudeGains, DescentLoop, tilt_cosine
 from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 log = logging.getLogger(__name__)
@@ -130,93 +128,12 @@ FORCE_DISARM_MAGIC = 21196.0
 REJECTIONS_REPORT_S = 2.0
 #: Message ids accepted unsigned with signing on (HEARTBEAT, RADIO_STATUS; link.signing).
 UNSIGNED_OK = frozenset({MSG_HEARTBEAT, 109})
-#: ArduPilot's land detector needs this long on the ground before LAND disarms, s
-LAND_DETECTOR_S = 1.0
 #: the command id ArduPilot's COMMAND_ACK for a SET_MODE message carries (the message id)
 SET_MODE_ACK_COMMAND = 11
 
 OFFBOARD = PX4_MODES["OFFBOARD"]
 LAND = PX4_MODES["AUTO.LAND"]
 POSCTL = PX4_MODES["POSCTL"]
-
-
-@dataclass(frozen=True, slots=True)
-class SimVehicleConfig:
-    """How the simulated vehicle identifies itself and behaves.
-
-    Attributes:
-        system_id, component_id: its MAVLink address (1, 1 like PX4 and ArduPilot).
-        offboard_timeout_s: COM_OF_LOSS_T default, s (PX4; ArduPilot has GUID_TIMEOUT, 3 s).
-        rates_hz: telemetry rates by MAVLink message id, Hz (0 = off).
-        battery_capacity_mah: for the battery model (SYS_STATUS).
-        autopilot: the personality, "px4" or "ardupilot".
-    """
-
-    system_id: int = 1
-    component_id: int = 1
-    offboard_timeout_s: float = 0.5
-    rates_hz: dict[int, float] = field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
-    battery_capacity_mah: float = 250.0
-    #: misbehaviours, for testing the ground's refusals: commands never acknowledged
-    #: (nor executed), a mode change ACKed but never made, streams never sent.
-    ignore_commands: frozenset[int] = frozenset()
-    fake_mode_change: bool = False
-    disabled_streams: frozenset[int] = frozenset()
-    autopilot: str = "px4"
-
-
-@dataclass
-class SimCounters:
-    """What the vehicle saw, for tests and for the operator."""
-
-    setpoints_accepted: int = 0
-    setpoints_rejected: dict[str, int] = field(default_factory=dict)
-    commands: int = 0
-    commands_unsupported: int = 0
-    frames_ignored: int = 0
-    failsafes: int = 0
-    #: frames the link rejected by reason (unsigned, bad_signature, replayed), as last reported
-    link_rejected: dict[str, int] = field(default_factory=dict)
-
-    def reject(self, reason: str) -> None:
-        self.setpoints_rejected[reason] = self.setpoints_rejected.get(reason, 0) + 1
-
-    @property
-    def setpoints_rejected_total(self) -> int:
-        return sum(self.setpoints_rejected.values())
-
-
-@dataclass
-class FlightState:
-    """The vehicle's flight state in one record (what the flags and timers of a firmware hold).
-
-    Attributes:
-        armed, mode: motors and the personality's mode.
-        tripped: failsafes holding (their trip happened and has not been cleared).
-        ground_since: vehicle time the vehicle came to rest on the ground, s (None: flying).
-        took_off: it has been off the ground since it armed.
-        armed_at: vehicle time of the last arming, s.
-        descending: the descent / altitude loop owns the thrust (seeded; see ``_own_vertical``).
-        climb_rate: ArduPilot's climb-rate demand from the last target, m/s (None: thrust as thrust).
-        target: ArduPilot's last accepted attitude target (quaternion, body rates).
-        hold: ArduPilot: level and hold altitude (GUID_TIMEOUT or a rejected target).
-        yaw_hold: the heading flown while levelling, rad.
-        offboard_since: vehicle time the offboard mode was entered or the vehicle armed, s
-            (ArduPilot times GUID_TIMEOUT from it when no target came since).
-    """
-
-    armed: bool
-    mode: ModeId
-    tripped: set[FailsafeKind] = field(default_factory=set)
-    ground_since: float | None = None
-    took_off: bool = False
-    armed_at: float = 0.0
-    descending: bool = False
-    climb_rate: float | None = 0.0
-    target: tuple[Quat, Vec3] | None = None
-    hold: bool = False
-    yaw_hold: float = 0.0
-    offboard_since: float = 0.0
 
 
 class SimAutopilot:
@@ -234,10 +151,9 @@ class SimAutopilot:
         self.state = FlightState(armed=world.motors_enabled, mode=self.personality.initial_mode,
                                  ground_since=0.0 if world.state.on_ground else None,
                                  took_off=not world.state.on_ground)
-        self._specs: dict[str, ParamSpec] = {
-            s.name: s for s in self.personality.param_specs(world.onboard.gains, self.config.offboard_timeout_s)}
-        self.params: dict[str, float] = {name: s.default for name, s in self._specs.items()}
-        self._param_names = list(self.params)
+        self._params = ParamServer(self.personality.param_specs(world.onboard.gains, self.config.offboard_timeout_s))
+        #: the parameter values by name (the table the parameter protocol serves)
+        self.params: dict[str, float] = self._params.values
         self._failsafes = failsafes_for(self.personality.name)
         self._hb = HeartbeatSupervisor(self._heartbeat(), accept=is_gcs_heartbeat,
                                        own_sysid=self.config.system_id)
@@ -246,10 +162,7 @@ class SimAutopilot:
         self._pending: deque[Message] = deque()
         self._stream = SetpointStream()
         self._answers = AnswerMatcher()
-        self._descent = DescentLoop()
-        nominal = world.scenario.nominal
-        self._altitude = AltitudeController(nominal.thrust_to_normalized(nominal.hover_collective),
-                                            nominal.gravity_mps2, self._altitude_gains())
+        self._flight: Px4Flight | CopterFlight = CopterFlight(self) if self.personality.ardupilot else Px4Flight(self)
         self._used_mah = 0.0
         #: with signing: drop unsigned frames other than HEARTBEAT / RADIO_STATUS here too
         self.require_signed = False
@@ -342,12 +255,8 @@ class SimAutopilot:
                 out += self._on_command(m, rx)
             elif isinstance(m, SetMode):
                 out += self._on_set_mode(m)
-            elif isinstance(m, ParamRequestList):
-                out += [self._param_value(name) for name in self._param_names]
-            elif isinstance(m, ParamRequestRead):
-                name = m.param_id if m.param_index < 0 else self._param_name(m.param_index)
-                if name in self.params:
-                    out.append(self._param_value(name))
+            elif isinstance(m, (ParamRequestList, ParamRequestRead)):
+                out += self._params.on_request(m)
             else:
                 out += self._on_param_set(m)
         out += self._drain_pending()
@@ -360,52 +269,17 @@ class SimAutopilot:
             self.counters.reject(reason)
             log.debug("setpoint rejected: %s", reason)
             if ardupilot and reason != "wrong_target_system" and self.in_offboard and self.armed:
-                self._hold("rejected target")      # ArduPilot's handler stops: mode_guided.init
+                self._flight.hold("rejected target")      # ArduPilot's handler stops: mode_guided.init
             return
         self.counters.setpoints_accepted += 1
         self._stream.note(self.t)
         self._answers.received(m.t)
-        if not (self.in_offboard and self.armed):
-            return
-        if ardupilot:
-            self._target_ardupilot(m)
-        elif not self.state.tripped:
-            self._fly(m.attitude, self._rates(m), self._thrust_px4(m))
+        if self.in_offboard and self.armed:
+            if ardupilot:
+                self.state.tripped.discard(FailsafeKind.OFFBOARD_LOSS)      # a new target ends the hold
+            self._flight.target(m)
 
-    @staticmethod
-    def _rates(m: SetAttitudeTarget) -> Vec3:
-        r = tuple(0.0 if m.type_mask & bit else v for bit, v in zip(
-            (AttitudeTargetMask.BODY_ROLL_RATE_IGNORE, AttitudeTargetMask.BODY_PITCH_RATE_IGNORE,
-             AttitudeTargetMask.BODY_YAW_RATE_IGNORE), m.body_rates, strict=True))
-        return (r[0], r[1], r[2])
-
-    def _thrust_px4(self, m: SetAttitudeTarget) -> float:
-        if m.type_mask & AttitudeTargetMask.THROTTLE_IGNORE:
-            sp = self.world.onboard.setpoint
-            return sp.thrust if sp else 0.0
-        return m.thrust
-
-    def _target_ardupilot(self, m: SetAttitudeTarget) -> None:
-        """GUIDED's SET_ATTITUDE_TARGET: thrust as a climb rate (GUID_OPTIONS bit 3 clear) or as thrust."""
-        s, p = self.state, self.params
-        thrust = min(max(m.thrust, 0.0), 1.0)
-        s.tripped.discard(FailsafeKind.OFFBOARD_LOSS)      # a new target ends the GUID_TIMEOUT hold
-        s.hold = False
-        s.target = (m.attitude, self._rates(m))
-        if int(p["GUID_OPTIONS"]) & GUID_OPTIONS_THRUST_AS_THRUST:
-            s.climb_rate = None
-            s.descending = False
-            self._fly(m.attitude, s.target[1], thrust)
-            return
-        if thrust == 0.5:
-            s.climb_rate = 0.0
-        elif thrust > 0.5:
-            s.climb_rate = (thrust - 0.5) * 2.0 * p["WPNAV_SPEED_UP"] / 100.0
-        else:
-            s.climb_rate = -(0.5 - thrust) * 2.0 * p["WPNAV_SPEED_DN"] / 100.0
-        self._guided_vertical(update=False)
-
-    def _fly(self, attitude: Quat, rates: Vec3, thrust: float) -> None:
+    def fly(self, attitude: Quat, rates: Vec3, thrust: float) -> None:
         """Hand one attitude + thrust setpoint to the onboard loop."""
         self.world.onboard.set_setpoint(AttitudeThrustSetpoint(
             t=self.t, attitude=attitude, body_rates=rates, thrust=thrust,
@@ -534,7 +408,7 @@ class SimAutopilot:
                 s.tripped.clear()
         s.mode = d.mode
         if kind is not Kind.OFFBOARD and self.armed and not self.landed:
-            self._start_descent(f"{self.mode_name()} mode")
+            self._flight.start_descent(f"{self.mode_name()} mode")
         return MavResult.ACCEPTED
 
     def _transition(self, event: Event, why: str) -> bool:
@@ -544,41 +418,19 @@ class SimAutopilot:
             return False
         self.state.mode = self.personality.mode_for(after)
         if after is not Kind.OFFBOARD and self.armed and not self.landed:
-            self._start_descent(why)
+            self._flight.start_descent(why)
         return True
 
     def _on_param_set(self, m: ParamSet) -> list[Message]:
-        spec = self._specs.get(m.param_id)
-        if spec is None:
-            return []
-        if spec.accepts(m.value):
-            self.params[m.param_id] = spec.stored(m.value)
-            self._apply_params()
-        else:
-            self._status(MavSeverity.WARNING, f"{m.param_id}: {m.value} out of range")
-        return [self._param_value(m.param_id)]
-
-    def _apply_params(self) -> None:
-        onboard = self.world.onboard
-        onboard.set_gains(gains_from_params(self.params, onboard.gains))
-        if self.personality.ardupilot:
-            self._altitude.gains = self._altitude_gains()
-
-    def _altitude_gains(self) -> AltitudeGains:
-        p = self.params
-        if not self.personality.ardupilot:
-            return AltitudeGains()
-        return AltitudeGains(pos_p=p["PSC_POSZ_P"], vel_p=p["PSC_VELZ_P"], vel_i=p["PSC_VELZ_I"],
-                             speed_up=p["WPNAV_SPEED_UP"] / 100.0, speed_down=p["WPNAV_SPEED_DN"] / 100.0)
-
-    def _param_name(self, index: int) -> str:
-        names = self._param_names
-        return names[index] if 0 <= index < len(names) else ""
-
-    def _param_value(self, name: str) -> ParamValue:
-        names = self._param_names
-        return ParamValue(param_id=name, value=self.params[name], param_type=self._specs[name].param_type,
-                          param_count=len(names), param_index=names.index(name))
+        echo, warning = self._params.on_set(m)
+        if warning:
+            self._status(MavSeverity.WARNING, warning)
+        elif echo:
+            onboard = self.world.onboard
+            onboard.set_gains(gains_from_params(self.params, onboard.gains))
+            if isinstance(self._flight, CopterFlight):
+                self._flight.params_changed()
+        return list(echo)
 
     # ------------------------------------------------------------------ time
     def telemetry_now(self) -> list[Message]:
@@ -690,10 +542,7 @@ class SimAutopilot:
         self._check_failsafes(now)
         if not s.armed:
             return
-        if self.personality.ardupilot:
-            self._fly_ardupilot(now, period)
-        else:
-            self._fly_px4(now, period)
+        self._flight.supervise(now, period)
 
     def _check_failsafes(self, now: float) -> None:
         s = self.state
@@ -729,119 +578,7 @@ class SimAutopilot:
             self._disarm("GCS failsafe on the ground")      # Copter: should_disarm_on_failsafe
             return
         if not self._transition(trip.event, trip.kind.value) and trip.event is Event.TARGETS_LOST:
-            self._hold("GUID_TIMEOUT")                      # ArduPilot: level and hold in the mode
-
-    def _fly_px4(self, now: float, period: float) -> None:
-        """PX4: any mode but OFFBOARD descends in the air; on the ground idle, then auto-disarm."""
-        s, p = self.state, self.params
-        if self.in_offboard:
-            return
-        if self.landed:
-            since = s.ground_since if s.ground_since is not None else now
-            if s.took_off and now - since >= p["COM_DISARM_LAND"]:
-                self._disarm("Landing detected, disarmed")
-            elif not s.took_off and p["COM_DISARM_PRFLT"] > 0.0 and now - s.armed_at >= p["COM_DISARM_PRFLT"]:
-                self._disarm("Disarmed: no take-off")
-            else:
-                self.world.onboard.setpoint = None      # on the ground: motors idle
-            s.descending = False
-            return
-        if not s.descending:
-            # e.g. MAVSDK's offboard.stop() switches to HOLD (AUTO.LOITER) in the air
-            self._start_descent(f"{self.mode_name()} in the air")
-        thrust = self._descent.update(p["MPC_LAND_SPEED"], self.world.state.velocity[2], period)
-        self._fly(quat_from_euler(0.0, 0.0, s.yaw_hold), (0.0, 0.0, 0.0), thrust)
-
-    def _fly_ardupilot(self, now: float, period: float) -> None:
-        """ArduPilot Copter: GUIDED's targets, ALT_HOLD, LAND / STABILIZE descents, auto-disarm."""
-        s, p = self.state, self.params
-        kind = self.kind
-        if self.landed and self._idle_on_ground(kind):
-            self.world.onboard.setpoint = None          # spooled down on the ground
-            s.descending = False
-            since = s.ground_since if s.ground_since is not None else now
-            if kind is Kind.LAND and now - since >= LAND_DETECTOR_S:
-                self._disarm("Landed")
-            elif p["DISARM_DELAY"] > 0.0 and now - max(since, s.armed_at) >= p["DISARM_DELAY"]:
-                self._disarm("Auto disarm")
-            return
-        if kind is Kind.OFFBOARD:
-            self._guided_vertical(update=True, period=period)
-            return
-        climb = 0.0 if kind is Kind.ALT_HOLD else -p["LAND_SPEED"] / 100.0
-        self._level_vertical(climb, period)
-
-    def _idle_on_ground(self, kind: Kind) -> bool:
-        """On the ground with no demand to leave it (ArduPilot spools down: land_complete and no
-        positive thrust or climb rate)."""
-        s = self.state
-        if kind is not Kind.OFFBOARD or s.hold:
-            return True
-        if s.climb_rate is None:
-            sp = self.world.onboard.setpoint
-            return sp is None or sp.thrust <= 0.0
-        return s.climb_rate <= 0.0
-
-    def _hold(self, why: str) -> None:
-        """ArduPilot: level (keeping the heading) and hold altitude (climb rate 0)."""
-        s = self.state
-        if not s.hold:
-            log.info("sim vehicle: level and hold altitude (%s)", why)
-            s.yaw_hold = euler_from_quat(self.world.state.attitude)[2]
-        s.hold = True
-        s.target = None
-
-    def _guided_vertical(self, *, update: bool, period: float = 0.0) -> None:
-        """GUIDED with a climb-rate target (or holding): the attitude target, thrust from the altitude loop."""
-        s = self.state
-        if s.hold or s.target is None:
-            self._level_vertical(0.0, period if update else 0.0)
-            return
-        if s.climb_rate is None:
-            return                                      # thrust as thrust: applied on arrival
-        if self.landed and s.climb_rate <= 0.0:
-            return
-        attitude, rates = s.target
-        self._own_vertical()
-        alt = self._altitude
-        thrust = alt.update(s.climb_rate, self.world.state.position[2], self.world.state.velocity[2],
-                            tilt_cosine(attitude), period) if update else alt.thrust
-        self._fly(attitude, rates, thrust)
-
-    def _level_vertical(self, climb_rate: float, period: float) -> None:
-        """Level at the held heading, the altitude loop climbing at ``climb_rate`` m/s."""
-        s = self.state
-        self._own_vertical()
-        ws = self.world.state
-        thrust = self._altitude.update(climb_rate, ws.position[2], ws.velocity[2], 1.0, period)
-        self._fly(quat_from_euler(0.0, 0.0, s.yaw_hold), (0.0, 0.0, 0.0), thrust)
-
-    def _own_vertical(self) -> bool:
-        """The altitude loop takes the thrust over (bumpless from the thrust flown); False if it had it."""
-        s = self.state
-        if s.descending:
-            return False
-        s.descending = True
-        sp = self.world.onboard.setpoint
-        ws = self.world.state
-        s.yaw_hold = euler_from_quat(ws.attitude)[2]
-        self._altitude.reset(ws.position[2], sp.thrust if sp else None, tilt_cosine(ws.attitude))
-        return True
-
-    def _start_descent(self, why: str) -> None:
-        """Seed the descent loop from the current thrust and heading (PX4: any mode but OFFBOARD)."""
-        s = self.state
-        if self.personality.ardupilot:
-            s.descending = False           # the altitude loop re-seeds at its next update
-            self._own_vertical()
-            log.info("sim vehicle: onboard altitude loop (%s)", why)
-            return
-        s.descending = True
-        sp = self.world.onboard.setpoint
-        nominal = self.world.scenario.nominal
-        self._descent.seed(sp.thrust if sp else nominal.thrust_to_normalized(nominal.hover_collective))
-        s.yaw_hold = euler_from_quat(self.world.state.attitude)[2]
-        log.info("sim vehicle: descending (%s)", why)
+            self._flight.hold("GUID_TIMEOUT")               # ArduPilot: level and hold in the mode
 
     def _report_link_rejections(self) -> None:
         """Tell the ground (STATUSTEXT) and the log when the link has rejected more frames."""

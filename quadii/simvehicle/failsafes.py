@@ -15,19 +15,13 @@ personality's transition table). No I/O; times in s.
 
 from __future__ import annotations
 
-import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
 from link.messages import MavSeverity
-from quadii.simvehicle.flightmodes import Event, Kind
-
-
-class FailsafeKind(enum.Enum):
-    OFFBOARD_LOSS = "offboard_loss"
-    GCS_LOSS = "gcs_loss"
+from quadii.simvehicle.flightmodes import Event, FailsafeKind, Kind
 
 
 @dataclass(frozen=True, slots=True)

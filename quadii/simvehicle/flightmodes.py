@@ -11,6 +11,9 @@ setpoints streaming before OFFBOARD, ArduPilot refuses to arm in LAND).
 from __future__ import annotations
 
 import enum
+from dataclasses import dataclass, field
+
+from quadii.types import Quat, Vec3
 
 
 class Kind(enum.Enum):
@@ -42,6 +45,15 @@ class Event(enum.Enum):
 
 
 Table = dict[tuple[Kind, Event], Kind]
+#: a personality's mode: PX4 (main_mode, sub_mode), ArduPilot (copter_mode, 0)
+ModeId = tuple[int, int]
+
+
+class FailsafeKind(enum.Enum):
+    """The failsafes of :mod:`quadii.simvehicle.failsafes`."""
+
+    OFFBOARD_LOSS = "offboard_loss"
+    GCS_LOSS = "gcs_loss"
 
 #: PX4: losing offboard setpoints lands (COM_OBL_RC_ACT with no RC: Land); after the disarm the
 #: mode falls back to the pilot mode it started in (POSCTL).
@@ -66,6 +78,39 @@ ARDUPILOT_TRANSITIONS: Table = {
     (Kind.ALT_HOLD, Event.LAND_COMMAND): Kind.LAND,
     (Kind.MANUAL, Event.LAND_COMMAND): Kind.LAND,
 }
+
+
+@dataclass
+class FlightState:
+    """The vehicle's flight state in one record (what the flags and timers of a firmware hold).
+
+    Attributes:
+        armed, mode: motors and the personality's mode.
+        tripped: failsafes holding (their trip happened and has not been cleared).
+        ground_since: vehicle time the vehicle came to rest on the ground, s (None: flying).
+        took_off: it has been off the ground since it armed.
+        armed_at: vehicle time of the last arming, s.
+        descending: the descent / altitude loop owns the thrust (seeded; see ``_own_vertical``).
+        climb_rate: ArduPilot's climb-rate demand from the last target, m/s (None: thrust as thrust).
+        target: ArduPilot's last accepted attitude target (quaternion, body rates).
+        hold: ArduPilot: level and hold altitude (GUID_TIMEOUT or a rejected target).
+        yaw_hold: the heading flown while levelling, rad.
+        offboard_since: vehicle time the offboard mode was entered or the vehicle armed, s
+            (ArduPilot times GUID_TIMEOUT from it when no target came since).
+    """
+
+    armed: bool
+    mode: ModeId
+    tripped: set[FailsafeKind] = field(default_factory=set)
+    ground_since: float | None = None
+    took_off: bool = False
+    armed_at: float = 0.0
+    descending: bool = False
+    climb_rate: float | None = 0.0
+    target: tuple[Quat, Vec3] | None = None
+    hold: bool = False
+    yaw_hold: float = 0.0
+    offboard_since: float = 0.0
 
 
 def next_kind(table: Table, kind: Kind, event: Event) -> Kind | None:

@@ -20,10 +20,8 @@ from link.messages import MavAutopilot, MavModeFlag, MavResult, MavSeverity
 from link.modes import ARDUCOPTER_MODES, PX4_MODES, px4_custom_mode
 from quadii.control.gains import AttitudeGains
 from quadii.errors import ConfigError
-from quadii.simvehicle.flightmodes import ARDUPILOT_TRANSITIONS, PX4_TRANSITIONS, Kind, Table
+from quadii.simvehicle.flightmodes import ARDUPILOT_TRANSITIONS, PX4_TRANSITIONS, Kind, ModeId, Table
 from quadii.simvehicle.params import ParamSpec, ardupilot_parameter_specs, parameter_specs
-
-ModeId = tuple[int, int]
 
 MAV_TYPE_QUADROTOR = 2
 #: names accepted for ``autopilot:`` / ``--autopilot``

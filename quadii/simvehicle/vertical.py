@@ -61,12 +61,12 @@ class AltitudeGains:
 
     pos_p: float = 1.0
     vel_p: float = 5.0
-    vel_i: float = 2.0
+    vel_i: float = 1.0
     speed_up: float = 2.5
     speed_down: float = 1.5
     accel_max: float = 5.0
     integral_max: float = 5.0
-    leash_m: float = 0.3
+    leash_m: float = 0.1
 
 
 class AltitudeController:
