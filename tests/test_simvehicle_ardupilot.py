@@ -235,6 +235,7 @@ def test_guid_timeout_levels_and_holds_then_the_next_target_resumes() -> None:
     c.run(3.0)
     roll, pitch, yaw = euler_from_quat(c.ap.world.state.attitude)
     assert abs(roll) < 0.02 and abs(pitch) < 0.02            # levelled
+    assert yaw == pytest.approx(0.3, abs=0.05)                # keeping the heading
     assert abs(c.z - z0) < 0.3 and abs(c.vz) < 0.05           # and holding altitude
     c.run(1.1)
     assert c.heartbeat().system_status == MavState.CRITICAL
