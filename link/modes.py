@@ -12,7 +12,14 @@ profile        offboard request                        HEARTBEAT.custom_mode
 ``ardupilot``  DO_SET_MODE(176, 1, 20) GUIDED_NOGPS    the Copter mode number (20)
 =============  ======================================  =================================
 
-Arming is MAV_CMD_COMPONENT_ARM_DISARM (400) everywhere, param2 = 21196 to force.
+Arming is MAV_CMD_COMPONENT_ARM_DISARM (400) everywhere, param2 = 21196 to force. Each
+profile names its landing mode (PX4 AUTO.LAND, ArduPilot LAND).
+
+ArduPilot reads SET_ATTITUDE_TARGET's thrust as a climb rate (0.5 = hold altitude) unless
+GUID_OPTIONS bit 3 (:data:`GUID_OPTIONS_THRUST_AS_THRUST`, value 8) is set; the position law
+sends thrust, so the ground must read GUID_OPTIONS (:class:`link.params.ParamClient`) and set
+the bit (keeping the others: :meth:`ArduPilotProfile.guid_options_with_thrust`) before it
+arms, or refuse to fly (:attr:`ArduPilotProfile.thrust_is_thrust` records what it found).
 
 :class:`ModeChanger` counts a change as done only when a HEARTBEAT shows it. The
 COMMAND_ACK is not enough: PX4 ACKs a wrongly encoded DO_SET_MODE as ACCEPTED and stays
@@ -43,6 +50,8 @@ from quadii.errors import ConfigError, ProtocolError
 
 __all__ = [
     "ARDUCOPTER_MODES",
+    "GUID_OPTIONS",
+    "GUID_OPTIONS_THRUST_AS_THRUST",
     "PX4_MODES",
     "ArduPilotProfile",
     "ChangeResult",
@@ -59,6 +68,11 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+
+#: ArduPilot's parameter holding the SET_ATTITUDE_TARGET thrust option, and the bit
+GUID_OPTIONS = "GUID_OPTIONS"
+GUID_OPTIONS_THRUST_AS_THRUST = 8
 
 
 class ThrustSemantics(enum.Enum):
@@ -137,6 +151,8 @@ class VehicleProfile(ABC):
     autopilot: int
     #: The mode used for ground-computed attitude setpoints.
     offboard_mode: str
+    #: The autopilot's own landing mode.
+    land_mode: str
 
     @property
     @abstractmethod
@@ -188,6 +204,7 @@ class Px4Profile(VehicleProfile):
     name = "px4"
     autopilot = int(MavAutopilot.PX4)
     offboard_mode = "OFFBOARD"
+    land_mode = "AUTO.LAND"
 
     @property
     def thrust_semantics(self) -> ThrustSemantics:
@@ -237,17 +254,19 @@ class QuadiiProfile(Px4Profile):
 
 
 class ArduPilotProfile(VehicleProfile):
-    """ArduCopter: custom_mode is the mode number; offboard is GUIDED_NOGPS (20).
+    """ArduCopter: custom_mode is the mode number; offboard is GUIDED_NOGPS (20), landing LAND (9).
 
     Args:
         thrust_is_thrust: True when the vehicle has GUID_OPTIONS bit 3 ("SetAttitudeTarget
             interprets thrust as thrust") set; otherwise thrust is a climb rate
             (0.5 = hold altitude) and the ground's normalized collective must not be sent.
+            Update it with :meth:`note_guid_options` once GUID_OPTIONS has been read.
     """
 
     name = "ardupilot"
     autopilot = int(MavAutopilot.ARDUPILOTMEGA)
     offboard_mode = "GUIDED_NOGPS"
+    land_mode = "LAND"
 
     def __init__(self, thrust_is_thrust: bool = False) -> None:
         self.thrust_is_thrust = thrust_is_thrust
@@ -286,7 +305,21 @@ class ArduPilotProfile(VehicleProfile):
         return f"UNKNOWN({heartbeat.custom_mode})"
 
     def is_mode(self, heartbeat: Heartbeat, mode: str) -> bool:
+        if not heartbeat.base_mode & MavModeFlag.CUSTOM_MODE_ENABLED:
+            return False
         return heartbeat.custom_mode == self._number(mode)
+
+    @staticmethod
+    def guid_options_with_thrust(current: float) -> int:
+        """GUID_OPTIONS with bit 3 set and the other bits as they were (``current`` as read)."""
+        if not current == current or current < 0 or current != int(current):
+            raise ProtocolError(f"{GUID_OPTIONS} = {current!r} from the vehicle: expected a non-negative integer")
+        return int(current) | GUID_OPTIONS_THRUST_AS_THRUST
+
+    def note_guid_options(self, value: float) -> bool:
+        """Record GUID_OPTIONS as read or confirmed; returns :attr:`thrust_is_thrust`."""
+        self.thrust_is_thrust = value == value and value >= 0 and bool(int(value) & GUID_OPTIONS_THRUST_AS_THRUST)
+        return self.thrust_is_thrust
 
 
 def profile_by_name(name: str, *, thrust_is_thrust: bool = False) -> VehicleProfile:
@@ -304,8 +337,9 @@ def profile_by_name(name: str, *, thrust_is_thrust: bool = False) -> VehicleProf
 def detect_profile(heartbeat: Heartbeat) -> VehicleProfile | None:
     """The profile a HEARTBEAT's autopilot field implies (12 PX4, 3 ArduPilot), or None.
 
-    The simulator reports autopilot 12 and so is detected as PX4; that is deliberate, it
-    behaves like PX4. Choose "quadii" by name when the difference matters.
+    The simulator reports autopilot 12 as PX4 (``quadii sim``, the default) and so is detected
+    as PX4, and 3 as ArduPilot (``--autopilot ardupilot``); it behaves like either. Choose
+    "quadii" by name when the difference matters.
     """
     if heartbeat.autopilot == MavAutopilot.PX4:
         return Px4Profile()

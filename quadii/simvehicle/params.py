@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from link.modes import GUID_OPTIONS_THRUST_AS_THRUST as _THRUST_BIT
 from quadii.control.gains import AttitudeGains
 
 MAV_PARAM_TYPE_INT8 = 2
@@ -23,7 +24,7 @@ MAV_PARAM_TYPE_REAL32 = 9
 INTEGER_PARAM_TYPES = frozenset({MAV_PARAM_TYPE_INT8, MAV_PARAM_TYPE_INT16, MAV_PARAM_TYPE_INT32})
 
 #: GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET's thrust is thrust, not a climb rate
-GUID_OPTIONS_THRUST_AS_THRUST = 8
+GUID_OPTIONS_THRUST_AS_THRUST = _THRUST_BIT
 
 
 @dataclass(frozen=True, slots=True)
