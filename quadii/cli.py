@@ -84,7 +84,8 @@ def _sim(args: argparse.Namespace) -> int:
               "while waiting for the ground's answer: each wait will time out (use real time)", file=sys.stderr)
     # -- end link faults --
     world = SimulatedWorld(scenario, attitude_law=args.attitude_law)
-    config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout)
+    config = SimVehicleConfig(system_id=args.system_id, offboard_timeout_s=args.offboard_timeout,
+                              autopilot=args.autopilot or scenario.autopilot)
     autopilot = SimAutopilot(world, config, wall_clock=time.monotonic)
     transport: Transport = open_transport(args.connect)
     if signing is not None and isinstance(transport, UdpIn):
@@ -99,7 +100,7 @@ def _sim(args: argparse.Namespace) -> int:
         autopilot.require_signed = True
         autopilot.link_rejections = lambda: rejection_counts(runner.codec.counters)
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
-    print(f"{READY_BANNER}{config.system_id} ({scenario.name}, attitude law "
+    print(f"{READY_BANNER}{config.system_id} ({scenario.name}, autopilot {config.autopilot}, attitude law "
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
           f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
           "Ctrl-C to stop", flush=True)
@@ -195,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"real time: read the link every this many physics steps (default {REALTIME_CHUNK_STEPS}: "
                           "4 ms at 1 kHz; 1: every step, at about twice the CPU)")
     veh.add_argument("--attitude-law", choices=["do", "nominal"], help="onboard law (default: the scenario's)")
+    veh.add_argument("--autopilot", choices=["px4", "ardupilot"],
+                     help="who the vehicle acts as (default: the scenario's autopilot:, else px4): PX4 modes and "
+                          "COM_OF_LOSS_T, or ArduPilot Copter modes, GUID_OPTIONS (climb-rate thrust) and GUID_TIMEOUT")
     veh.add_argument("--offboard-timeout", type=float, default=0.5,
                      help="offboard setpoint loss before the failsafe descent, s (COM_OF_LOSS_T)")
     veh.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")

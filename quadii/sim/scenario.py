@@ -88,6 +88,8 @@ class Scenario:
     start_from_state: bool
     #: faults of the vehicle's MAVLink link (``quadii sim``): the ``link_faults:`` mapping, see link/faults.py
     link_faults: FaultConfig = NO_FAULTS
+    #: the simulated vehicle's autopilot personality (``quadii sim``): "px4" or "ardupilot"
+    autopilot: str = "px4"
 
     def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
         """The same scenario flown with other control laws."""
@@ -186,10 +188,11 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
         duration = duration_s
     score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
+    autopilot = node.string("autopilot", "px4", choices=("px4", "ardupilot"))
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
-        start_from_state=start_from_state, link_faults=link_faults,
+        start_from_state=start_from_state, link_faults=link_faults, autopilot=autopilot,
     )
