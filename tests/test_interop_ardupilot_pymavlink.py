@@ -143,7 +143,7 @@ def test_plain_pymavlink_flies_the_ardupilot_sim() -> None:
             t0 = rates[0][0]
             steady = [v for t, v in rates if t - t0 > 1.0]
             assert len(steady) > 50, rates[-5:]
-            assert 1.0 < min(steady) and max(steady) < 1.6, (min(steady), max(steady))
+            assert min(steady) > 1.0 and max(steady) < 1.6, (min(steady), max(steady))
 
             # GUID_OPTIONS bit 3 by PARAM_SET, confirmed by the PARAM_VALUE echo
             mark = ground.mark()
