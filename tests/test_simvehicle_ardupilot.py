@@ -238,7 +238,7 @@ def test_guid_timeout_levels_and_holds_then_the_next_target_resumes() -> None:
     assert yaw == pytest.approx(0.3, abs=0.05)                # keeping the heading
     assert abs(c.z - z0) < 0.3 and abs(c.vz) < 0.05           # and holding altitude
     c.run(1.1)
-    assert c.heartbeat().system_status == MavState.CRITICAL
+    assert c.heartbeat().system_status == MavState.ACTIVE        # no failsafe to ArduPilot
     c.run(0.5, 0.6)
     assert not c.ap.failsafe and c.vz > 0.1                   # a target resumes guided flight
 
@@ -252,6 +252,7 @@ def test_lost_ground_station_lands_and_disarms() -> None:
     assert c.ap.mode_name() == "GUIDED_NOGPS"        # FS_GCS_TIMEOUT is 5 s
     c.run(2.0, 0.5)
     assert c.ap.mode_name() == "LAND" and "GCS Failsafe" in c.texts()
+    assert c.heartbeat().system_status == MavState.CRITICAL
     c.run(4.0, 0.5)
     assert not c.ap.armed and c.z == pytest.approx(0.0, abs=0.01) and "Disarming motors" in c.texts()
 
@@ -295,8 +296,8 @@ def test_a_pilots_alt_hold_levels_and_holds_and_stabilize_descends() -> None:
 def test_disarm_delay_on_the_ground() -> None:
     c = Copter()
     c.guided_armed()
-    c.run(9.5, 0.5)
-    assert c.ap.armed
+    c.run(9.5)                            # no targets on the ground: no GUID_TIMEOUT failsafe either
+    assert c.ap.armed and c.ap.counters.failsafes == 0
     c.run(1.0, 0.5)
     assert not c.ap.armed                 # DISARM_DELAY 10 s on the ground with no climb demand
 

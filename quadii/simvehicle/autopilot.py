@@ -228,7 +228,9 @@ class SimAutopilot:
 
     def _heartbeat(self) -> Heartbeat:
         p, s = self.personality, self.state
-        status = MavState.CRITICAL if s.tripped else (MavState.ACTIVE if s.armed else MavState.STANDBY)
+        # ArduPilot's GUID_TIMEOUT hold is no failsafe to it (any_failsafe_triggered): still ACTIVE
+        critical = s.tripped - {FailsafeKind.OFFBOARD_LOSS} if p.ardupilot else s.tripped
+        status = MavState.CRITICAL if critical else (MavState.ACTIVE if s.armed else MavState.STANDBY)
         return Heartbeat(type=MAV_TYPE_QUADROTOR, autopilot=p.autopilot, base_mode=p.base_mode(s.mode, s.armed),
                          custom_mode=p.custom_mode(s.mode), system_status=int(status))
 

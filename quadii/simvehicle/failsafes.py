@@ -71,12 +71,15 @@ class OffboardLoss:
 
     kind = FailsafeKind.OFFBOARD_LOSS
 
-    def __init__(self, timeout_param: str, text: str) -> None:
+    def __init__(self, timeout_param: str, text: str, *, in_air_only: bool = False) -> None:
         self.timeout_param = timeout_param
         self.text = text
+        self.in_air_only = in_air_only
 
     def check(self, inputs: FailsafeInputs) -> Trip | None:
         if not inputs.armed or inputs.kind is not Kind.OFFBOARD or self.kind in inputs.tripped:
+            return None
+        if self.in_air_only and inputs.landed:
             return None
         if inputs.setpoint_silence > inputs.params[self.timeout_param]:
             return Trip(self.kind, Event.TARGETS_LOST, self.text)
@@ -107,5 +110,6 @@ def failsafes_for(personality_name: str) -> list[Failsafe]:
     """The failsafes in priority order (the first to trip acts)."""
     if personality_name == "ardupilot":
         # a lost ground outranks lost targets: landing beats holding
-        return [GcsLoss(), OffboardLoss("GUID_TIMEOUT", "")]
+        # GUID_TIMEOUT only matters in the air: on the ground the motors idle without a climb demand
+        return [GcsLoss(), OffboardLoss("GUID_TIMEOUT", "", in_air_only=True)]
     return [OffboardLoss("COM_OF_LOSS_T", "Failsafe: offboard setpoints lost, landing")]
