@@ -49,6 +49,7 @@ from link.messages import (
     ParamValue,
     Received,
     SetAttitudeTarget,
+    SetMode,
     Timesync,
 )
 from quadii.control.gains import load_controller_config
@@ -57,8 +58,8 @@ from quadii.ground.flight import FlightDirector, Phase
 from quadii.model.params import load_vehicle
 from quadii.sim.scenario import load_scenario
 from quadii.sim.world import SimulatedWorld
-from quadii.simvehicle.autopilot import SimAutopilot
-from quadii.simvehicle.params import gains_from_params, parameter_specs
+from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
+from quadii.simvehicle.params import ardupilot_parameter_specs, gains_from_params, parameter_specs
 from quadii.trajectory import named_trajectory
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
@@ -421,3 +422,72 @@ def test_set_message_interval_with_a_non_finite_interval_is_acked_not_raised(msg
     assert [type(m) for m in out].count(CommandAck) == 1
     assert_vehicle_sane(ap)
     assert_outputs_sane(out + ap.tick())
+
+
+# ------------------------------------------------------------- the ArduPilot personality
+
+AP_PARAM_NAMES = ["GUID_OPTIONS", "GUID_TIMEOUT", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN", "LAND_SPEED",
+                  "DISARM_DELAY", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT", "PSC_POSZ_P", "PSC_VELZ_P", "PSC_VELZ_I",
+                  "QII_EPS", "COM_OF_LOSS_T", "NOPE"]
+AP_PARAM_SET = st.builds(ParamSet, TARGET, st.integers(0, 255), st.sampled_from(AP_PARAM_NAMES),
+                         st.one_of(st.sampled_from([*SPECIAL, 8.0, 0.0, 1.0, 3.0, 9.5]), st.floats(width=32)),
+                         st.integers(0, 255))
+AP_SET_MODE = st.builds(SetMode, TARGET, st.sampled_from([0, 1, 129, 255]),
+                        st.one_of(st.sampled_from([0, 2, 4, 5, 9, 20, 99]), st.integers(0, 2**32 - 1)))
+AP_MODES = st.sampled_from([(176, [1.0, m]) for m in (0.0, 2.0, 4.0, 5.0, 9.0, 20.0, 99.0, math.nan)])
+AP_OP = st.one_of(
+    st.tuples(st.just("tick"), st.integers(1, 400)),
+    st.tuples(st.just("frame"), hover_setpoint(), st.just((255, 190))),
+    st.tuples(st.just("frame"), SETPOINT, SENDER),
+    st.tuples(st.just("frame"), st.one_of(COMMAND, AP_MODES.map(
+        lambda c: _command(c[0], VEHICLE_ID, [*c[1], *[math.nan] * (7 - len(c[1]))]))), SENDER),
+    st.tuples(st.just("frame"), AP_PARAM_SET, SENDER),
+    st.tuples(st.just("frame"), AP_SET_MODE, SENDER),
+)
+
+
+def ardupilot_flying() -> SimAutopilot:
+    """An ArduPilot-personality vehicle armed in GUIDED_NOGPS, 0.5 m up (climb-rate thrust)."""
+    ap = SimAutopilot(SimulatedWorld(_scenario()), SimVehicleConfig(autopilot="ardupilot"))
+    ap.handle(received(CommandLong(1, 1, 176, 0, 1.0, 20.0)))
+    ap.handle(received(CommandLong(1, 1, 400, 0, 1.0)))
+    while ap.world.state.position[2] < 0.5:
+        ap.handle(received(SetAttitudeTarget(t=ap.t, target_system=1, target_component=1, type_mask=7,
+                                             attitude=(1.0, 0.0, 0.0, 0.0), body_rates=(0.0, 0.0, 0.0),
+                                             thrust=0.75)))
+        for _ in range(20):
+            ap.tick()
+    return ap
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(st.lists(AP_OP, min_size=1, max_size=30))
+def test_random_frames_against_the_ardupilot_personality(ops: list[tuple[Any, ...]]) -> None:
+    """Nothing raises; every COMMAND_LONG / SET_MODE to it gets one COMMAND_ACK (SET_MODE's with
+    command 11); what reaches the attitude loop is finite, unit and within 0..1; parameters stay
+    in range; everything sent is finite and encodable."""
+    ap = ardupilot_flying()
+    specs = {s.name: s for s in ardupilot_parameter_specs(ap.world.onboard.gains)}
+    for op in ops:
+        if op[0] == "tick":
+            for _ in range(op[1]):
+                assert_outputs_sane(ap.tick())
+        else:
+            _, m, sender = op
+            out = ap.handle(received(m, *sender))
+            assert_outputs_sane(out)
+            acks = [r for r in out if isinstance(r, CommandAck)]
+            if isinstance(m, (CommandLong, SetMode)) and m.target_system in (0, VEHICLE_ID):
+                assert len(acks) == 1, (m, out)
+                assert acks[0].command == (11 if isinstance(m, SetMode) else m.command)
+            else:
+                assert acks == [], (m, out)
+        world = ap.world
+        assert world.state.is_finite(), world.state
+        sp = world.onboard.setpoint
+        if sp is not None:
+            assert all(math.isfinite(v) for v in (*sp.attitude, *sp.body_rates, sp.thrust, sp.collective)), sp
+            assert abs(math.sqrt(sum(v * v for v in sp.attitude)) - 1.0) <= 1e-3 and 0.0 <= sp.thrust <= 1.0, sp
+        assert sorted(ap.params) == sorted(specs)
+        for name, spec in specs.items():
+            assert math.isfinite(ap.params[name]) and spec.minimum <= ap.params[name] <= spec.maximum
