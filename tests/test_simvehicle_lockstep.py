@@ -75,17 +75,32 @@ COMMANDS: dict[int, Received] = {
 STEPS = 3200
 
 
-def _autopilot(start_step: int = 0) -> SimAutopilot:
-    ap = SimAutopilot(SimulatedWorld(load_scenario(SCENARIO)), SimVehicleConfig())
+#: the same as ArduPilot: GUIDED_NOGPS (the answers' thrust is a climb rate there), a refused disarm
+ARDUPILOT_COMMANDS: dict[int, Received] = {
+    50: _command(MavCmd.COMPONENT_ARM_DISARM, 1.0),
+    1300: _command(MavCmd.DO_SET_MODE, 1.0, 20.0),
+    1700: _command(511, float(MSG_ATTITUDE_TARGET), 1e6 / 30.0),
+    2100: _command(511, float(MSG_ATTITUDE_TARGET), 0.0),
+    2430: _command(MavCmd.COMPONENT_ARM_DISARM, 0.0),
+}
+
+
+def _autopilot(start_step: int = 0, autopilot: str = "px4") -> SimAutopilot:
+    ap = SimAutopilot(SimulatedWorld(load_scenario(SCENARIO)), SimVehicleConfig(autopilot=autopilot))
     ap.advance(start_step)
     return ap
+
+
+def _commands(ap: SimAutopilot) -> dict[int, Received]:
+    return ARDUPILOT_COMMANDS if ap.personality.ardupilot else COMMANDS
 
 
 def _react(ap: SimAutopilot, telemetry: list[Message], out: list[tuple[int, Message]]) -> None:
     """The ground: answer the position frame (as the runner does, before the step is integrated)."""
     k = ap.world.steps
-    if k in COMMANDS:
-        out += [(k, m) for m in ap.handle(COMMANDS[k])]
+    commands = _commands(ap)
+    if k in commands:
+        out += [(k, m) for m in ap.handle(commands[k])]
     for m in telemetry:
         if isinstance(m, LocalPosition):
             out += [(k, r) for r in ap.handle(_answer(m))]
@@ -111,7 +126,7 @@ def _fast_path(ap: SimAutopilot) -> list[tuple[int, Message]]:
         _react(ap, first, out)
         raised = ap.step()
         quiet = min(ap.quiet_steps(), STEPS - ap.world.steps)
-        if k + 1 in COMMANDS:      # the ground's commands arrive with an answer: a telemetry step
+        if k + 1 in _commands(ap):  # the ground's commands arrive with an answer: a telemetry step
             quiet = 0
         raised += ap.advance(quiet)
         out += [(k, m) for m in raised]
@@ -137,6 +152,17 @@ def test_fast_path_sends_and_simulates_what_step_by_step_does() -> None:
     assert one.world.state == fast.world.state
     assert one.world.telemetry() == fast.world.telemetry()
     assert one._used_mah == fast._used_mah       # battery drain per step, same sums in the same order
+
+
+def test_fast_path_is_step_by_step_as_ardupilot_too() -> None:
+    """The altitude loop of GUIDED_NOGPS runs at the supervision steps: running the quiet steps in one
+    call changes nothing there either."""
+    one, fast = _autopilot(3, "ardupilot"), _autopilot(3, "ardupilot")
+    reference, got = _step_by_step(one), _fast_path(fast)
+    assert one.armed and one.in_offboard and one.world.state.position[2] > 0.5     # it flew, climb-rate thrust
+    assert any("Arming motors" in repr(m) for _, m in reference)
+    assert [repr(m) for _, m in reference] == [repr(m) for _, m in got]
+    assert one.world.state == fast.world.state and one._used_mah == fast._used_mah
 
 
 def test_telemetry_parts_put_the_position_frame_last_and_the_deferrable_streams_after_it() -> None:

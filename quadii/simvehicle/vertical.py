@@ -54,8 +54,9 @@ class AltitudeGains:
         vel_p: speed error to acceleration, 1/s (PSC_VELZ_P).
         vel_i: integral of the speed error to acceleration, 1/s^2 (PSC_VELZ_I).
         speed_up, speed_down: the speed demand's bounds, m/s (> 0).
-        accel_max: acceleration demand bound, m/s^2.
-        integral_max: bound of the integral's acceleration (anti-windup), m/s^2.
+        accel_max: bound of the proportional acceleration demand, m/s^2.
+        integral_max: bound of the integral's acceleration (anti-windup), m/s^2: it carries the
+            hover-thrust error (a vehicle heavier or weaker than nominal), so it may reach g.
         leash_m: the altitude target stays within this of the altitude (no wind-up on the ground).
     """
 
@@ -65,7 +66,7 @@ class AltitudeGains:
     speed_up: float = 2.5
     speed_down: float = 1.5
     accel_max: float = 5.0
-    integral_max: float = 5.0
+    integral_max: float = 9.81
     leash_m: float = 0.1
 
 
@@ -107,7 +108,7 @@ class AltitudeController:
         speed = min(max(climb + g.pos_p * (self.target_z - z), -g.speed_down), g.speed_up)
         err = speed - vz
         self.integral = self._clamp(self.integral + g.vel_i * err * dt, g.integral_max)
-        accel = self._clamp(g.vel_p * err + self.integral, g.accel_max)
+        accel = self._clamp(g.vel_p * err, g.accel_max) + self.integral
         # the collective that gives accel upwards at this tilt, as thrust: hover * (g + a) / g / cos
         tilt = max(tilt_cos, 0.5)
         thrust = self.hover_thrust * (self.gravity + accel) / self.gravity / tilt
