@@ -102,7 +102,7 @@ def ardupilot_parameter_specs(gains: AttitudeGains) -> list[ParamSpec]:
         ParamSpec("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "GCS failsafe timeout (no ground HEARTBEAT), s"),
         ParamSpec("PSC_POSZ_P", 1.0, 0.0, 10.0, "altitude loop P gain, 1/s"),
         ParamSpec("PSC_VELZ_P", 5.0, 0.0, 20.0, "vertical-speed loop P gain, 1/s"),
-        ParamSpec("PSC_VELZ_I", 1.0, 0.0, 20.0, "vertical-speed loop I gain, 1/s^2"),
+        ParamSpec("PSC_VELZ_I", 3.0, 0.0, 20.0, "vertical-speed loop I gain, 1/s^2"),
     ]
     return specs + _gain_specs(gains)
 

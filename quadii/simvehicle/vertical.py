@@ -57,12 +57,12 @@ class AltitudeGains:
         accel_max: bound of the proportional acceleration demand, m/s^2.
         integral_max: bound of the integral's acceleration (anti-windup), m/s^2: it carries the
             hover-thrust error (a vehicle heavier or weaker than nominal), so it may reach g.
-        leash_m: the altitude target stays within this of the altitude (no wind-up on the ground).
+        leash_m: the altitude target moves with the demand only while it leads by less than this, m.
     """
 
     pos_p: float = 1.0
     vel_p: float = 5.0
-    vel_i: float = 1.0
+    vel_i: float = 3.0
     speed_up: float = 2.5
     speed_down: float = 1.5
     accel_max: float = 5.0
@@ -104,7 +104,14 @@ class AltitudeController:
         """Thrust for one loop period ``dt`` s, climbing at ``climb_rate`` m/s (bounded by the gains)."""
         g = self.gains
         climb = min(max(climb_rate, -g.speed_down), g.speed_up)
-        self.target_z = min(max(self.target_z + climb * dt, z - g.leash_m), z + g.leash_m)
+        # the target moves with the demand while it leads the vehicle by less than the leash (no
+        # wind-up while the vehicle cannot follow, e.g. on the ground); it is never dragged along
+        target = self.target_z + climb * dt
+        if climb > 0.0:
+            target = min(target, max(self.target_z, z + g.leash_m))
+        elif climb < 0.0:
+            target = max(target, min(self.target_z, z - g.leash_m))
+        self.target_z = target
         speed = min(max(climb + g.pos_p * (self.target_z - z), -g.speed_down), g.speed_up)
         err = speed - vz
         self.integral = self._clamp(self.integral + g.vel_i * err * dt, g.integral_max)
