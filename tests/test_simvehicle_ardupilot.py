@@ -33,6 +33,7 @@ from link.messages import (
     StatusText,
 )
 from link.modes import ARDUCOPTER_MODES, ArduPilotProfile
+from quadii.errors import ConfigError
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.scenario import load_scenario
 from quadii.sim.world import SimulatedWorld
@@ -337,3 +338,19 @@ def test_the_px4_personality_is_the_default_and_ignores_set_mode() -> None:
     (rx,) = vehicle.feed(ground.encode(SetMode(1, 1, 393216)))
     assert ap.handle(rx) == [] and ap.mode_name() == "POSCTL" and ap.counters.frames_ignored == 1
     assert not math.isnan(ap.params["COM_OF_LOSS_T"]) and "GUID_OPTIONS" not in ap.params
+
+
+def test_the_scenario_key_autopilot_is_read_and_checked(tmp_path: Path) -> None:
+    base = SCENARIO.read_text()
+    good = tmp_path / "ap.yaml"
+    good.write_text(base.replace("vehicle: ../vehicles/", f"vehicle: {SCENARIO.parents[1]}/vehicles/")
+                    .replace("controller: ../controllers/", f"controller: {SCENARIO.parents[1]}/controllers/")
+                    + "autopilot: ardupilot\n")
+    assert load_scenario(good).autopilot == "ardupilot"
+    assert load_scenario(SCENARIO).autopilot == "px4"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(good.read_text().replace("autopilot: ardupilot", "autopilot: betaflight"))
+    with pytest.raises(ConfigError, match=r"autopilot.*'betaflight'.*'px4', 'ardupilot'"):
+        load_scenario(bad)
+    with pytest.raises(ConfigError, match="expected one of px4, ardupilot"):
+        SimAutopilot(SimulatedWorld(load_scenario(SCENARIO)), SimVehicleConfig(autopilot="betaflight"))
