@@ -120,14 +120,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="the faults apply from S simulated s after the vehicle first armed (cut_at_s counts "
                         "from there); default: from the start")
     p.add_argument("--offboard-timeout", type=float, default=0.5)
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4", help="the vehicle's personality")
     p.add_argument("--duration", type=float, help="stop after this many simulated s (a safety cap)")
     args = p.parse_args(argv)
 
     scenario = load_scenario(args.scenario)
     faults = parse_fault_overrides(args.fault, scenario.link_faults)
     world = SimulatedWorld(scenario)
-    autopilot = SimAutopilot(world, SimVehicleConfig(offboard_timeout_s=args.offboard_timeout),
-                             wall_clock=time.monotonic)
+    autopilot = SimAutopilot(world, SimVehicleConfig(offboard_timeout_s=args.offboard_timeout,
+                                                     autopilot=args.autopilot), wall_clock=time.monotonic)
     events = _EventLog(autopilot)
     ap_log = logging.getLogger("quadii.simvehicle.autopilot")
     ap_log.setLevel(logging.INFO)
