@@ -79,19 +79,23 @@ class PymavlinkGround:
         self.sock.close()
 
 
-def _stream(ground: PymavlinkGround, thrust: float, seconds: float, sample: Callable[[], None] | None = None) -> None:
-    """SET_ATTITUDE_TARGET (level, mask 7) at 50 Hz and our HEARTBEAT at 1 Hz for ``seconds``."""
+def _stream(ground: PymavlinkGround, thrust: float, seconds: float, sample: Callable[[], None] | None = None) -> float:
+    """SET_ATTITUDE_TARGET (level, mask 7) at 50 Hz and our HEARTBEAT at 1 Hz for ``seconds``;
+    returns when (monotonic s) the last HEARTBEAT went out."""
     end = time.monotonic() + seconds
     next_hb = 0.0
+    last_hb = 0.0
     while (now := time.monotonic()) < end:
         if now >= next_hb:
             ground.send(ardupilotmega.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
             next_hb = now + 1.0
+            last_hb = now
         ground.send(ardupilotmega.MAVLink_set_attitude_target_message(
             0, 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, thrust))
         if sample is not None:
             sample()
         time.sleep(0.02)
+    return last_hb
 
 
 def _climb_rates(ground: PymavlinkGround, after: int) -> list[tuple[float, float]]:
@@ -158,6 +162,40 @@ def test_plain_pymavlink_flies_the_ardupilot_sim() -> None:
             _stream(ground, 0.75, 1.5)
             rates = _climb_rates(ground, mark)
             assert max(v for _, v in rates) > 3.0, rates[-5:]
+            assert sim.poll() is None
+    except Exception as err:
+        raise AssertionError(f"{err}\n--- quadii sim:\n{sim_out.text[-3000:] if sim_out else ''}") from err
+    finally:
+        ground.close()
+
+
+def test_a_ground_gone_silent_gets_the_hold_then_the_gcs_failsafe_landing() -> None:
+    """The ground arms, climbs, then stops sending anything: GUID_TIMEOUT (3 s) levels and holds,
+    then FS_GCS_TIMEOUT (5 s of no ground HEARTBEAT, on the sim's wall clock) lands and disarms."""
+    port = free_port(socket.SOCK_DGRAM)
+    ground = PymavlinkGround(port)
+    sim_out: OutputWatcher | None = None
+    try:
+        argv = sim_argv(f"udpout:{LOOPBACK}:{port}", extra=["--autopilot", "ardupilot"])
+        with child(argv, "quadii sim", env=sim_env()) as (sim, sim_out):
+            ground.wait("HEARTBEAT", lambda m: m.get_type() == "HEARTBEAT", 20.0)
+            ground.send(ardupilotmega.MAVLink_command_long_message(1, 1, 176, 0, 1, 20, 0, 0, 0, 0, 0))
+            ground.send(ardupilotmega.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+            _stream(ground, 0.75, 1.5)                  # climb about 1.5 m
+            last_hb = _stream(ground, 0.5, 1.0)         # and hold
+            mark = ground.mark()
+            land = ground.wait("LAND", lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 9, 15.0, mark)
+            assert land.system_status == ardupilotmega.MAV_STATE_CRITICAL
+            took = time.monotonic() - last_hb
+            assert 4.9 < took < 8.0, took                # FS_GCS_TIMEOUT 5 s after our last HEARTBEAT
+            with ground._lock:
+                before_land = [m for m in ground.messages[mark:] if m.get_type() == "LOCAL_POSITION_NED"]
+            held = [-m.z for m in before_land if m.time_boot_ms / 1000.0 > before_land[0].time_boot_ms / 1000.0 + 3.5]
+            assert held and max(held) - min(held) < 0.2 and min(held) > 0.8     # levelled and held up there
+            ground.wait("GCS Failsafe", lambda m: m.get_type() == "STATUSTEXT" and m.text == "GCS Failsafe",
+                        1.0, mark)
+            ground.wait("disarmed", lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == 9
+                        and not m.base_mode & ardupilotmega.MAV_MODE_FLAG_SAFETY_ARMED, 15.0, mark)
             assert sim.poll() is None
     except Exception as err:
         raise AssertionError(f"{err}\n--- quadii sim:\n{sim_out.text[-3000:] if sim_out else ''}") from err
