@@ -52,6 +52,7 @@ from link.messages import (
     ParamValue,
     RadioStatus,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
     SysStatus,
     Timesync,
@@ -72,6 +73,7 @@ class MsgId(enum.IntEnum):
     SYS_STATUS = _id("SYS_STATUS")
     PARAM_REQUEST_READ = _id("PARAM_REQUEST_READ")
     PARAM_REQUEST_LIST = _id("PARAM_REQUEST_LIST")
+    SET_MODE = _id("SET_MODE")
     PARAM_VALUE = _id("PARAM_VALUE")
     PARAM_SET = _id("PARAM_SET")
     ATTITUDE = _id("ATTITUDE")
@@ -127,6 +129,7 @@ CATALOGUE: tuple[MessageSpec, ...] = (
     MessageSpec(MsgId.SYS_STATUS, (SysStatus,), dec.sys_status, enc.sys_status),
     MessageSpec(MsgId.PARAM_REQUEST_READ, (ParamRequestRead,), dec.param_request_read, enc.param_request_read),
     MessageSpec(MsgId.PARAM_REQUEST_LIST, (ParamRequestList,), dec.param_request_list, enc.param_request_list),
+    MessageSpec(MsgId.SET_MODE, (SetMode,), dec.set_mode, enc.set_mode),
     MessageSpec(MsgId.PARAM_VALUE, (ParamValue,), dec.param_value, enc.param_value),
     MessageSpec(MsgId.PARAM_SET, (ParamSet,), dec.param_set, enc.param_set),
     MessageSpec(MsgId.ATTITUDE, (Attitude,), dec.attitude, enc.attitude),

@@ -46,6 +46,7 @@ from link.messages import (
     ParamValue,
     RadioStatus,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
     SysStatus,
     Timesync,
@@ -261,6 +262,10 @@ def param_request_read(m: Any) -> Message:
         param_id=_text(m, "param_id"),
         param_index=int(m.param_index),
     )
+
+
+def set_mode(m: Any) -> Message:
+    return SetMode(target_system=int(m.target_system), base_mode=int(m.base_mode), custom_mode=int(m.custom_mode))
 
 
 def param_request_list(m: Any) -> Message:

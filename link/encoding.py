@@ -37,6 +37,7 @@ from link.messages import (
     ParamValue,
     RadioStatus,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
     SysStatus,
     Timesync,
@@ -210,6 +211,10 @@ def param_request_read(m: ParamRequestRead) -> Any:
     return _dialect.MAVLink_param_request_read_message(
         m.target_system, m.target_component, _chars(m.param_id, 16, "param_id"), m.param_index
     )
+
+
+def set_mode(m: SetMode) -> Any:
+    return _dialect.MAVLink_set_mode_message(m.target_system, m.base_mode, m.custom_mode)
 
 
 def param_request_list(m: ParamRequestList) -> Any:
