@@ -73,6 +73,9 @@ class GroundConfig:
             (clock, order, glitch, consistency) -> the stream is untrusted: blind level descent.
         blind_descent_max_s: a blind (no position) descent is taken as landed and disarmed after at
             most this long, wall s (sooner from a low height, or when the vehicle reports ON_GROUND).
+        allow_set_guid_options: an ArduPilot vehicle that reads thrust as a climb rate (GUID_OPTIONS
+            bit 3 clear) gets the bit set before arming; off: such a vehicle is refused (``quadii fly
+            --sim`` turns it on for its simulated vehicle).
     """
 
     system_id: int = 255
@@ -116,6 +119,7 @@ class GroundConfig:
     max_velocity_inconsistency_m: float = 0.15
     max_rejected_fraction: float = 0.3
     blind_descent_max_s: float = 15.0
+    allow_set_guid_options: bool = False
 
 
 def ground_config_from_node(node: ConfigNode) -> GroundConfig:
@@ -176,6 +180,7 @@ def ground_config_from_node(node: ConfigNode) -> GroundConfig:
                                           maximum=1.0),
         blind_descent_max_s=node.number("blind_descent_max_s", d.blind_descent_max_s, minimum=1.0, maximum=120.0,
                                         unit="s"),
+        allow_set_guid_options=node.boolean("allow_set_guid_options", d.allow_set_guid_options),
     )
     if cfg.vehicle_system_id == cfg.system_id:
         raise node.error("vehicle_system_id", cfg.vehicle_system_id,

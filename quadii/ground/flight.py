@@ -55,6 +55,7 @@ from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, T
 from quadii.ground.flight_view import FlightView
 from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
 from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
+from quadii.ground.thrust_check import CheckState, ThrustModeCheck
 from quadii.ground.vehicle_link import VehicleLink
 from quadii.model.params import VehicleParams
 from quadii.rotation import euler_from_quat, quat_from_euler
@@ -113,6 +114,7 @@ class FlightDirector(FlightView):
         self._height_at_blind: float | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
         self._disarm = DisarmSequence(config)
+        self._thrust_check: ThrustModeCheck | None = None
         self._plan: Trajectory | None = None
         self._started = False
         self.last_setpoint: AttitudeThrustSetpoint | None = None
@@ -424,7 +426,13 @@ class FlightDirector(FlightView):
         if phase is Phase.CONNECT:
             self._connect_step(now)
         elif phase is Phase.PREFLIGHT:
-            if now - self.state.phase_since >= self.config.preflight_window_s:
+            check = self._thrust_check
+            if check is not None:
+                check.on_results(self.link.param_results(), now)
+            waited = now - self.state.phase_since
+            asking = check is not None and check.state is CheckState.PENDING and \
+                waited < self.config.preflight_window_s + self.config.mode_timeout_s
+            if waited >= self.config.preflight_window_s and not asking:
                 problems = self._preflight_problems(now)
                 if problems:
                     self._fail(Outcome.PREFLIGHT_FAILED, now, "preflight failed: " + "; ".join(problems))
@@ -473,7 +481,10 @@ class FlightDirector(FlightView):
         if why:
             self._fail(Outcome.REFUSED, now, why)
             return
-        assert self.profile is not None
+        assert self.profile is not None and self.link.params is not None
+        self._thrust_check = ThrustModeCheck(self.profile, self.link.params,
+                                             allow_set=self.config.allow_set_guid_options)
+        self._thrust_check.start(now)
         self._event(now, "info", f"vehicle {peer[0]}/{peer[1]} found, profile {self.profile.name}")
         self._rate_window.clear()
         self._go(Trigger.VEHICLE_FOUND, now, "checking telemetry, battery and link")
@@ -484,10 +495,16 @@ class FlightDirector(FlightView):
             self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
         untrusted = "" if self.telemetry_trusted else \
             f"the position stream is not trusted (rejected samples: {self.rejections})"
+        check, thrust = self._thrust_check, ""
+        if check is not None and check.state is not CheckState.OK:
+            thrust = check.detail or "the vehicle did not answer about GUID_OPTIONS (how it reads thrust)"
+        elif check is not None and check.detail:
+            self._event(now, "info", check.detail)
         return preflight.problems(
             preflight.PreflightFacts(
                 now=now, arrivals=self._rate_window, vehicle=self.vehicle, other_vehicles=sorted(self.other_vehicles),
-                has_position=self.last_state is not None, untrusted=untrusted, battery_v=self.link.battery_v,
+                has_position=self.last_state is not None, untrusted=untrusted, thrust=thrust,
+                battery_v=self.link.battery_v,
                 recent_rtt_s=self.recent_rtt_s, baud=self.baud, signed=self.signed),
             self.trajectory, self.flight_duration_s, cfg)
 

@@ -117,6 +117,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      help="with --sim: the simulated world (vehicle, disturbances, sensors)")
     fly.add_argument("--lockstep", action="store_true",
                      help="with --sim: lockstep simulation (as fast as the two sides exchange messages)")
+    fly.add_argument("--sim-autopilot", choices=("px4", "ardupilot"), default=None,
+                     help="with --sim: the simulated vehicle's autopilot (quadii sim --autopilot; default: the "
+                          "scenario's, px4). As ardupilot, quadii sets GUID_OPTIONS bit 3 (thrust as thrust)")
     fly.add_argument("--sim-fault", action="append", default=[], metavar="KEY=VALUE",
                      help="with --sim: a link fault of the simulated vehicle (quadii sim --fault), e.g. "
                           "loss=0.05, delay_s=0.02, cut_at_s=20, cut_for_s=1 (repeatable)")
@@ -183,7 +186,7 @@ def _free_udp_port() -> int:
 @contextlib.contextmanager
 def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None,
                       faults: list[str] | None = None, signing_key: bytes | None = None,
-                      system_id: int = 0) -> Iterator[str]:
+                      system_id: int = 0, autopilot: str | None = None) -> Iterator[str]:
     """Start ``quadii sim`` as a child process; yields the ground's connection string.
 
     ``system_id``: the child's MAVLink system id (0: its default, 1).
@@ -203,6 +206,8 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         cmd += ["--signing-key", str(key_path)]
     if attitude_law:
         cmd += ["--attitude-law", attitude_law]
+    if autopilot:
+        cmd += ["--autopilot", autopilot]
     if system_id:
         cmd += ["--system-id", str(system_id)]
     for fault in faults or []:
@@ -325,6 +330,11 @@ def run_fly(args: argparse.Namespace) -> int:
         parse_fault_overrides(args.sim_fault, sim_scenario.link_faults, source="--sim-fault")
     elif args.sim_fault:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
+    elif args.sim_autopilot:
+        raise ConfigError("--sim-autopilot: only with --sim (it says which autopilot the simulated vehicle is)")
+    if args.sim:
+        # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
+        config = replace(config, allow_set_guid_options=True)
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
@@ -335,7 +345,8 @@ def run_fly(args: argparse.Namespace) -> int:
         sim_attitude = "nominal" if args.controller == "nominal" else None
         conn = stack.enter_context(simulated_vehicle(
             args.sim_scenario, args.lockstep, sim_attitude, args.sim_fault,
-            signing.key if signing is not None else None, config.vehicle_system_id)) if args.sim else args.connect
+            signing.key if signing is not None else None, config.vehicle_system_id,
+            args.sim_autopilot)) if args.sim else args.connect
         if args.sim:
             controller = replace(controller, attitude_law=sim_attitude or controller.attitude_law)
         transport: Transport = _signed_transport(open_transport(conn, baud=args.baud), signing)

@@ -98,6 +98,7 @@ class PreflightFacts:
         other_vehicles: system ids of other flight controllers heard.
         has_position: a valid position sample was accepted.
         untrusted: why the position stream is not trusted ('' when it is).
+        thrust: why the vehicle may not read thrust as thrust ('' when it does: see thrust_check).
         battery_v: the battery voltage (V), None if never reported.
         recent_rtt_s: the link's recent round trip (s), None before TIMESYNC answered.
         baud: the serial baud rate (None on network links). signed: frames are signed.
@@ -109,6 +110,7 @@ class PreflightFacts:
     other_vehicles: Sequence[int]
     has_position: bool
     untrusted: str
+    thrust: str
     battery_v: float | None
     recent_rtt_s: float | None
     baud: int | None
@@ -125,7 +127,7 @@ def problems(facts: PreflightFacts, trajectory: Trajectory, flight_duration_s: f
                    "vehicle_system_id in the ground config (or --vehicle-sysid) to say which to fly")
     if not facts.has_position:
         out.append("no valid position estimate (LOCAL_POSITION_NED) from the vehicle")
-    out += [facts.untrusted, battery_problem(facts.battery_v, config),
+    out += [facts.untrusted, facts.thrust, battery_problem(facts.battery_v, config),
             plan_fence_problem(trajectory, config, flight_duration_s)]
     budget = serial_link_budget(facts.baud, config, facts.signed)
     if budget is not None and not budget.fits:

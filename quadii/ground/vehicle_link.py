@@ -24,6 +24,7 @@ from link.messages import (
     SysStatus,
 )
 from link.modes import ModeChanger, VehicleProfile, detect_profile
+from link.params import ParamClient, ParamResult
 from link.statustext import StatusTextAssembler
 from link.timesync import TimeSync
 from quadii.ground import preflight
@@ -63,6 +64,8 @@ class VehicleLink:
         self.commands = CommandSender(own_system=own, own_component=config.component_id,
                                       timeout=config.command_timeout_s, tries=config.command_tries)
         self.modes: ModeChanger | None = None
+        #: the parameter protocol with the vehicle (from its HEARTBEAT on)
+        self.params: ParamClient | None = None
         self.timesync = TimeSync(own_sysid=own, period=config.timesync_period_s)
         self.clock = VehicleClock()
         self._statustext = StatusTextAssembler()
@@ -129,6 +132,8 @@ class VehicleLink:
         self.commands.on_message(rx, now)
         if self.modes is not None:
             self.modes.on_message(rx, now)
+        if self.params is not None:
+            self.params.on_message(rx, now)
         out: list[Message] = list(self.timesync.on_message(rx, now))
         for sample in self.timesync.samples():
             self.clock.add(sample)
@@ -164,12 +169,18 @@ class VehicleLink:
         self.other_vehicles[rx.sysid] = now
         return f"another vehicle (system {rx.sysid}) on the link: its frames are ignored"
 
+    def param_results(self) -> list[ParamResult]:
+        """Parameter reads and sets that ended since the last call."""
+        return self.params.results() if self.params is not None else []
+
     # ------------------------------------------------------------------ time
     def poll(self, now: float) -> tuple[list[Message], list[tuple[str, str]]]:
         """Periodic messages and timeouts: what to send and (kind, text) events."""
         out: list[Message] = [*self.heartbeats.poll(now), *self.commands.poll(now)]
         if self.modes is not None:
             out += self.modes.poll(now)
+        if self.params is not None:
+            out += self.params.poll(now)
         if self.vehicle is not None:
             out += self.timesync.poll(now)
         notes = [("warning" if ev.kind.value != "found" else "info", f"vehicle {ev.kind.value}")
@@ -193,6 +204,8 @@ class VehicleLink:
                                  ack_timeout=cfg.command_timeout_s, tries=cfg.command_tries)
         if hb is not None:
             self.modes.on_message(Received(hb, peer[0], peer[1], 0, 0, 2, False, None, b""), now)
+        self.params = ParamClient(target_system=peer[0], target_component=peer[1], timeout=cfg.command_timeout_s,
+                                  tries=cfg.command_tries)
         for msg_id, hz in ((preflight.MSG_LOCAL_POSITION_NED, cfg.telemetry_hz),
                            (preflight.MSG_ATTITUDE_QUATERNION, cfg.telemetry_hz),
                            (preflight.MSG_EXTENDED_SYS_STATE, 5.0), (preflight.MSG_SYS_STATUS, 2.0)):
