@@ -11,44 +11,164 @@ of eq. (35) absorbs it with the rest of the lumped disturbance.
 
 The thrust scale is the firmware's own: f_bar = thrust * 4 omega_max^2 of the
 parameters the firmware was built with (the nominal vehicle).
+
+:func:`onboard_update` is the loop's step over its :data:`ONBOARD` record and the law's
+:data:`~quadii.control.attitude_law.LAW_STATE` record (:mod:`quadii.records`), compiled into the simulated world's loop
+(:mod:`quadii.jit`); :class:`OnboardAttitudeLoop` holds those records and steps them.
 """
 
 from __future__ import annotations
 
-from math import sqrt
+import math
+from typing import NamedTuple
 
-from quadii.control.base import AttitudeMeasurement, AttitudeReference, Controller, TorqueCommand
-from quadii.control.do_attitude import DOAttitudeController
+from quadii.control.attitude_law import OK, LawConstants, R, raise_for_status
+from quadii.control.base import AttitudeReference
+from quadii.control.do_attitude import DOAttitudeController, law_update
 from quadii.control.gains import AttitudeGains
 from quadii.control.nominal_attitude import NominalAttitudeController
-from quadii.model.mixer import mix, mix_with_limits
+from quadii.errors import ControlError
+from quadii.jit import jit
+from quadii.model.mixer import fit_to_limits, mix
 from quadii.model.params import ROTOR_SPIN, VehicleParams
-from quadii.rotation import euler_from_quat, euler_rates, wrap_pi
-from quadii.types import ZERO3, AttitudeThrustSetpoint, Quat, Vec3
+from quadii.records import Rec, RecordSpec, field, put, vector
+from quadii.rotation import euler_from_quat, euler_from_quat_jit, euler_rates_jit, wrap_pi_jit
+from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
-AttitudeController = Controller[AttitudeMeasurement, AttitudeReference, TorqueCommand]
 OnboardLaw = DOAttitudeController | NominalAttitudeController
+
+#: statuses of :func:`onboard_step` beyond the law's (quadii.control.attitude_law)
+BAD_REFERENCE, BAD_OUTPUT = 4, 5
+
+ATTITUDE_LAWS: dict[str, type[OnboardLaw]] = {"do": DOAttitudeController, "nominal": NominalAttitudeController}
 
 
 def make_attitude_controller(law: str, nominal: VehicleParams, gains: AttitudeGains) -> OnboardLaw:
     """The onboard law by name: "do" (eqs. 29-36) or "nominal" (eq. 32)."""
-    if law == "do":
-        return DOAttitudeController(nominal, gains)
-    if law == "nominal":
-        return NominalAttitudeController(nominal, gains)
-    raise ValueError(f"attitude law {law!r}: expected 'do' or 'nominal'")
+    cls = ATTITUDE_LAWS.get(law)
+    if cls is None:
+        raise ValueError(f"attitude law {law!r}: expected one of {', '.join(map(repr, ATTITUDE_LAWS))}")
+    return cls(nominal, gains)
+
+
+class OnboardConstants(NamedTuple):
+    """The firmware's mixer scale and limits (nominal parameters), rad^2/s^2, and ROTOR_SPIN."""
+
+    f_full: float           # normalized thrust 1.0: 4 omega_max^2
+    w_min: float            # omega_min^2
+    w_max: float            # omega_max^2
+    spin: tuple[float, float, float, float]
+
+    @classmethod
+    def of(cls, nominal: VehicleParams) -> OnboardConstants:
+        s1, s2, s3, s4 = (float(v) for v in ROTOR_SPIN)
+        return cls(float(nominal.max_collective), float(nominal.motor.omega_min_radps) ** 2,
+                   float(nominal.motor.omega_max_radps) ** 2, (s1, s2, s3, s4))
+
+
+#: the loop's state. ``has_setpoint``: 1 once a setpoint is held; ``thrust`` (0..1) and
+#: ``rates_d`` (Omega_d, body FLU, rad/s) are its values; ``theta_d``: Theta_d (rad) as last
+#: propagated, at ``t_prop`` (s; NaN: not yet since the setpoint); ``command``: the last
+#: rotor-speed command, rad/s; ``saturated``: 1 when the mixer's limits changed the last demand.
+ONBOARD = RecordSpec("Onboard", {"has_setpoint": 0, "thrust": 0, "rates_d": 3, "theta_d": 3, "t_prop": 0,
+                                 "command": 4, "saturated": 0})
+
+
+@jit
+def propagate(rec: R, t: float) -> bool:
+    """Theta_d of the ONBOARD record moved to time t (s) along Theta_d_dot = T(Theta_d) Omega_d
+    (eq. 2), in place. False (nothing changed) when Theta_d is not finite where it has to move.
+    """
+    t_prop = rec.t_prop
+    w = (rec.rates_d[0], rec.rates_d[1], rec.rates_d[2])
+    if t_prop == t_prop and t > t_prop and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0):
+        phi, theta, psi = rec.theta_d[0], rec.theta_d[1], rec.theta_d[2]
+        if not (math.isfinite(phi) and math.isfinite(theta)):
+            return False
+        dt = t - t_prop
+        d_phi, d_theta, d_psi = euler_rates_jit(phi, theta, w)
+        rec.theta_d[0] = phi + dt * d_phi
+        rec.theta_d[1] = theta + dt * d_theta
+        rec.theta_d[2] = wrap_pi_jit(psi + dt * d_psi)
+    rec.t_prop = t
+    return True
+
+
+@jit
+def propagate_to(rec: R, t: float) -> bool:
+    """:func:`propagate` on a record's ``data`` container (what Python callers pass)."""
+    return propagate(rec[0], t)
+
+
+@jit
+def onboard_update(oc: OnboardConstants, lc: LawConstants, rec: R, law: R, t: float,
+                   attitude: Quat, rates: Vec3, rotors: Rotor4) -> int:
+    """One onboard step at time t (s) on the ONBOARD record ``rec`` and the law's LAW_STATE
+    record ``law`` (both as ``rec[0]``): the rotor command (rad/s) into ``rec.command``.
+
+    ``attitude``: the onboard estimate (body FLU -> world ENU); ``rates``: the gyro, rad/s;
+    ``rotors``: the rotor speeds of the gyroscopic term (commanded or measured), rad/s.
+    Returns OK, or the status of what was wrong (the records then hold the last good step;
+    Theta_d may have been propagated).
+    """
+    if rec.has_setpoint == 0.0:
+        for i in range(4):
+            rec.command[i] = 0.0
+        return OK
+    if not propagate(rec, t):
+        return BAD_REFERENCE
+    s = oc.spin
+    omega_r = s[0] * rotors[0] + s[1] * rotors[1] + s[2] * rotors[2] + s[3] * rotors[3]
+    status, tau = law_update(lc, law, t, euler_from_quat_jit(attitude), rates, omega_r,
+                             (rec.theta_d[0], rec.theta_d[1], rec.theta_d[2]),
+                             (rec.rates_d[0], rec.rates_d[1], rec.rates_d[2]), (0.0, 0.0, 0.0))
+    if status != OK:
+        return status
+    f = rec.thrust * oc.f_full
+    w = mix(f, tau)
+    if not (math.isfinite(w[0]) and math.isfinite(w[1]) and math.isfinite(w[2]) and math.isfinite(w[3])):
+        return BAD_OUTPUT
+    lo, hi = oc.w_min, oc.w_max
+    if lo <= w[0] <= hi and lo <= w[1] <= hi and lo <= w[2] <= hi and lo <= w[3] <= hi:
+        rec.saturated = 0.0
+    else:
+        w, _ = fit_to_limits(f, tau, lo, hi)
+        rec.saturated = 1.0
+    rec.command[0], rec.command[1] = math.sqrt(w[0]), math.sqrt(w[1])
+    rec.command[2], rec.command[3] = math.sqrt(w[2]), math.sqrt(w[3])
+    return OK
+
+
+@jit
+def onboard_step(oc: OnboardConstants, lc: LawConstants, rec: R, law: R, t: float,
+                 attitude: Quat, rates: Vec3, rotors: Rotor4) -> int:
+    """:func:`onboard_update` on the records' ``data`` containers (what Python callers pass)."""
+    return onboard_update(oc, lc, rec[0], law[0], t, attitude, rates, rotors)
+
+
+def raise_for_onboard_status(status: int, t: float, law: Rec) -> None:
+    """The ControlError of an :func:`onboard_step` status (nothing for OK)."""
+    if status == BAD_REFERENCE:
+        raise ControlError(f"non-finite attitude reference Theta_d at t = {t!r} s: expected finite values")
+    if status == BAD_OUTPUT:
+        raise ControlError(f"non-finite rotor command at t = {t!r} s: expected finite torque inputs")
+    raise_for_status(status, t, law, "(onboard estimate, gyro or setpoint)")
 
 
 class OnboardAttitudeLoop:
-    """Setpoint hold and propagation, attitude law, mixer. Pure: time is an argument."""
+    """Setpoint hold and propagation, attitude law, mixer. Pure: time is an argument.
+
+    ``record`` and ``controller.state`` are the loop's whole state: the simulated world
+    steps them in place.
+    """
 
     def __init__(self, nominal: VehicleParams, gains: AttitudeGains, law: str = "do") -> None:
         self.nominal = nominal
         self.controller = make_attitude_controller(law, nominal, gains)
-        self._w_min = nominal.motor.omega_min_radps ** 2
-        self._w_max = nominal.motor.omega_max_radps ** 2
-        self._f_full = nominal.max_collective        # normalized thrust 1.0, rad^2/s^2
+        self.constants = OnboardConstants.of(nominal)
+        self.record = ONBOARD.new()
+        self._setpoint: AttitudeThrustSetpoint | None = None
         self.reset()
 
     @property
@@ -61,39 +181,59 @@ class OnboardAttitudeLoop:
 
     def reset(self) -> None:
         self.controller.reset()
-        self.setpoint: AttitudeThrustSetpoint | None = None
-        self._theta_d: list[float] = [0.0, 0.0, 0.0]
-        self._t_prop: float | None = None
-        self.last_command: Rotor4 = (0.0, 0.0, 0.0, 0.0)
-        self.saturated = False
+        self.setpoint = None
+        rec = self.record
+        put(rec, "theta_d", (0.0, 0.0, 0.0))
+        put(rec, "t_prop", math.nan)
+        put(rec, "command", (0.0, 0.0, 0.0, 0.0))
+        put(rec, "saturated", 0.0)
+
+    @property
+    def setpoint(self) -> AttitudeThrustSetpoint | None:
+        """The setpoint held (None: none, the motors get no command)."""
+        return self._setpoint
+
+    @setpoint.setter
+    def setpoint(self, sp: AttitudeThrustSetpoint | None) -> None:
+        """Hold ``sp`` without restarting Theta_d's propagation (see :meth:`set_setpoint`)."""
+        self._setpoint = sp
+        rec = self.record
+        put(rec, "has_setpoint", 0.0 if sp is None else 1.0)
+        if sp is not None:
+            put(rec, "thrust", sp.thrust)
+            put(rec, "rates_d", sp.body_rates)
 
     def set_setpoint(self, setpoint: AttitudeThrustSetpoint) -> None:
         """Accept a new offboard setpoint (already validated by whoever decoded it)."""
         self.setpoint = setpoint
-        self._theta_d = list(euler_from_quat(setpoint.attitude))
-        self._t_prop = None
+        put(self.record, "theta_d", euler_from_quat(setpoint.attitude))
+        put(self.record, "t_prop", math.nan)
+
+    @property
+    def theta_d(self) -> Vec3:
+        """Theta_d as last propagated, rad."""
+        x, y, z = vector(self.record, "theta_d")
+        return (x, y, z)
+
+    @property
+    def last_command(self) -> Rotor4:
+        """The last rotor-speed command, rad/s."""
+        a, b, c, d = vector(self.record, "command")
+        return (a, b, c, d)
+
+    @property
+    def saturated(self) -> bool:
+        """The mixer's limits changed the last demand."""
+        return field(self.record, "saturated") != 0.0
 
     def attitude_reference(self, t: float) -> AttitudeReference | None:
         """Theta_d propagated to time t with the feed-forward Omega_d, and Omega_d."""
         sp = self.setpoint
         if sp is None:
             return None
-        th = self._propagate(t, sp)
-        return AttitudeReference((th[0], th[1], th[2]), sp.body_rates)
-
-    def _propagate(self, t: float, sp: AttitudeThrustSetpoint) -> list[float]:
-        """Theta_d (rad) moved to time t (s) along Theta_d_dot = T(Theta_d) Omega_d (eq. 2)."""
-        th = self._theta_d
-        w = sp.body_rates
-        t_prop = self._t_prop
-        if t_prop is not None and t > t_prop and (w[0] != 0.0 or w[1] != 0.0 or w[2] != 0.0):
-            dt = t - t_prop
-            d_phi, d_theta, d_psi = euler_rates(th[0], th[1], w)
-            th[0] += dt * d_phi
-            th[1] += dt * d_theta
-            th[2] = wrap_pi(th[2] + dt * d_psi)
-        self._t_prop = t
-        return th
+        if not propagate_to(self.record.data, float(t)):
+            raise_for_onboard_status(BAD_REFERENCE, t, self.controller.state)
+        return AttitudeReference(self.theta_d, sp.body_rates)
 
     def step(self, t: float, attitude: Quat, body_rates: Vec3, rotor_speeds: Rotor4) -> Rotor4:
         """Rotor-speed commands (rad/s) for onboard time t (s) and the onboard estimate.
@@ -102,22 +242,14 @@ class OnboardAttitudeLoop:
             attitude: onboard attitude estimate, body FLU -> world ENU.
             body_rates: gyro, body FLU, rad/s.
             rotor_speeds: the rotor speeds for the gyroscopic term (commanded or measured), rad/s.
+
+        Raises:
+            ControlError: a non-finite input, reference or output, or time that went backwards.
         """
-        sp = self.setpoint
-        if sp is None:
-            self.last_command = (0.0, 0.0, 0.0, 0.0)
-            return self.last_command
-        th = self._propagate(t, sp)
-        s1, s2, s3, s4 = ROTOR_SPIN
-        omega_r = s1 * rotor_speeds[0] + s2 * rotor_speeds[1] + s3 * rotor_speeds[2] + s4 * rotor_speeds[3]
-        # the law on plain values (no measurement/reference tuples built at 1 kHz); Omega_dot_d = 0
-        tau = self.controller.tau_bar(t, euler_from_quat(attitude), body_rates, omega_r,
-                                      (th[0], th[1], th[2]), sp.body_rates, ZERO3)
-        lo, hi = self._w_min, self._w_max
-        w1, w2, w3, w4 = mix(sp.thrust * self._f_full, tau)
-        if lo <= w1 <= hi and lo <= w2 <= hi and lo <= w3 <= hi and lo <= w4 <= hi:
-            self.saturated = False      # the common case, without mix_with_limits' result tuple
-        else:
-            (w1, w2, w3, w4), self.saturated = mix_with_limits(sp.thrust * self._f_full, tau, lo, hi)
-        self.last_command = (sqrt(w1), sqrt(w2), sqrt(w3), sqrt(w4))
+        law = self.controller
+        q = (float(attitude[0]), float(attitude[1]), float(attitude[2]), float(attitude[3]))
+        w = (float(body_rates[0]), float(body_rates[1]), float(body_rates[2]))
+        r = (float(rotor_speeds[0]), float(rotor_speeds[1]), float(rotor_speeds[2]), float(rotor_speeds[3]))
+        status = onboard_step(self.constants, law.constants, self.record.data, law.state.data, float(t), q, w, r)
+        raise_for_onboard_status(status, t, law.state)
         return self.last_command

@@ -4,12 +4,16 @@ Euler angles are the paper's Z-Y-X set (phi roll, theta pitch, psi yaw) with
 ``R = Rz(psi) Ry(theta) Rx(phi)`` as printed under eq. (1); quaternions are
 (w, x, y, z), body -> world. Frame *changes* (ENU <-> NED) are not here: they
 live only in :mod:`link.frames`.
+
+The ``*_jit`` names are the same functions compiled for the vehicle loop (:mod:`quadii.jit`);
+the plain names stay interpreted for callers outside that loop.
 """
 
 from __future__ import annotations
 
 import math
 
+from quadii.jit import jit
 from quadii.types import Quat, Vec3
 
 
@@ -99,3 +103,9 @@ def body_rates_from_euler_rates(phi: float, theta: float, euler_rates: Vec3) -> 
     sp, cp = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
     return (dphi - st * dpsi, cp * dtheta + sp * ct * dpsi, -sp * dtheta + cp * ct * dpsi)
+
+
+wrap_pi_jit = jit(wrap_pi)
+quat_from_euler_jit = jit(quat_from_euler)
+euler_from_quat_jit = jit(euler_from_quat)
+euler_rates_jit = jit(euler_rates)

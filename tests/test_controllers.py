@@ -185,7 +185,8 @@ def test_every_controller_in_the_package_is_covered() -> None:
         mod = importlib.import_module(f"quadii.control.{info.name}")
         for _, obj in inspect.getmembers(mod, inspect.isclass):
             if obj.__module__ == mod.__name__ and callable(getattr(obj, "update", None)) \
-                    and hasattr(obj, "internals") and not getattr(obj, "_is_protocol", False):
+                    and hasattr(obj, "internals") and not getattr(obj, "_is_protocol", False) \
+                    and not inspect.isabstract(obj):
                 found.add(obj)
     assert found == set(ALL)
 

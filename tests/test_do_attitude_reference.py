@@ -1,9 +1,10 @@
-"""The DO attitude law's written-out 1 kHz form against a per-axis reference of eqs. (29)-(36).
+"""The DO attitude law (eqs. 29-36) and eq. (32) against an oracle written plainly from the paper.
 
-``DOAttitudeController.tau_bar`` is unrolled on local floats for speed. Here the same law
-is written the plain way (lists, a loop over the axes, the shared helpers of eq. (32)) and
-the two must agree bit for bit over a long random sequence that drives the observer and the
-bounds (D_hat and eta_hat limits, yaw wrap, repeated and advancing time).
+The oracle below shares no code with quadii's law: it builds A_1N, A_2N, A_3N and B_N from
+the vehicle parameters itself (eq. 28 with erratum 2's sqrt(2)/2 X-frame factor), T(Theta)
+as the matrix of eq. (2), and integrates eqs. (34)-(35) with forward Euler over a long random
+sequence that drives the observer and the bounds (D_hat and eta_hat limits, yaw wrap, repeated
+and advancing time). Law and oracle must agree to rounding (relative 1e-9).
 """
 
 from __future__ import annotations
@@ -15,50 +16,72 @@ import numpy as np
 import pytest
 
 from quadii.control.base import AttitudeMeasurement, AttitudeReference
-from quadii.control.do_attitude import DOAttitudeController, NominalModelTerms, sliding_terms
+from quadii.control.do_attitude import DOAttitudeController
 from quadii.control.gains import AttitudeGains
 from quadii.control.nominal_attitude import NominalAttitudeController
 from quadii.errors import ControlError
 from quadii.model.params import VehicleParams
 from quadii.types import Vec3
 
+RTOL, ATOL = 1e-9, 1e-9
 
-class ReferenceDO:
-    """Eqs. (29)-(36) per axis, as in the paper (the form the fast law was derived from)."""
 
-    def __init__(self, nominal: VehicleParams, g: AttitudeGains) -> None:
-        self.g, self.model = g, NominalModelTerms(nominal)
-        self.eta = [0.0, 0.0, 0.0]
-        self.p: list[float] | None = None
+def _T(phi: float, theta: float) -> np.ndarray:
+    """Theta_dot = T(Theta) Omega, eq. (2)."""
+    return np.array([[1.0, math.sin(phi) * math.tan(theta), math.cos(phi) * math.tan(theta)],
+                     [0.0, math.cos(phi), -math.sin(phi)],
+                     [0.0, math.sin(phi) / math.cos(theta), math.cos(phi) / math.cos(theta)]])
+
+
+class PaperDO:
+    """Eqs. (29)-(36) as printed (with the errata), vectors and matrices in numpy."""
+
+    def __init__(self, p: VehicleParams, g: AttitudeGains, observer: bool = True) -> None:
+        jx, jy, jz = p.inertia_kgm2
+        self.A1 = np.diag([(jy - jz) / jx, (jz - jx) / jy, (jx - jy) / jz])
+        self.A2 = np.diag([p.rotor_inertia_kgm2 / jx, p.rotor_inertia_kgm2 / jy, 0.0])
+        self.A3 = np.diag(np.array(p.rotational_damping) / np.array([jx, jy, jz]))
+        k = math.sqrt(2.0) / 2.0 * p.thrust_coefficient * p.arm_length_m           # erratum 2
+        self.B = np.diag([k / jx, k / jy, p.drag_coefficient / jz])
+        self.L, self.ks = np.diag(g.Lambda), np.diag(g.k_s)
+        self.l, self.ge, self.se = np.diag(g.l_Omega), np.diag(g.gamma_eta), np.diag(g.sigma_eta)
+        self.g, self.observer = g, observer
+        self.eta, self.p = np.zeros(3), None
+        self.D = np.zeros(3)
         self.t_prev: float | None = None
 
     def tau_bar(self, t: float, euler: Vec3, rates: Vec3, omega_r: float, euler_d: Vec3,
-                rates_d: Vec3, accel_d: Vec3) -> tuple[Vec3, list[float]]:
+                rates_d: Vec3, accel_d: Vec3) -> np.ndarray:
         g = self.g
         dt = 0.0 if self.t_prev is None else t - self.t_prev
         self.t_prev = t
-        e_omega, T_e, s = sliding_terms(g.Lambda, euler, rates, euler_d, rates_d)
-        inv_eps = 1.0 / g.epsilon
-        th = [math.tanh(s[i] * inv_eps) for i in range(3)]
+        e_theta = np.array(euler) - np.array(euler_d)
+        e_theta[2] = (e_theta[2] + math.pi) % (2.0 * math.pi) - math.pi                 # yaw wrapped
+        e_omega = np.array(rates) - np.array(rates_d)
+        s = self.L @ e_theta + e_omega                                                    # (29)
+        Te = _T(euler[0], euler[1]) @ e_omega
+        ox, oy, oz = rates
+        phi1 = np.array([oy * oz, ox * oz, ox * oy])
+        phi2 = omega_r * np.array([-oy, ox, 0.0])
+        phi3 = -np.array(rates)
+        reach = -self.ks @ s - self.L @ Te
+        tau_N = np.linalg.solve(self.B, reach - self.A1 @ phi1 - self.A2 @ phi2 - self.A3 @ phi3
+                                + np.array(accel_d))                                      # (32)
+        if not self.observer:
+            return tau_N
+        th = np.tanh(s / g.epsilon)
         if self.p is None:
-            self.p = [-g.l_Omega[i] * e_omega[i] for i in range(3)]
+            self.p = -self.l @ e_omega                                                    # D_hat(0) = 0
         elif dt > 0.0:
-            for i in range(3):
-                eta_dot = g.gamma_eta[i] * (th[i] * s[i] - g.sigma_eta[i] * self.eta[i])       # (34)
-                p_dot = -g.l_Omega[i] * (-g.k_s[i] * s[i] - g.Lambda[i] * T_e[i] - th[i] * self.eta[i])
-                self.eta[i] = min(max(self.eta[i] + dt * eta_dot, 0.0), g.eta_max)
-                self.p[i] += dt * p_dot                                                        # (35)
-        d_hat = [0.0, 0.0, 0.0]
-        for i in range(3):
-            d = self.p[i] + g.l_Omega[i] * e_omega[i]
-            if abs(d) > g.disturbance_max:
-                d = math.copysign(g.disturbance_max, d)
-                self.p[i] = d - g.l_Omega[i] * e_omega[i]
-            d_hat[i] = d
-        tau_N = self.model.nominal_torque(g.k_s, g.Lambda, s, T_e, rates, omega_r, accel_d)   # (32)
-        B = self.model.B
-        tau = tuple(tau_N[i] + (-th[i] * self.eta[i] - d_hat[i]) / B[i] for i in range(3))   # (36)
-        return (tau[0], tau[1], tau[2]), d_hat
+            eta_dot = self.ge @ (th * s) - self.ge @ self.se @ self.eta                  # (34)
+            p_dot = -self.l @ (reach - th * self.eta)                                     # (35)
+            self.p = self.p + dt * p_dot
+            self.eta = np.clip(self.eta + dt * eta_dot, 0.0, g.eta_max)
+        D = self.p + self.l @ e_omega
+        clipped = np.clip(D, -g.disturbance_max, g.disturbance_max)
+        self.p = self.p + (clipped - D)                                  # the bound moves p
+        self.D = clipped
+        return tau_N + np.linalg.solve(self.B, -th * self.eta - self.D)                  # (36), (31)
 
 
 def _inputs(rng: np.random.Generator, n: int) -> list[tuple[float, Vec3, Vec3, float, Vec3, Vec3, Vec3]]:
@@ -84,17 +107,26 @@ def _inputs(rng: np.random.Generator, n: int) -> list[tuple[float, Vec3, Vec3, f
     AttitudeGains(l_Omega=(40.0, 30.0, 50.0), gamma_eta=(50.0, 40.0, 30.0), eta_max=5.0,
                   disturbance_max=3.0),
 ])
-def test_fast_law_matches_reference_bit_for_bit(gains: AttitudeGains, nominal: VehicleParams) -> None:
-    fast, ref = DOAttitudeController(nominal, gains), ReferenceDO(nominal, gains)
+def test_do_law_matches_the_paper(gains: AttitudeGains, nominal: VehicleParams) -> None:
+    law, paper = DOAttitudeController(nominal, gains), PaperDO(nominal, gains)
     hit_eta = hit_d = False
     for args in _inputs(np.random.default_rng(3), 3000):
-        want, d_hat = ref.tau_bar(*args)
-        assert fast.tau_bar(*args) == want
-        assert list(fast.D_hat) == d_hat and list(fast.eta_hat) == ref.eta
-        hit_eta |= max(ref.eta) == gains.eta_max
-        hit_d |= max(map(abs, d_hat)) == gains.disturbance_max
+        want = paper.tau_bar(*args)
+        assert np.allclose(law.tau_bar(*args), want, rtol=RTOL, atol=ATOL)
+        assert np.allclose(law.D_hat, paper.D, rtol=RTOL, atol=ATOL)
+        assert np.allclose(law.eta_hat, paper.eta, rtol=RTOL, atol=ATOL)
+        hit_eta |= bool(max(paper.eta) == gains.eta_max)
+        hit_d |= bool(max(abs(paper.D)) == gains.disturbance_max)
+    assert max(map(abs, law.eta_hat)) > 0.0 and max(map(abs, law.D_hat)) > 0.0   # the observer ran
     if gains.eta_max < 10.0:
         assert hit_eta and hit_d          # the bounds were really exercised
+
+
+def test_nominal_law_matches_eq_32(nominal: VehicleParams) -> None:
+    g = AttitudeGains()
+    law, paper = NominalAttitudeController(nominal, g), PaperDO(nominal, g, observer=False)
+    for args in _inputs(np.random.default_rng(8), 1000):
+        assert np.allclose(law.tau_bar(*args), paper.tau_bar(*args), rtol=RTOL, atol=ATOL)
 
 
 def test_update_is_tau_bar_and_nominal_is_do_without_observer(nominal: VehicleParams) -> None:

@@ -1,27 +1,34 @@
-"""The compiled world loop (quadii.sim.kernel) is the Python loop bit for bit, errors included.
+"""The world's loop (quadii.sim.kernel) compiled and interpreted: the same results bit for bit.
 
-Two worlds of the same scenario, one running the numba-compiled loop and one the plain-Python
-reference (``SimulatedWorld.advance_python``), are flown through the same schedule of
-setpoints, chunk sizes and motor switching; after every chunk their states, commands, law
-states and telemetry must be equal (``==`` on floats: not close, identical).
+The loop's functions are compiled by numba or run as plain Python (QUADII_JIT=0, or no numba)
+for the whole process, so the interpreted run is a child process: both fly the same
+schedule of setpoints, chunk sizes and motor switching, and the states, commands, law states
+and telemetry after every chunk must be equal (``==`` on floats: not close, identical).
+The rest: errors and noise refills of the loop, the fallback's warning, the cache key.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+from quadii import jit
 from quadii.control.do_attitude import DOAttitudeController
 from quadii.errors import ControlError
 from quadii.rotation import quat_from_euler
-from quadii.sim import kernel as kn
 from quadii.sim.scenario import Scenario, load_scenario
 from quadii.sim.world import SimulatedWorld
 from quadii.types import AttitudeThrustSetpoint
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "configs" / "scenarios"
 
 #: a scenario with everything the loop handles: onboard attitude and gyro noise, telemetry
 #: noise and delay, torque gusts with a bias, a world-frame force with sinusoids, a fan with
@@ -66,30 +73,13 @@ def everything(tmp_path: Path, tm: float = 0.03) -> Scenario:
     return load_scenario(path)
 
 
-def pair(sc: Scenario, law: str | None = None) -> tuple[SimulatedWorld, SimulatedWorld]:
-    compiled = SimulatedWorld(sc, law)
-    assert compiled._kernel is not None, "numba is a dependency: the compiled loop must be there"
-    python = SimulatedWorld(sc, law)
-    python._kernel = None
-    return compiled, python
-
-
-def law_state(w: SimulatedWorld) -> tuple[object, ...]:
+def snapshot(w: SimulatedWorld) -> list[object]:
+    """Everything the loop changes, as JSON-able values (floats exact: JSON keeps repr)."""
     c = w.onboard.controller
-    extra = (c.p, c.eta_hat, c.D_hat) if isinstance(c, DOAttitudeController) else ()
-    return (c._clock.t_prev, c.internals(), *extra)
-
-
-def assert_same(a: SimulatedWorld, b: SimulatedWorld) -> None:
-    assert a.steps == b.steps
-    assert a.state == b.state
-    assert a.omega_cmd == b.omega_cmd
-    assert a.onboard.last_command == b.onboard.last_command
-    assert a.onboard.saturated == b.onboard.saturated
-    assert a.onboard._theta_d == b.onboard._theta_d and a.onboard._t_prop == b.onboard._t_prop
-    assert law_state(a) == law_state(b)
-    assert (a._att_noise.index, a._rate_noise.index) == (b._att_noise.index, b._rate_noise.index)
-    assert a.telemetry() == b.telemetry()        # the sensor ring, its noise and delay
+    extra = [c.p, c.eta_hat, c.D_hat] if isinstance(c, DOAttitudeController) else []
+    return [w.steps, list(w.state), w.omega_cmd, w.onboard.last_command, w.onboard.saturated,
+            w.onboard.theta_d, c.t_prev, sorted(c.internals().items()), *extra,
+            w._att_noise.index, w._rate_noise.index, repr(w.telemetry())]
 
 
 def sp(t: float, thrust: float, yaw: float = 0.0, roll: float = 0.0,
@@ -97,8 +87,11 @@ def sp(t: float, thrust: float, yaw: float = 0.0, roll: float = 0.0,
     return AttitudeThrustSetpoint(t, quat_from_euler(roll, 0.0, yaw), rates, thrust, 0.0)
 
 
-def fly_schedule(worlds: tuple[SimulatedWorld, SimulatedWorld]) -> dict[str, bool]:
-    """Climb, a saturating yaw demand, a fall to the ground, motors off, no setpoint, a reset."""
+def fly_schedule(w: SimulatedWorld) -> tuple[list[list[object]], dict[str, bool]]:
+    """Climb, a saturating yaw demand, a fall to the ground, motors off, no setpoint, a reset.
+
+    Returns the snapshots after every chunk, and what the flight covered.
+    """
     seen = {"airborne": False, "saturated": False, "landed_again": False}
     schedule: list[tuple[int, AttitudeThrustSetpoint | str | None, bool]] = [
         (7, sp(0.0, 0.9, rates=(0.01, -0.02, 0.3)), True),     # climb with rate feed-forward
@@ -110,91 +103,134 @@ def fly_schedule(worlds: tuple[SimulatedWorld, SimulatedWorld]) -> dict[str, boo
         (10, "reset", True),                                    # onboard.reset(): the law starts again
         (333, sp(2.5, 0.8, yaw=-1.0, rates=(0.0, 0.0, -0.2)), True),
     ]
+    out = []
     for chunk, action, motors in schedule:
-        for w in worlds:
-            w.motors_enabled = motors
-            if isinstance(action, AttitudeThrustSetpoint):
-                w.onboard.set_setpoint(action)
-            elif action == "clear":
-                w.onboard.setpoint = None
-            elif action == "reset":
-                w.onboard.reset()
-                w.onboard.set_setpoint(sp(2.4, 0.7))
-            w.advance(chunk)
-        assert_same(*worlds)
-        z = worlds[0].state.position[2]
-        seen["airborne"] |= z > 0.2
-        seen["saturated"] |= worlds[0].onboard.saturated
-        seen["landed_again"] |= seen["airborne"] and worlds[0].state.on_ground
-    return seen
+        w.motors_enabled = motors
+        if isinstance(action, AttitudeThrustSetpoint):
+            w.onboard.set_setpoint(action)
+        elif action == "clear":
+            w.onboard.setpoint = None
+        elif action == "reset":
+            w.onboard.reset()
+            w.onboard.set_setpoint(sp(2.4, 0.7))
+        w.advance(chunk)
+        out.append(snapshot(w))
+        seen["airborne"] |= w.state.position[2] > 0.2
+        seen["saturated"] |= w.onboard.saturated
+        seen["landed_again"] |= seen["airborne"] and w.state.on_ground
+    return out, seen
 
 
-@pytest.mark.parametrize("law", ["do", "nominal"])
-def test_compiled_loop_is_the_python_loop(tmp_path: Path, law: str) -> None:
-    seen = fly_schedule(pair(everything(tmp_path), law))
-    assert seen == {"airborne": True, "saturated": True, "landed_again": True}   # what was covered
-
-
-def test_ideal_motors_and_the_paper_scenarios(tmp_path: Path) -> None:
-    """T_m = 0 (motors follow the command at once), and the shipped scenarios' closed loops."""
-    fly_schedule(pair(everything(tmp_path, tm=0.0)))
+def flights(tmp_path: Path) -> dict[str, object]:
+    """The flights compared between the compiled and the interpreted loop."""
+    out: dict[str, object] = {}
+    for law in ("do", "nominal"):
+        out[law], out[f"{law} covered"] = fly_schedule(SimulatedWorld(everything(tmp_path), law))
+    out["ideal motors"], _ = fly_schedule(SimulatedWorld(everything(tmp_path, tm=0.0)))
     for name in ("paper-case1-realistic", "paper-case2"):
-        a, b = pair(load_scenario(SCENARIOS / f"{name}.yaml"))
-        for w in (a, b):
-            w.motors_enabled = True
-            w.onboard.set_setpoint(sp(0.0, 0.75, rates=(0.0, 0.05, 0.0)))
-            w.advance(2000)
-        assert_same(a, b)
-
-
-def test_a_rejected_input_raises_as_in_python(tmp_path: Path) -> None:
-    """A NaN feed-forward reaches the law at the next onboard step (every step at 1 kHz): the
-    same ControlError, the same steps kept (the compiled loop hands the step to Python, which
-    raises)."""
-    worlds = pair(everything(tmp_path))
-    errors = []
-    for w in worlds:
+        w = SimulatedWorld(load_scenario(SCENARIOS / f"{name}.yaml"))
         w.motors_enabled = True
-        w.onboard.set_setpoint(sp(0.0, 0.8))
-        w.advance(55)
-        w.onboard.set_setpoint(sp(0.055, 0.8, rates=(math.nan, 0.0, 0.0)))
-        with pytest.raises(ControlError) as err:
-            w.advance(10)
-        errors.append(str(err.value))
-    a, b = worlds
-    assert errors[0] == errors[1] and "non-finite" in errors[0]
-    assert a.steps == b.steps == 55 and a.state == b.state      # the step of the error is not taken
+        w.onboard.set_setpoint(sp(0.0, 0.75, rates=(0.0, 0.05, 0.0)))
+        w.advance(2000)                       # crosses a noise-block refill (realistic)
+        out[name] = snapshot(w)
+    exact: dict[str, object] = json.loads(json.dumps(out))
+    return exact
 
 
-def test_noise_blocks_refill_in_the_same_order(tmp_path: Path) -> None:
-    """Onboard noise is drawn 1024 samples at a time: 3000 steps cross two refills."""
-    a, b = pair(everything(tmp_path))
-    for w in (a, b):
-        w.motors_enabled = True
-        w.onboard.set_setpoint(sp(0.0, 0.8))
-        w.advance(3000)
-    assert_same(a, b)
-    assert a._att_noise.index == 3000 - 2 * 1024        # two blocks used up, the third in use
+CHILD = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, {tests!r})
+import test_sim_kernel as t
+from quadii import jit
+assert not jit.ENABLED, "the child must run the interpreted loop"
+print(json.dumps(t.flights(Path({tmp!r}))))
+"""
 
 
-def test_quadii_jit_0_turns_the_compiled_loop_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("QUADII_JIT", "0")
-    assert kn._compile() is None
+def run_child(code: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, **env},
+                          capture_output=True, text=True, timeout=600)
 
 
-def test_a_loop_that_fails_to_build_falls_back_to_python_with_a_warning(
-        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture, tmp_path: Path) -> None:
-    def broken(*_: object) -> tuple[int, int]:
-        raise RuntimeError("no LLVM for this CPU")
+@pytest.mark.integration
+def test_compiled_loop_is_the_interpreted_loop(tmp_path: Path) -> None:
+    assert jit.ENABLED, "numba is a dependency: this process runs the compiled loop"
+    compiled = flights(tmp_path)
+    assert compiled["do covered"] == compiled["nominal covered"] == {
+        "airborne": True, "saturated": True, "landed_again": True}     # what the schedule covered
+    child = run_child(CHILD.format(tests=str(ROOT / "tests"), tmp=str(tmp_path)), {"QUADII_JIT": "0"})
+    assert child.returncode == 0, child.stderr
+    assert "runs as plain Python" in child.stderr          # the fallback says so
+    interpreted = json.loads(child.stdout)
+    for key in compiled:
+        assert interpreted[key] == compiled[key], key
 
-    monkeypatch.setattr(kn, "_KERNEL_TRIED", False)
-    monkeypatch.setattr(kn, "_KERNEL", None)
-    monkeypatch.setattr(kn, "_compile", lambda: broken)
-    with caplog.at_level("WARNING", logger="quadii.sim.kernel"):
-        assert kn.kernel() is None
-        world = SimulatedWorld(everything(tmp_path))
-    assert world._kernel is None
-    assert "failed to build (RuntimeError: no LLVM for this CPU)" in caplog.text
-    assert "plain-Python loop" in caplog.text
-    world.advance(20)                                   # and the world still runs
-    assert world.steps == 20
+
+@pytest.mark.integration
+def test_without_numba_the_loop_is_interpreted_with_a_warning() -> None:
+    """numba missing (its import fails): the same functions run as Python, with one warning."""
+    code = ("import sys; sys.modules['numba'] = None\n"
+            "from quadii import jit; from quadii.sim import kernel; from quadii.model import dynamics\n"
+            "assert not jit.ENABLED and kernel.kernel() is kernel.advance_steps\n"
+            "assert type(dynamics.rk4_step).__name__ == 'function'\n"
+            "print('interpreted')")
+    child = run_child(code, {"QUADII_JIT": "1"})
+    assert child.returncode == 0, child.stderr
+    assert child.stdout.strip() == "interpreted"
+    assert "numba is not installed: the simulated vehicle loop runs as plain Python" in child.stderr
+
+
+def test_a_rejected_input_raises_and_keeps_the_steps_before(tmp_path: Path) -> None:
+    """A NaN feed-forward reaches the law at the next onboard step (every step at 1 kHz): a
+    ControlError, and the steps before it kept."""
+    w = SimulatedWorld(everything(tmp_path))
+    w.motors_enabled = True
+    w.onboard.set_setpoint(sp(0.0, 0.8))
+    w.advance(55)
+    before = w.state
+    w.onboard.set_setpoint(sp(0.055, 0.8, rates=(math.nan, 0.0, 0.0)))
+    with pytest.raises(ControlError, match="non-finite"):
+        w.advance(10)
+    assert w.steps == 55 and w.state == before          # the step of the error is not taken
+
+
+def test_noise_blocks_refill_in_the_generator_order(tmp_path: Path) -> None:
+    """Onboard noise is drawn 1024 samples at a time: 3000 steps cross two refills, each block
+    drawn attitude first, then gyro, from the one seeded generator (as GaussianNoise.draw)."""
+    import numpy as np
+
+    sc = everything(tmp_path)
+    w = SimulatedWorld(sc)
+    w.motors_enabled = True
+    w.onboard.set_setpoint(sp(0.0, 0.8))
+    w.advance(3000)
+    assert w._att_noise.index == 3000 - 2 * 1024        # two blocks used up, the third in use
+    rng = np.random.default_rng(sc.seed)
+    for _ in range(3):
+        att = rng.normal(0.0, sc.sensing.onboard_attitude_noise_rad, (1024, 3))
+        gyro = rng.normal(0.0, sc.sensing.onboard_rate_noise_radps, (1024, 3))
+    assert (w._att_noise.array == att).all() and (w._rate_noise.array == gyro).all()
+
+
+def test_the_cache_key_changes_with_any_source_of_the_loop(tmp_path: Path) -> None:
+    """numba keys a cached function by its own file only: the loop's cache directory is named
+    by the hash of every source of the loop, so an edited callee is never run stale."""
+    pkg = Path(jit.__file__).resolve().parent
+    copy = tmp_path / "quadii"
+    for rel in jit.SOURCES:
+        (copy / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(pkg / rel, copy / rel)
+    assert jit.source_hash(copy) == jit.source_hash(pkg)
+    with (copy / "control" / "do_attitude.py").open("a") as f:
+        f.write("# edited\n")
+    assert jit.source_hash(copy) != jit.source_hash(pkg)
+
+
+@pytest.mark.skipif(not jit.ENABLED, reason="the compiled loop only")
+def test_a_compiled_function_outside_the_cache_key_is_refused() -> None:
+    def stray(x: float) -> float:
+        return x
+
+    with pytest.raises(RuntimeError, match=r"quadii\.jit\.SOURCES"):
+        jit.jit(stray)

@@ -8,16 +8,25 @@
 
 Phases can be drawn at random (``random_phases: true``) from the injected,
 seeded generator, so a scenario is reproducible from its seed.
+
+:meth:`DisturbanceModel.table` is the model as the named arrays of a
+:class:`DisturbanceTable`, which :func:`disturbance_at` evaluates inside the compiled
+vehicle loop (:mod:`quadii.jit`); :meth:`DisturbanceModel.evaluate` is the same function.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from quadii.configio import ConfigNode
+from quadii.jit import jit
+from quadii.model.dynamics import DRIVE
+from quadii.records import vector
 from quadii.types import ZERO3, Vec3
 
 
@@ -66,20 +75,80 @@ class DisturbanceModel:
     force: SumOfSinusoids = SumOfSinusoids()
     fans: tuple[Fan, ...] = ()
 
+    @property
+    def active(self) -> bool:
+        """Anything to evaluate at all (else the world skips :func:`disturbance_at`)."""
+        g, f = self.gust_torque, self.force
+        return bool(self.fans or g.terms or any(g.bias) or f.terms or any(f.bias))
+
+    def table(self) -> DisturbanceTable:
+        """The model as the arrays :func:`disturbance_at` reads."""
+        def rows(s: SumOfSinusoids) -> F64:
+            out = np.zeros((len(s.terms), 4))
+            for i, term in enumerate(s.terms):
+                out[i] = (float(term.axis), term.amplitude, term.omega_radps, term.phase_rad)
+            return out
+
+        fans = np.zeros((len(self.fans), 8))
+        for i, fan in enumerate(self.fans):
+            fans[i] = (fan.t_on_s, fan.t_off_s, *fan.torque_nm, *fan.force_n)
+        return DisturbanceTable(np.array(self.gust_torque.bias, dtype=float), rows(self.gust_torque),
+                                np.array(self.force.bias, dtype=float), rows(self.force), fans)
+
     def evaluate(self, t: float) -> tuple[Vec3, Vec3]:
         """(torque in body FLU, N m; force in world ENU, N) at time t."""
-        tq = self.gust_torque.value(t) if self.gust_torque.terms or any(self.gust_torque.bias) else ZERO3
-        fo = self.force.value(t) if self.force.terms or any(self.force.bias) else ZERO3
-        for fan in self.fans:
-            if fan.active(t):
-                tq = (tq[0] + fan.torque_nm[0], tq[1] + fan.torque_nm[1], tq[2] + fan.torque_nm[2])
-                fo = (fo[0] + fan.force_n[0], fo[1] + fan.force_n[1], fo[2] + fan.force_n[2])
-        return tq, fo
+        drive = DRIVE.new()
+        disturbance_into(self.table(), float(t), drive.data)
+        a, b = vector(drive, "torque"), vector(drive, "force")
+        return (a[0], a[1], a[2]), (b[0], b[1], b[2])
 
     @property
     def fan_windows(self) -> list[tuple[float, float]]:
         """(on, off) times of every fan, s: for shading plots."""
         return [(f.t_on_s, f.t_off_s) for f in self.fans]
+
+
+F64 = npt.NDArray[np.float64]
+
+
+class DisturbanceTable(NamedTuple):
+    """A :class:`DisturbanceModel` as named float64 arrays.
+
+    ``*_terms`` rows: (axis, amplitude, omega rad/s, phase rad); ``fans`` rows: (t_on s,
+    t_off s, torque N m (3), force N (3)).
+    """
+
+    torque_bias: F64
+    torque_terms: F64
+    force_bias: F64
+    force_terms: F64
+    fans: F64
+
+
+@jit
+def disturbance_at(d: DisturbanceTable, t: float, drive: Any) -> None:
+    """The disturbances at time t (s) into ``drive.torque`` (body FLU, N m) and ``drive.force``
+    (world ENU, N) of a DRIVE record (quadii.model.dynamics, as ``rec[0]``)."""
+    tq, fo = d.torque_terms, d.force_terms
+    for i in range(3):
+        drive.torque[i] = d.torque_bias[i]
+        drive.force[i] = d.force_bias[i]
+    for j in range(tq.shape[0]):
+        drive.torque[int(tq[j, 0])] += tq[j, 1] * math.sin(tq[j, 2] * t + tq[j, 3])
+    for j in range(fo.shape[0]):
+        drive.force[int(fo[j, 0])] += fo[j, 1] * math.sin(fo[j, 2] * t + fo[j, 3])
+    fans = d.fans
+    for j in range(fans.shape[0]):
+        if fans[j, 0] <= t < fans[j, 1]:
+            for i in range(3):
+                drive.torque[i] = drive.torque[i] + fans[j, 2 + i]
+                drive.force[i] = drive.force[i] + fans[j, 5 + i]
+
+
+@jit
+def disturbance_into(d: DisturbanceTable, t: float, drive: Any) -> None:
+    """:func:`disturbance_at` on a record's ``data`` container (what Python callers pass)."""
+    disturbance_at(d, t, drive[0])
 
 
 def _sum_of_sinusoids(node: ConfigNode, unit: str, rng: np.random.Generator) -> SumOfSinusoids:

@@ -4,7 +4,7 @@ Frames: world ENU (z up), body FLU; attitude as a unit quaternion (w, x, y, z)
 body -> world, so the model has no Euler singularity (the controllers use the
 Euler angles of eq. (2), the model does not need them).
 
-Equations integrated (erratum 1: eq. (4) has ``J Omega_dot``):
+Equations integrated (erratum 1: eq. (4) is ``J Omega_dot + Omega x J Omega = ...``):
 
     xi_ddot     = (b f_bar / m) R e3 - (K_xi / m) xi_dot - g e3 + F_ext / m        (10)
     J Omega_dot = tau - tau_g - K_Theta Omega + d(t) - Omega x J Omega             (4), (6)
@@ -20,24 +20,30 @@ we keep eq. (7) and use the physically consistent gyroscopic sign. J_r is
 
 Integration: classical RK4 with a fixed step; the motors follow their exact
 first-order solution inside the step (the command is held over the step),
-evaluated at the RK4 stage times. Written on plain floats for speed: the
-simulator runs this at 1 kHz and must stay far faster than real time.
+evaluated at the RK4 stage times.
+
+The state lives in a :data:`BODY` record (:mod:`quadii.records`, changed in place) and the
+step is :func:`rk4_step`, a :func:`quadii.jit.jit` function: compiled into the simulated
+world's loop, or plain Python without numba. :class:`QuadrotorDynamics` is the same step on
+immutable :class:`RigidBodyState` snapshots.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
+from quadii.jit import jit
 from quadii.model.params import ROTOR_SPIN, VehicleParams
-from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.records import Rec, RecordSpec, field, put, vector
+from quadii.rotation import euler_from_quat_jit, quat_from_euler, quat_from_euler_jit
 from quadii.types import IDENTITY_QUAT, ZERO3, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
 
 
 class RigidBodyState(NamedTuple):
-    """The simulated vehicle's true state (a NamedTuple: immutable and cheap to build at 1 kHz).
+    """A snapshot of the simulated vehicle's true state (immutable).
 
     Attributes:
         position: world ENU, m.  velocity: world ENU, m/s.
@@ -59,9 +65,73 @@ class RigidBodyState(NamedTuple):
                              + sum(self.body_rates) + sum(self.rotor_speeds))
 
 
-#: RigidBodyState built from its field tuple without the generated Python-level __new__ (what
-#: NamedTuple._make does too): half the cost of RigidBodyState(...), once per physics step
-_new_state = tuple.__new__
+#: the true state (same fields and units as RigidBodyState; on_ground 1.0 or 0.0)
+BODY = RecordSpec("Body", {"position": 3, "velocity": 3, "attitude": 4, "body_rates": 3,
+                           "rotor_speeds": 4, "on_ground": 0})
+#: what drives one physics step: the rotor command (rad/s), d(t) of eq. (6) (body FLU, N m)
+#: and the external force (world ENU, N)
+DRIVE = RecordSpec("Drive", {"command": 4, "torque": 3, "force": 3})
+
+
+def body_record(s: RigidBodyState) -> Rec:
+    """A new :data:`BODY` record holding ``s``."""
+    rec = BODY.new()
+    write_body(rec, s)
+    return rec
+
+
+def write_body(rec: Rec, s: RigidBodyState) -> None:
+    """Overwrite a :data:`BODY` record with ``s``."""
+    for name in ("position", "velocity", "attitude", "body_rates", "rotor_speeds"):
+        put(rec, name, getattr(s, name))
+    put(rec, "on_ground", 1.0 if s.on_ground else 0.0)
+
+
+def body_snapshot(rec: Rec) -> RigidBodyState:
+    """A :data:`BODY` record as an immutable state (Python floats)."""
+    p, v, q = vector(rec, "position"), vector(rec, "velocity"), vector(rec, "attitude")
+    w, r = vector(rec, "body_rates"), vector(rec, "rotor_speeds")
+    return RigidBodyState((p[0], p[1], p[2]), (v[0], v[1], v[2]), (q[0], q[1], q[2], q[3]),
+                          (w[0], w[1], w[2]), (r[0], r[1], r[2], r[3]), field(rec, "on_ground") != 0.0)
+
+
+class DynamicsConstants(NamedTuple):
+    """The parameters of eqs. (4), (7), (10) as :func:`rk4_step` uses them, SI units.
+
+    Damping and inertia differences are divided through by m and J once (``k_m``:
+    K_xi / m, ``k_j``: K_Theta / J, ``j_diff``: ((J_z - J_y)/J_x, (J_x - J_z)/J_y,
+    (J_y - J_x)/J_z)), so a stage needs no division.
+    """
+
+    motor_tau: float            # T_m, s (0: ideal motors)
+    omega_min: float            # rad/s
+    omega_max: float            # rad/s
+    b: float                    # thrust coefficient, N s^2/rad^2
+    inv_m: float                # 1/m, 1/kg
+    k: float                    # sqrt(2)/2 b l, N m s^2/rad^2 (eq. 7)
+    c_d: float                  # drag coefficient, N m s^2/rad^2
+    j_r: float                  # rotor inertia, kg m^2
+    spin: tuple[float, float, float, float]
+    inv_j: Vec3                 # 1/J_x, 1/J_y, 1/J_z
+    g: float                    # m/s^2
+    k_m: Vec3
+    k_j: Vec3
+    j_diff: Vec3
+
+    @classmethod
+    def of(cls, p: VehicleParams) -> DynamicsConstants:
+        inv_m = 1.0 / p.mass_kg
+        jx, jy, jz = (float(v) for v in p.inertia_kgm2)
+        ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
+        kx, ky, kz = (float(v) for v in p.translational_damping)
+        kr, kp, kq = (float(v) for v in p.rotational_damping)
+        s1, s2, s3, s4 = (float(v) for v in ROTOR_SPIN)
+        return cls(float(p.motor.time_constant_s), float(p.motor.omega_min_radps),
+                   float(p.motor.omega_max_radps), float(p.thrust_coefficient), inv_m,
+                   float(p.roll_pitch_torque_factor), float(p.drag_coefficient),
+                   float(p.rotor_inertia_kgm2), (s1, s2, s3, s4), (ijx, ijy, ijz),
+                   float(p.gravity_mps2), (kx * inv_m, ky * inv_m, kz * inv_m),
+                   (kr * ijx, kp * ijy, kq * ijz), ((jz - jy) * ijx, (jx - jz) * ijy, (jy - jx) * ijz))
 
 
 def hover_state(params: VehicleParams, position: Vec3 = (0.0, 0.0, 1.0), yaw: float = 0.0) -> RigidBodyState:
@@ -71,207 +141,208 @@ def hover_state(params: VehicleParams, position: Vec3 = (0.0, 0.0, 1.0), yaw: fl
                           rotor_speeds=(omega, omega, omega, omega), on_ground=position[2] <= 0.0)
 
 
+Rotor = tuple[float, float, float, float, float, float]
+
+
+@jit
+def rotor_terms(c: DynamicsConstants, w: Rotor4, d: Vec3) -> Rotor:
+    """What rotors at speeds w (rad/s) and the torque disturbance d (N m) give one RK4 stage.
+
+    Returns (a_T, alpha_1..3, g_1, g_2): the thrust acceleration b f_bar / m (m/s^2), the
+    angular accelerations (tau_i of eq. 7 + d_i) / J_i (rad/s^2), and the gyroscopic
+    coefficients J_r omega_r / J_x, J_r omega_r / J_y (1/s) of tau_g = Omega x (J_r omega_r e3).
+    """
+    q1, q2, q3, q4 = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
+    s, ij = c.spin, c.inv_j
+    jr_or = c.j_r * (s[0] * w[0] + s[1] * w[1] + s[2] * w[2] + s[3] * w[3])
+    return (c.b * (q1 + q2 + q3 + q4) * c.inv_m,
+            (c.k * (-q1 - q2 + q3 + q4) + d[0]) * ij[0], (c.k * (-q1 + q2 + q3 - q4) + d[1]) * ij[1],
+            (c.c_d * (q1 - q2 + q3 - q4) + d[2]) * ij[2], jr_or * ij[0], jr_or * ij[1])
+
+
+Point = tuple[Vec3, Vec3, Quat, Vec3]      # (position, velocity, attitude, body rates)
+
+
+@jit
+def derivative(c: DynamicsConstants, f: Rotor, accel_ext: Vec3, x: Point) -> Point:
+    """d/dt of (xi, xi_dot, q, Omega) at x under the rotor terms f (eqs. 10, 2, 4 and 6).
+
+    ``accel_ext``: F_ext / m - g e3, m/s^2 (independent of the state).
+    """
+    _, (vx, vy, vz), (qw, qx, qy, qz), (ox, oy, oz) = x
+    a_t, al1, al2, al3, gy1, gy2 = f
+    zx = 2.0 * (qx * qz + qw * qy)                 # R e3: third column of R(q), eq. (1)
+    zy = 2.0 * (qy * qz - qw * qx)
+    zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+    km, kj, jd = c.k_m, c.k_j, c.j_diff
+    accel = (a_t * zx - km[0] * vx + accel_ext[0], a_t * zy - km[1] * vy + accel_ext[1],
+             a_t * zz - km[2] * vz + accel_ext[2])
+    q_dot = (-0.5 * (qx * ox + qy * oy + qz * oz), 0.5 * (qw * ox + qy * oz - qz * oy),
+             0.5 * (qw * oy - qx * oz + qz * ox), 0.5 * (qw * oz + qx * oy - qy * ox))
+    omega_dot = (al1 - gy1 * oy - kj[0] * ox - jd[0] * oy * oz,
+                 al2 + gy2 * ox - kj[1] * oy - jd[1] * ox * oz,
+                 al3 - kj[2] * oz - jd[2] * ox * oy)
+    return ((vx, vy, vz), accel, q_dot, omega_dot)
+
+
+@jit
+def _add3(a: Vec3, h: float, b: Vec3) -> Vec3:
+    return (a[0] + h * b[0], a[1] + h * b[1], a[2] + h * b[2])
+
+
+@jit
+def _add4(a: Quat, h: float, b: Quat) -> Quat:
+    return (a[0] + h * b[0], a[1] + h * b[1], a[2] + h * b[2], a[3] + h * b[3])
+
+
+@jit
+def along(x: Point, h: float, k: Point) -> Point:
+    """x + h k: the point an RK4 stage evaluates."""
+    return (_add3(x[0], h, k[0]), _add3(x[1], h, k[1]), _add4(x[2], h, k[2]), _add3(x[3], h, k[3]))
+
+
+@jit
+def _rk4_3(x: Vec3, s: float, k1: Vec3, k2: Vec3, k3: Vec3, k4: Vec3) -> Vec3:
+    return (x[0] + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            x[1] + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            x[2] + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]))
+
+
+@jit
+def _rk4_4(x: Quat, s: float, k1: Quat, k2: Quat, k3: Quat, k4: Quat) -> Quat:
+    return (x[0] + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            x[1] + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            x[2] + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+            x[3] + s * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]))
+
+
+@jit
+def _clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@jit
+def motor_response(c: DynamicsConstants, body: Any, cmd: Any, dt: float) -> tuple[Rotor4, Rotor4, Rotor4]:
+    """Rotor speeds (rad/s) at the RK4 stage times 0, dt/2, dt: the exact first-order response
+    to the command (clamped to [omega_min, omega_max]) held over the step."""
+    lo, hi = c.omega_min, c.omega_max
+    c1, c2, c3, c4 = _clamp(cmd[0], lo, hi), _clamp(cmd[1], lo, hi), _clamp(cmd[2], lo, hi), _clamp(cmd[3], lo, hi)
+    r1, r2, r3, r4 = body.rotor_speeds[0], body.rotor_speeds[1], body.rotor_speeds[2], body.rotor_speeds[3]
+    if not c.motor_tau > 0.0:
+        return (c1, c2, c3, c4), (c1, c2, c3, c4), (c1, c2, c3, c4)   # ideal motors follow at once
+    e_half = math.exp(-0.5 * dt / c.motor_tau)
+    e_full = e_half * e_half
+    return ((r1, r2, r3, r4),
+            (c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half, c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half),
+            (c1 + (r1 - c1) * e_full, c2 + (r2 - c2) * e_full, c3 + (r3 - c3) * e_full, c4 + (r4 - c4) * e_full))
+
+
+@jit
+def read_point(body: Any) -> Point:
+    """(position, velocity, attitude, body rates) of ``body`` as tuples."""
+    return ((body.position[0], body.position[1], body.position[2]),
+            (body.velocity[0], body.velocity[1], body.velocity[2]),
+            (body.attitude[0], body.attitude[1], body.attitude[2], body.attitude[3]),
+            (body.body_rates[0], body.body_rates[1], body.body_rates[2]))
+
+
+@jit
+def write_point(body: Any, x: Point) -> None:
+    """Store x into ``body`` (the rotor speeds and the ground flag are left alone)."""
+    body.position[0], body.position[1], body.position[2] = x[0]
+    body.velocity[0], body.velocity[1], body.velocity[2] = x[1]
+    body.attitude[0], body.attitude[1], body.attitude[2], body.attitude[3] = x[2]
+    body.body_rates[0], body.body_rates[1], body.body_rates[2] = x[3]
+
+
+@jit
+def rk4_step(c: DynamicsConstants, body: Any, drive: Any, dt: float) -> bool:
+    """Advance the :data:`BODY` record ``body`` by ``dt`` s under the :data:`DRIVE` record
+    ``drive`` (the rotor command held over the step), in place (records as ``rec[0]``).
+
+    Returns False, with ``body`` unchanged, when the attitude integrates to a zero quaternion
+    (a state that was not finite to begin with).
+    """
+    w0, w_half, w_end = motor_response(c, body, drive.command, dt)
+    torque, force = drive.torque, drive.force
+    d = (torque[0], torque[1], torque[2])
+    f_start, f_half, f_end = rotor_terms(c, w0, d), rotor_terms(c, w_half, d), rotor_terms(c, w_end, d)
+    accel_ext = (force[0] * c.inv_m, force[1] * c.inv_m, force[2] * c.inv_m - c.g)
+    x = read_point(body)
+    h = 0.5 * dt
+    k1 = derivative(c, f_start, accel_ext, x)
+    k2 = derivative(c, f_half, accel_ext, along(x, h, k1))
+    k3 = derivative(c, f_half, accel_ext, along(x, h, k2))
+    k4 = derivative(c, f_end, accel_ext, along(x, dt, k3))
+    s = dt / 6.0
+    qw, qx, qy, qz = _rk4_4(x[2], s, k1[2], k2[2], k3[2], k4[2])
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if norm == 0.0:
+        return False
+    n = 1.0 / norm
+    new_p = _rk4_3(x[0], s, k1[0], k2[0], k3[0], k4[0])
+    write_point(body, (new_p, _rk4_3(x[1], s, k1[1], k2[1], k3[1], k4[1]), (qw * n, qx * n, qy * n, qz * n),
+                       _rk4_3(x[3], s, k1[3], k2[3], k3[3], k4[3])))
+    body.rotor_speeds[0], body.rotor_speeds[1], body.rotor_speeds[2], body.rotor_speeds[3] = w_end
+    body.on_ground = 0.0
+    if not new_p[2] > 0.0:
+        ground_contact(body)
+    return True
+
+
+@jit
+def ground_contact(body: Any) -> None:
+    """The ground plane z = 0 (called when z <= 0 or NaN): no falling through; at rest on it,
+    level and still.
+
+    A vehicle that touches down keeps its heading and loses its roll, pitch, rates and
+    velocity (a stiff, high-friction floor: enough for take-off and landing, not a crash model).
+    """
+    body.position[2] = 0.0
+    if body.velocity[2] > 0.0:
+        return                              # lifting off from below the plane: keep the climb
+    x = read_point(body)
+    yaw = euler_from_quat_jit(x[2])[2]
+    write_point(body, (x[0], (0.0, 0.0, 0.0), quat_from_euler_jit(0.0, 0.0, yaw), (0.0, 0.0, 0.0)))
+    body.on_ground = 1.0
+
+
+@jit
+def physics_step(c: DynamicsConstants, body: Any, drive: Any, dt: float) -> bool:
+    """:func:`rk4_step` on the records' ``data`` containers (what Python callers pass)."""
+    return rk4_step(c, body[0], drive[0], dt)
+
+
 class QuadrotorDynamics:
-    """The true world's quadrotor: ``step(state, omega_cmd, ...) -> state``. Pure, no I/O."""
+    """The true world's quadrotor: ``step(state, omega_cmd, ...) -> state``. Pure, no I/O.
+
+    :func:`rk4_step` on snapshots (scratch records per instance): for tests and tools that
+    step a state by hand; the simulated world runs :func:`rk4_step` on its records directly.
+    """
 
     def __init__(self, params: VehicleParams) -> None:
         self.params = params
-        self._tm = params.motor.time_constant_s
-        self._wmin = params.motor.omega_min_radps
-        self._wmax = params.motor.omega_max_radps
-        inv_m = 1.0 / params.mass_kg
-        jx, jy, jz = params.inertia_kgm2
-        ijx, ijy, ijz = 1.0 / jx, 1.0 / jy, 1.0 / jz
-        kx, ky, kz = params.translational_damping
-        kr, kp, kq = params.rotational_damping
-        self._inv_m = inv_m
-        #: what _rotor_terms needs, one tuple (unpacked at once, three times per step)
-        self._rotor_k = (params.thrust_coefficient, inv_m, params.roll_pitch_torque_factor,
-                         params.drag_coefficient, params.rotor_inertia_kgm2, *ROTOR_SPIN,
-                         ijx, ijy, ijz)
-        # eqs. (10) and (4) divided through by m and J once: K_xi / m, K_Theta / J and the
-        # inertia differences of Omega x J Omega over J, so a stage needs no division
-        self._k = (params.gravity_mps2, kx * inv_m, ky * inv_m, kz * inv_m, kr * ijx, kp * ijy, kq * ijz,
-                   (jz - jy) * ijx, (jx - jz) * ijy, (jy - jx) * ijz)
-        self._decay_dt, self._e_half = 0.0, 1.0       # cached exp(-dt / 2 T_m) for the last dt
+        self.constants = DynamicsConstants.of(params)
+        self._body = BODY.new()
+        self._drive = DRIVE.new()
 
-    def step(
-        self,
-        state: RigidBodyState,
-        omega_cmd: Rotor4,
-        dt: float,
-        torque_disturbance: Vec3 = ZERO3,
-        force_disturbance: Vec3 = ZERO3,
-    ) -> RigidBodyState:
+    def step(self, state: RigidBodyState, omega_cmd: Rotor4, dt: float,
+             torque_disturbance: Vec3 = ZERO3, force_disturbance: Vec3 = ZERO3) -> RigidBodyState:
         """Advance ``dt`` seconds with the rotor command held.
 
         Args:
             omega_cmd: commanded rotor speeds, rad/s (clamped to the motor limits).
             torque_disturbance: d(t) of eq. (6), body FLU, N m.
             force_disturbance: external force, world ENU, N (Remark 3's horizontal wind).
+
+        Raises:
+            ValueError: the attitude integrated to a zero quaternion.
         """
-        lo, hi = self._wmin, self._wmax              # the command within [omega_min, omega_max]
-        c1, c2, c3, c4 = omega_cmd
-        c1 = lo if c1 < lo else (hi if c1 > hi else c1)
-        c2 = lo if c2 < lo else (hi if c2 > hi else c2)
-        c3 = lo if c3 < lo else (hi if c3 > hi else c3)
-        c4 = lo if c4 < lo else (hi if c4 > hi else c4)
-        r1, r2, r3, r4 = state.rotor_speeds
-        rotor = self._rotor_terms
-        if self._tm > 0.0:
-            # exact first-order response to a held command, at the RK4 stage times
-            if dt != self._decay_dt:
-                self._decay_dt, self._e_half = dt, math.exp(-0.5 * dt / self._tm)
-            e_half = self._e_half
-            e_full = e_half * e_half
-            w_end: Rotor4 = (c1 + (r1 - c1) * e_full, c2 + (r2 - c2) * e_full,
-                             c3 + (r3 - c3) * e_full, c4 + (r4 - c4) * e_full)
-            f_start = rotor(r1, r2, r3, r4, torque_disturbance)
-            f_half = rotor(c1 + (r1 - c1) * e_half, c2 + (r2 - c2) * e_half,
-                           c3 + (r3 - c3) * e_half, c4 + (r4 - c4) * e_half, torque_disturbance)
-            f_end = rotor(w_end[0], w_end[1], w_end[2], w_end[3], torque_disturbance)
-        else:
-            # ideal motors follow the command at once
-            w_end = (c1, c2, c3, c4)
-            f_start = f_half = f_end = rotor(c1, c2, c3, c4, torque_disturbance)
-
-        # The four RK4 stages are written out on local floats: at 1 kHz the call and tuple
-        # layers of a generic right-hand-side function cost as much as its arithmetic.
-        # Stage k evaluates, at its (v, q, Omega) and rotor terms (a_T, alpha, gyro):
-        #   a       = a_T R(q) e3 - (K_xi/m) v + F_ext/m - g e3                        (10)
-        #   q_dot   = 1/2 q (x) (0, Omega)                                              (2)
-        #   Omega_dot = alpha - gyro - (K_Theta/J) Omega - (Omega x J Omega)/J       (4), (6)
-        g, kxm, kym, kzm, krx, kpy, kqz, jzy, jxz, jyx = self._k
-        inv_m = self._inv_m
-        fx, fy, fz = force_disturbance
-        bx, by, bz = fx * inv_m, fy * inv_m, fz * inv_m - g     # acceleration independent of the state
-        px, py, pz = state.position
-        vx, vy, vz = state.velocity
-        qw, qx, qy, qz = state.attitude
-        ox, oy, oz = state.body_rates
-        h = 0.5 * dt
-
-        # stage 1: at t, the state itself
-        a_t, al1, al2, al3, gy1, gy2 = f_start
-        zx = 2.0 * (qx * qz + qw * qy)                 # R e3: third column of R(q), eq. (1)
-        zy = 2.0 * (qy * qz - qw * qx)
-        zz = 1.0 - 2.0 * (qx * qx + qy * qy)
-        ax1 = a_t * zx - kxm * vx + bx
-        ay1 = a_t * zy - kym * vy + by
-        az1 = a_t * zz - kzm * vz + bz
-        dw1 = -0.5 * (qx * ox + qy * oy + qz * oz)
-        dx1 = 0.5 * (qw * ox + qy * oz - qz * oy)
-        dy1 = 0.5 * (qw * oy - qx * oz + qz * ox)
-        dz1 = 0.5 * (qw * oz + qx * oy - qy * ox)
-        ox1 = al1 - gy1 * oy - krx * ox - jzy * oy * oz
-        oy1 = al2 + gy2 * ox - kpy * oy - jxz * ox * oz
-        oz1 = al3 - kqz * oz - jyx * ox * oy
-
-        # stage 2: at t + dt/2 along stage 1
-        vx2, vy2, vz2 = vx + h * ax1, vy + h * ay1, vz + h * az1
-        sw, sx, sy, sz = qw + h * dw1, qx + h * dx1, qy + h * dy1, qz + h * dz1
-        sox, soy, soz = ox + h * ox1, oy + h * oy1, oz + h * oz1
-        a_t, al1, al2, al3, gy1, gy2 = f_half
-        zx = 2.0 * (sx * sz + sw * sy)
-        zy = 2.0 * (sy * sz - sw * sx)
-        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-        ax2 = a_t * zx - kxm * vx2 + bx
-        ay2 = a_t * zy - kym * vy2 + by
-        az2 = a_t * zz - kzm * vz2 + bz
-        dw2 = -0.5 * (sx * sox + sy * soy + sz * soz)
-        dx2 = 0.5 * (sw * sox + sy * soz - sz * soy)
-        dy2 = 0.5 * (sw * soy - sx * soz + sz * sox)
-        dz2 = 0.5 * (sw * soz + sx * soy - sy * sox)
-        ox2 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-        oy2 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-        oz2 = al3 - kqz * soz - jyx * sox * soy
-
-        # stage 3: at t + dt/2 along stage 2 (same rotor terms)
-        vx3, vy3, vz3 = vx + h * ax2, vy + h * ay2, vz + h * az2
-        sw, sx, sy, sz = qw + h * dw2, qx + h * dx2, qy + h * dy2, qz + h * dz2
-        sox, soy, soz = ox + h * ox2, oy + h * oy2, oz + h * oz2
-        zx = 2.0 * (sx * sz + sw * sy)
-        zy = 2.0 * (sy * sz - sw * sx)
-        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-        ax3 = a_t * zx - kxm * vx3 + bx
-        ay3 = a_t * zy - kym * vy3 + by
-        az3 = a_t * zz - kzm * vz3 + bz
-        dw3 = -0.5 * (sx * sox + sy * soy + sz * soz)
-        dx3 = 0.5 * (sw * sox + sy * soz - sz * soy)
-        dy3 = 0.5 * (sw * soy - sx * soz + sz * sox)
-        dz3 = 0.5 * (sw * soz + sx * soy - sy * sox)
-        ox3 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-        oy3 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-        oz3 = al3 - kqz * soz - jyx * sox * soy
-
-        # stage 4: at t + dt along stage 3
-        vx4, vy4, vz4 = vx + dt * ax3, vy + dt * ay3, vz + dt * az3
-        sw, sx, sy, sz = qw + dt * dw3, qx + dt * dx3, qy + dt * dy3, qz + dt * dz3
-        sox, soy, soz = ox + dt * ox3, oy + dt * oy3, oz + dt * oz3
-        a_t, al1, al2, al3, gy1, gy2 = f_end
-        zx = 2.0 * (sx * sz + sw * sy)
-        zy = 2.0 * (sy * sz - sw * sx)
-        zz = 1.0 - 2.0 * (sx * sx + sy * sy)
-        ax4 = a_t * zx - kxm * vx4 + bx
-        ay4 = a_t * zy - kym * vy4 + by
-        az4 = a_t * zz - kzm * vz4 + bz
-        dw4 = -0.5 * (sx * sox + sy * soy + sz * soz)
-        dx4 = 0.5 * (sw * sox + sy * soz - sz * soy)
-        dy4 = 0.5 * (sw * soy - sx * soz + sz * sox)
-        dz4 = 0.5 * (sw * soz + sx * soy - sy * sox)
-        ox4 = al1 - gy1 * soy - krx * sox - jzy * soy * soz
-        oy4 = al2 + gy2 * sox - kpy * soy - jxz * sox * soz
-        oz4 = al3 - kqz * soz - jyx * sox * soy
-
-        s = dt / 6.0
-        nqw = qw + s * (dw1 + 2.0 * (dw2 + dw3) + dw4)
-        nqx = qx + s * (dx1 + 2.0 * (dx2 + dx3) + dx4)
-        nqy = qy + s * (dy1 + 2.0 * (dy2 + dy3) + dy4)
-        nqz = qz + s * (dz1 + 2.0 * (dz2 + dz3) + dz4)
-        n = 1.0 / math.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
-        new_z = pz + s * (vz + 2.0 * (vz2 + vz3) + vz4)
-        new = _new_state(RigidBodyState, (
-            (px + s * (vx + 2.0 * (vx2 + vx3) + vx4), py + s * (vy + 2.0 * (vy2 + vy3) + vy4), new_z),
-            (vx + s * (ax1 + 2.0 * (ax2 + ax3) + ax4), vy + s * (ay1 + 2.0 * (ay2 + ay3) + ay4),
-             vz + s * (az1 + 2.0 * (az2 + az3) + az4)),
-            (nqw * n, nqx * n, nqy * n, nqz * n),
-            (ox + s * (ox1 + 2.0 * (ox2 + ox3) + ox4), oy + s * (oy1 + 2.0 * (oy2 + oy3) + oy4),
-             oz + s * (oz1 + 2.0 * (oz2 + oz3) + oz4)),
-            w_end,
-            False,
-        ))
-        if new_z > 0.0:
-            return new
-        return self._ground_contact(new)
-
-    def _rotor_terms(self, w1: float, w2: float, w3: float, w4: float,
-                     torque_disturbance: Vec3) -> tuple[float, float, float, float, float, float]:
-        """What the rotors at speeds w (rad/s) and d(t) (N m) give one RK4 stage.
-
-        Returns (a_T, alpha_1..3, g_1, g_2): the thrust acceleration b f_bar / m (m/s^2), the
-        angular accelerations (tau_i of eq. 7 + d_i) / J_i (rad/s^2), and the gyroscopic
-        coefficients J_r omega_r / J_x, J_r omega_r / J_y (1/s) of tau_g = Omega x (J_r omega_r e3).
-        """
-        b, inv_m, k, cd, jr, s1, s2, s3, s4, ijx, ijy, ijz = self._rotor_k
-        q1, q2, q3, q4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
-        d1, d2, d3 = torque_disturbance
-        jr_or = jr * (s1 * w1 + s2 * w2 + s3 * w3 + s4 * w4)
-        return (b * (q1 + q2 + q3 + q4) * inv_m,
-                (k * (-q1 - q2 + q3 + q4) + d1) * ijx, (k * (-q1 + q2 + q3 - q4) + d2) * ijy,
-                (cd * (q1 - q2 + q3 - q4) + d3) * ijz, jr_or * ijx, jr_or * ijy)
-
-    def _ground_contact(self, s: RigidBodyState) -> RigidBodyState:
-        """The ground plane z = 0: no falling through; at rest on it, level and still.
-
-        A vehicle that touches down keeps its heading and loses its roll, pitch,
-        rates and velocity (a stiff, high-friction floor: enough for take-off and
-        landing, not a crash model).
-        """
-        if s.position[2] > 0.0:
-            return s
-        if s.velocity[2] > 0.0:
-            # lifting off from below the plane: put it on the plane, keep the climb
-            return s._replace(position=(s.position[0], s.position[1], 0.0))
-        yaw = euler_from_quat(s.attitude)[2]
-        return s._replace(position=(s.position[0], s.position[1], 0.0), velocity=ZERO3,
-                       attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=ZERO3, on_ground=True)
+        write_body(self._body, state)
+        put(self._drive, "command", omega_cmd)
+        put(self._drive, "torque", torque_disturbance)
+        put(self._drive, "force", force_disturbance)
+        if not physics_step(self.constants, self._body.data, self._drive.data, float(dt)):
+            raise ValueError(f"physics step of {state}: the attitude integrated to a zero "
+                             "quaternion (expected a finite state)")
+        return body_snapshot(self._body)

@@ -9,14 +9,18 @@ timestamped true states, so a sample is what the vehicle measured at
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from quadii.configio import ConfigNode
+from quadii.jit import jit
 from quadii.model.dynamics import RigidBodyState
-from quadii.rotation import quat_multiply, quat_normalize
-from quadii.types import VehicleState
+from quadii.types import Quat, Vec3, VehicleState
+
+F64 = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,43 +71,66 @@ class GaussianNoise:
 
     Drawing 1024 samples at once from the injected generator is ~50x cheaper per
     sample than one ``rng.normal(size=3)`` call at 1 kHz, and just as reproducible.
-    The block is kept twice, as a list (what :meth:`draw` reads) and as an array (what the
-    compiled world loop of :mod:`quadii.sim.kernel` reads, advancing ``index`` itself).
+    ``array`` is the current block and ``cursor[0]`` the samples of it used so far: the
+    compiled vehicle loop (:mod:`quadii.sim.kernel`) reads both and advances the cursor itself.
     """
 
-    __slots__ = ("_block", "_rng", "array", "index", "sigma")
+    __slots__ = ("_rng", "array", "cursor", "sigma")
 
     BLOCK = 1024
 
     def __init__(self, sigma: float, rng: np.random.Generator) -> None:
         self.sigma = sigma
         self._rng = rng
-        self._block: list[list[float]] = []
-        self.array = np.zeros((0, 3))
-        #: samples of the current block used so far
-        self.index = 0
+        self.array: F64 = np.zeros((0, 3))
+        self.cursor = np.zeros(1, dtype=np.int64)
+
+    @property
+    def index(self) -> int:
+        """Samples of the current block used so far."""
+        return int(self.cursor[0])
 
     def refill(self) -> None:
         """A new block from the generator (what :meth:`draw` does when the block is used up)."""
         self.array = self._rng.normal(0.0, self.sigma, (self.BLOCK, 3))
-        self._block = self.array.tolist()
-        self.index = 0
+        self.cursor[0] = 0
 
     def draw(self) -> tuple[float, float, float]:
-        if self.index >= len(self._block):
+        i = int(self.cursor[0])
+        if i >= len(self.array):
             self.refill()
-        v = self._block[self.index]
-        self.index += 1
-        return (v[0], v[1], v[2])
+            i = 0
+        self.cursor[0] = i + 1
+        x, y, z = self.array[i].tolist()
+        return (x, y, z)
 
 
-def noisy_attitude(q: tuple[float, float, float, float],
-                   noise: GaussianNoise) -> tuple[float, float, float, float]:
+@jit
+def perturbed_attitude(q: Quat, e: Vec3) -> Quat:
+    """q (x) (1, e/2), normalized: q rotated by the small body rotation e (rad).
+
+    All NaN when that quaternion is zero or not finite (the caller checks).
+    """
+    qw, qx, qy, qz = q
+    ex, ey, ez = 0.5 * e[0], 0.5 * e[1], 0.5 * e[2]
+    mw = qw * 1.0 - qx * ex - qy * ey - qz * ez
+    mx = qw * ex + qx * 1.0 + qy * ez - qz * ey
+    my = qw * ey - qx * ez + qy * 1.0 + qz * ex
+    mz = qw * ez + qx * ey - qy * ex + qz * 1.0
+    n = math.sqrt(mw * mw + mx * mx + my * my + mz * mz)
+    if not (n > 0.0 and math.isfinite(n)):
+        return (math.nan, math.nan, math.nan, math.nan)
+    return (mw / n, mx / n, my / n, mz / n)
+
+
+def noisy_attitude(q: Quat, noise: GaussianNoise) -> Quat:
     """q rotated by a small random body rotation (per-axis std ``noise.sigma``, rad)."""
     if noise.sigma <= 0.0:
         return q
-    ex, ey, ez = noise.draw()
-    return quat_normalize(quat_multiply(q, (1.0, 0.5 * ex, 0.5 * ey, 0.5 * ez)))
+    out = perturbed_attitude((float(q[0]), float(q[1]), float(q[2]), float(q[3])), noise.draw())
+    if not math.isfinite(out[0]):
+        raise ValueError(f"cannot perturb attitude {q}: expected a finite, non-zero quaternion")
+    return (float(out[0]), float(out[1]), float(out[2]), float(out[3]))
 
 
 class TelemetrySensor:
