@@ -14,9 +14,9 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
     position loop), through the real code path ``load_scenario`` +
     ``ClosedLoopSim(scenario).run()``: the world's loop compiled by numba
     (:mod:`quadii.sim.kernel`, what runs when numba is installed: it is a dependency).
-    A second row per scenario runs the same simulation on the plain-Python loop (the
-    reference the compiled loop is tested against bit for bit, and what runs without
-    numba or with ``QUADII_JIT=0``); the RMS columns of the two rows are identical.
+    A second row per scenario runs the same simulation on the interpreted loop (the same
+    functions as plain Python: what runs without numba or with ``QUADII_JIT=0``), in a child
+    process of this script with ``QUADII_JIT=0``; the RMS columns of the two rows are identical.
     - ``loop``: ``compiled`` or ``python``;
     - ``sim s``: simulated seconds (``--duration``);
     - ``wall best`` / ``wall med``: wall-clock seconds of ``ClosedLoopSim(...).run()``
@@ -28,32 +28,32 @@ benchmark itself breaks) and, with ``--json``, writes the same numbers to a file
     - ``RMS x/y/z``: ``SimResult.rms_error_m`` in cm (true position minus
       reference, scored after the scenario's ``score_after_s``).
 
-[2] (plain-Python loop) Cost of one call of each hot-path piece, measured with ``time.perf_counter_ns``
+[2] Cost of one call of each piece from Python, measured with ``time.perf_counter_ns``
     around every single call, on inputs recorded from a short simulation of the
-    same scenario (so the code paths are the real ones; ``t`` advances every call
-    so the integrators run; the recorded window is replayed in a loop with ``t``
-    shifted forward each lap). The nominal laws get the inputs recorded while the
-    paper's I&I + DO laws flew.
+    same scenario (``t`` advances every call so the integrators run; the recorded window is
+    replayed in a loop with ``t`` shifted forward each lap). The vehicle pieces
+    (``QuadrotorDynamics.step``, ``OnboardAttitudeLoop.step``, the attitude laws'
+    ``tau_bar``, ``DisturbanceModel.evaluate``) are the Python wrappers around the compiled
+    functions: the world's loop calls those functions inside the compiled loop instead, so
+    their rows are not part of the loop's budget. The nominal laws get the inputs recorded
+    while the paper's I&I + DO laws flew.
     - ``median`` / ``p90``: microseconds per call, the best (lowest) of
       ``--repeat`` rounds, each round ``--calls`` calls; the back-to-back cost of
       two ``perf_counter_ns()`` calls (printed) is subtracted;
     - ``calls/sim-s``: how often the closed loop calls it per simulated second;
     - ``ms/sim-s``: median x calls, the wall milliseconds it costs per simulated
       second; ``% budget`` is that against the 20 ms a simulated second may take
-      at 50x real time. ``OnboardAttitudeLoop.step`` includes its attitude law
-      (``DOAttitudeController.tau_bar``, the plain-value form of ``update`` that the loop
-      calls), so only the loop-level rows are added up.
+      at 50x real time; the ground rows are added up.
 
-[2b] The same pieces timed inside a real ``ClosedLoopSim.run`` on the plain-Python loop,
-    then the pieces of the compiled run (the compiled world loop called once per ground tick
-    for its 10 physics steps) (each call of the
+[2b] The pieces of a real ``ClosedLoopSim.run`` on the compiled loop (each call of the
     instance's method wrapped in a ``perf_counter_ns`` timer; the parts are found
     by type, so the table follows refactors of the loop), fastest of ``--repeat``
     runs of min(``--duration``, 30) s: median and mean microseconds per call, next
     to the isolated median of [2]; ``ms/sim-s`` is mean x calls per simulated
-    second. The disjoint rows add up; the rest is the loops' own bodies (noise,
-    disturbances, bookkeeping) and the wrappers. The instrumented run is slower
-    than the plain one of [1] by the wrappers' cost.
+    second. ``SimulatedWorld.advance`` runs the 10 physics steps between ground ticks, of
+    which the compiled loop itself is the rest of the row minus building the call. The
+    disjoint rows add up; the rest is the loops' own bodies and the wrappers. The
+    instrumented run is slower than the plain one of [1] by the wrappers' cost.
 
 [3] The same two-sinusoid path (x = 0.7 sin(0.5 t), y = 0.7 sin(0.3 t), z = 1 m,
     yaw 0) flown by rotorpy's ``SE3Control`` on its default Crazyflie
@@ -73,6 +73,7 @@ import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -86,19 +87,21 @@ if str(REPO) not in sys.path:  # run as a script from a checkout without `pip in
 
 import numpy as np  # noqa: E402
 
+from quadii import jit  # noqa: E402
 from quadii.control.do_attitude import DOAttitudeController  # noqa: E402
 from quadii.control.ii_position import IIAdaptivePositionController  # noqa: E402
 from quadii.control.nominal_attitude import NominalAttitudeController  # noqa: E402
 from quadii.control.nominal_position import NominalPositionController  # noqa: E402
 from quadii.control.setpoint import ThrustAttitudeMapper  # noqa: E402
 from quadii.model.dynamics import QuadrotorDynamics, RigidBodyState  # noqa: E402
+from quadii.model.params import ROTOR_SPIN  # noqa: E402
 from quadii.model.sensing import TelemetrySensor  # noqa: E402
 from quadii.onboard import OnboardAttitudeLoop  # noqa: E402
+from quadii.rotation import euler_from_quat  # noqa: E402
 from quadii.sim.closed_loop import ClosedLoopSim, SimResult  # noqa: E402
 from quadii.sim.scenario import Scenario, load_scenario  # noqa: E402
 from quadii.types import (  # noqa: E402
     AttitudeThrustSetpoint,
-    Quat,
     ReferenceSample,
     Vec3,
     VehicleState,
@@ -172,16 +175,15 @@ class RtfResult:
         }
 
 
-def make_sim(scenario: Scenario, compiled: bool = True) -> ClosedLoopSim:
-    """ClosedLoopSim of the scenario; ``compiled=False``: on the plain-Python world loop."""
-    sim = ClosedLoopSim(scenario)
-    if not compiled:
-        sim.world._kernel = None
-    return sim
+def make_sim(scenario: Scenario) -> ClosedLoopSim:
+    """ClosedLoopSim of the scenario (on the compiled world loop unless QUADII_JIT=0)."""
+    return ClosedLoopSim(scenario)
 
 
-def bench_rtf(path: Path, duration: float, repeat: int, compiled: bool = True) -> RtfResult:
-    make_sim(load_scenario(path, duration_s=2.0), compiled).run()  # warm-up (and compile), not timed
+def bench_rtf(path: Path, duration: float, repeat: int) -> RtfResult:
+    """[1] in this process: the compiled loop, or the interpreted one under QUADII_JIT=0."""
+    compiled = jit.ENABLED
+    make_sim(load_scenario(path, duration_s=2.0)).run()  # warm-up (and compile), not timed
     walls: list[float] = []
     inner: list[float] = []
     results: list[SimResult] = []
@@ -190,7 +192,7 @@ def bench_rtf(path: Path, duration: float, repeat: int, compiled: bool = True) -
         scenario = load_scenario(path, duration_s=duration)
         name = scenario.name
         t0 = time.perf_counter()
-        result = make_sim(scenario, compiled).run()
+        result = make_sim(scenario).run()
         walls.append(time.perf_counter() - t0)
         inner.append(result.wall_seconds)
         results.append(result)
@@ -198,6 +200,19 @@ def bench_rtf(path: Path, duration: float, repeat: int, compiled: bool = True) -
     same = all(r.rms_error_m == last.rms_error_m for r in results)
     return RtfResult(name, compiled, last.sim_seconds, walls, inner, last.rms_error_m,
                      last.diverged_reason if last.diverged else "", same)
+
+
+def bench_rtf_interpreted(duration: float, repeat: int) -> list[RtfResult]:
+    """[1]'s rows on the interpreted loop: this script in a child process with QUADII_JIT=0
+    (the choice is made once per process, at import)."""
+    out = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--interpreted-rtf",
+                          "--duration", str(duration), "--repeat", str(repeat)],
+                         env={**os.environ, "QUADII_JIT": "0"}, capture_output=True, text=True,
+                         check=True, cwd=REPO)
+    rows = json.loads(out.stdout)
+    return [RtfResult(r["scenario"], False, r["sim_seconds"], r["walls_s"], r["loop_walls_s"],
+                      (r["rms_error_m"][0], r["rms_error_m"][1], r["rms_error_m"][2]), r["diverged"],
+                      r["deterministic_across_repeats"]) for r in rows]
 
 
 # --------------------------------------------------------------------------------------
@@ -250,13 +265,12 @@ def patch(owner: object, method: str, fn: Callable[..., Any]) -> None:
 def record_inputs(scenario: Scenario) -> Recording:
     """Run the real closed loop to RECORD_TO_S with every hot call wrapped to log its inputs.
 
-    On the plain-Python world loop: the compiled one does not call the Python pieces.
+    The vehicle pieces run compiled inside SimulatedWorld.advance: their inputs are read from
+    the world's public state around single steps (the attitude estimate without its noise).
     """
-    sim = make_sim(scenario, compiled=False)
+    sim = make_sim(scenario)
     rec = Recording()
     lo, hi = RECORD_FROM_S, RECORD_TO_S
-    now = [0.0]  # the physics time, for calls that carry no time of their own
-    last_sp: list[AttitudeThrustSetpoint] = []
 
     def keep(t: float) -> bool:
         return lo <= t < hi
@@ -271,50 +285,7 @@ def record_inputs(scenario: Scenario) -> Recording:
 
     patch(pc, "update", position_update)
 
-    onboard = find_part(sim, OnboardAttitudeLoop)
-    att = onboard.controller
-    att_tau_bar = att.tau_bar
-
-    def attitude_tau_bar(t: float, e: Vec3, w: Vec3, wr: float, ed: Vec3, wd: Vec3,
-                         ad: Vec3) -> Vec3:
-        if keep(t):
-            rec.attitude.append((t, e, w, wr, ed, wd, ad))
-        out: Vec3 = att_tau_bar(t, e, w, wr, ed, wd, ad)
-        return out
-
-    patch(att, "tau_bar", attitude_tau_bar)
-
-    ob_step, ob_set = onboard.step, onboard.set_setpoint
-
-    def onboard_step(t: float, a: Quat, w: Vec3, rs: Rotor4) -> Rotor4:
-        now[0] = t
-        if keep(t):
-            if not rec.onboard and last_sp:  # the setpoint in force when the window opens
-                rec.onboard.append(("sp", last_sp[-1]))
-            rec.onboard.append(("step", (t, a, w, rs)))
-        out: Rotor4 = ob_step(t, a, w, rs)
-        return out
-
-    def onboard_set(sp: AttitudeThrustSetpoint) -> None:
-        last_sp[:] = [sp]
-        if rec.onboard and keep(now[0]):
-            rec.onboard.append(("sp", sp))
-        ob_set(sp)
-
-    patch(onboard, "step", onboard_step)
-    patch(onboard, "set_setpoint", onboard_set)
-
-    world = find_part(sim, QuadrotorDynamics)
-    world_step = world.step
-
-    def physics_step(s: RigidBodyState, w: Rotor4, dt: float, tq: Vec3 = (0.0, 0.0, 0.0),
-                     f: Vec3 = (0.0, 0.0, 0.0)) -> RigidBodyState:
-        if keep(now[0]):
-            rec.physics.append((s, w, dt, tq, f))
-        out: RigidBodyState = world_step(s, w, dt, tq, f)
-        return out
-
-    patch(world, "step", physics_step)
+    patch(sim.world, "advance", _recording_advance(sim, rec, keep))
 
     mapper = find_part(sim, ThrustAttitudeMapper)
     mapper_update = mapper.update
@@ -325,16 +296,6 @@ def record_inputs(scenario: Scenario) -> Recording:
         return mapper_update(t, u, yaw, yaw_rate)
 
     patch(mapper, "update", mapper_step)
-
-    sensor = find_part(sim, TelemetrySensor)
-    sensor_record = sensor.record
-
-    def sensor_step(t: float, s: RigidBodyState) -> None:
-        if keep(t):
-            rec.sensor.append((t, s))
-        sensor_record(t, s)
-
-    patch(sensor, "record", sensor_step)
 
     # every Trajectory.sample call of the loop (the class is patched for the run: trajectories
     # have __slots__), to replay them and to count how many a ground tick makes
@@ -352,6 +313,38 @@ def record_inputs(scenario: Scenario) -> Recording:
     finally:
         traj_cls.sample = traj_sample  # type: ignore[method-assign]
     return rec
+
+
+def _recording_advance(sim: ClosedLoopSim, rec: Recording,
+                       keep: Callable[[float], bool]) -> Callable[[int], None]:
+    """SimulatedWorld.advance one step at a time, logging each step's vehicle-side inputs."""
+    world = sim.world
+    advance = world.advance
+    dist = sim.scenario.disturbance
+    onboard = world.onboard
+    last_sp: list[AttitudeThrustSetpoint | None] = [None]
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            t = world.t
+            s, cmd_before = world.state, world.omega_cmd
+            onboard_due = world.steps % world.attitude_every == 0 and world.motors_enabled
+            advance(1)
+            if not keep(t):
+                continue
+            sp = onboard.setpoint
+            if onboard_due and sp is not None:
+                if sp is not last_sp[0]:
+                    rec.onboard.append(("sp", sp))
+                    last_sp[0] = sp
+                rec.onboard.append(("step", (t, s.attitude, s.body_rates, cmd_before)))
+                omega_r = sum(k * w for k, w in zip(ROTOR_SPIN, cmd_before, strict=True))
+                rec.attitude.append((t, euler_from_quat(s.attitude), s.body_rates, omega_r,
+                                     onboard.theta_d, sp.body_rates, (0.0, 0.0, 0.0)))
+            tq, fo = dist.evaluate(t)
+            rec.physics.append((s, world.omega_cmd, world.dt, tq, fo))
+            rec.sensor.append((world.t, world.state))
+    return run
 
 
 def timer_overhead_ns(n: int = 200_000) -> int:
@@ -539,11 +532,10 @@ def make_benches(scenario: Scenario, rec: Recording) -> list[Bench]:
 
 
 #: the rows that are disjoint pieces of one closed-loop step (added up for the budget)
+#: (the vehicle pieces run inside the compiled world loop, not through these Python calls)
 LOOP_ROWS = (
-    "IIAdaptivePositionController.update", "QuadrotorDynamics.step (RK4)",
-    "OnboardAttitudeLoop.step (incl. DO law)", "ThrustAttitudeMapper.update",
-    "Trajectory.sample", "TelemetrySensor.record", "TelemetrySensor.sample",
-    "DisturbanceModel.evaluate",
+    "IIAdaptivePositionController.update", "ThrustAttitudeMapper.update", "Trajectory.sample",
+    "TelemetrySensor.sample",
 )
 
 
@@ -634,38 +626,26 @@ def _timed(acc: dict[str, list[int]], label: str, fn: Callable[..., Any]) -> Cal
 #: (label, the part of ClosedLoopSim, method, nested in another row); the rows that are not
 #: nested are disjoint, so they add up (the rest is the loops' own bodies)
 IN_SITU_PIECES: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...] = (
-    ("QuadrotorDynamics.step", lambda sim: find_part(sim, QuadrotorDynamics), "step", False),
-    ("OnboardAttitudeLoop.step", lambda sim: find_part(sim, OnboardAttitudeLoop), "step", False),
-    ("  of which DOAttitudeController.tau_bar",
-     lambda sim: find_part(sim, OnboardAttitudeLoop).controller, "tau_bar", True),
+    ("SimulatedWorld.advance (10 steps)", lambda sim: sim.world, "advance", False),
+    ("  of which the vehicle loop itself", lambda sim: sim.world, "_stepper", True),
     ("ClosedLoopSim.ground_step", lambda sim: sim, "ground_step", False),
     ("  of which IIAdaptivePositionController.update",
      lambda sim: sim.position_controller, "update", True),
     ("  of which ThrustAttitudeMapper.update",
      lambda sim: find_part(sim, ThrustAttitudeMapper), "update", True),
-    ("TelemetrySensor.record", lambda sim: find_part(sim, TelemetrySensor), "record", False),
     ("TelemetrySensor.sample", lambda sim: find_part(sim, TelemetrySensor), "sample", False),
     ("ClosedLoopSim._record (trace)", lambda sim: sim, "_record", False),
     ("ClosedLoopSim._divergence", lambda sim: sim, "_divergence", False),
 )
 
 
-#: the pieces of a run on the compiled world loop (SimulatedWorld.advance calls the kernel)
-IN_SITU_COMPILED: tuple[tuple[str, Callable[[ClosedLoopSim], Any], str, bool], ...] = (
-    ("SimulatedWorld.advance (compiled, 10 steps)", lambda sim: sim.world, "advance", False),
-    ("  of which the compiled loop itself", lambda sim: sim.world, "_kernel", True),
-    *IN_SITU_PIECES[3:],
-)
-
-
-def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int,
-                  compiled: bool = False) -> InSitu:
+def bench_in_situ(path: Path, duration: float, repeat: int, overhead_ns: int) -> InSitu:
     """Wrap each piece of a real ClosedLoopSim in a timer; keep the fastest of ``repeat`` runs."""
     best: InSitu | None = None
-    pieces = IN_SITU_COMPILED if compiled else IN_SITU_PIECES
+    pieces = IN_SITU_PIECES
     for _ in range(repeat):
         scenario = load_scenario(path, duration_s=duration)
-        sim = make_sim(scenario, compiled)
+        sim = make_sim(scenario)
         acc: dict[str, list[int]] = {}
         for label, part_of, method, _nested in pieces:
             owner = part_of(sim)
@@ -866,7 +846,7 @@ def print_rtf(rows: list[RtfResult], repeat: int) -> None:
 
 def print_micro(name: str, rows: list[MicroRow], calls: int, repeat: int, overhead_ns: int,
                 wall_per_sim_s_ms: float | None) -> None:
-    print(f"[2] plain-Python loop: one call, inputs recorded from {name} ({RECORD_FROM_S:g}-{RECORD_TO_S:g} s), "
+    print(f"[2] one call from Python, inputs recorded from {name} ({RECORD_FROM_S:g}-{RECORD_TO_S:g} s), "
           f"best of {repeat} rounds x {calls} calls, {overhead_ns} ns timer overhead subtracted")
     head = (f"{'component':<42}{'median us':>10}{'p90 us':>9}{'calls/sim-s':>13}"
             f"{'ms/sim-s':>10}{'% budget':>10}")
@@ -881,13 +861,15 @@ def print_micro(name: str, rows: list[MicroRow], calls: int, repeat: int, overhe
             f"{'(' + f'{100.0 * r.ms_per_sim_s / BUDGET_MS_PER_SIM_S:.1f}%' + ')':>10}")
         print(f"{r.name:<42}{r.median_us:>10.2f}{r.p90_us:>9.2f}{r.calls_per_sim_s:>13.0f}"
               f"{r.ms_per_sim_s:>10.2f}{budget}")
-    print(f"{'sum of the loop pieces (rows without parentheses)':<74}{total:>10.2f}"
+    print(f"{'sum of the ground pieces (rows without parentheses)':<74}{total:>10.2f}"
           f"{100.0 * total / BUDGET_MS_PER_SIM_S:>9.1f}%")
     if wall_per_sim_s_ms is not None:
         print(f"{'ClosedLoopSim.run measured in [1] (best)':<74}{wall_per_sim_s_ms:>10.2f}"
               f"{100.0 * wall_per_sim_s_ms / BUDGET_MS_PER_SIM_S:>9.1f}%")
     print(f"(budget: {BUDGET_MS_PER_SIM_S:g} ms of wall time per simulated second = "
-          f"{TARGET_RTF:g}x real time; nominal laws replay the I&I/DO flight's inputs)")
+          f"{TARGET_RTF:g}x real time; nominal laws replay the I&I/DO flight's inputs; the"
+          " vehicle rows call the compiled functions through their Python wrappers, which the"
+          " loop does not use)")
     print()
 
 
@@ -963,7 +945,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="SE3Control rate in the rotorpy loop (a divisor of 1000 Hz)")
     ap.add_argument("--no-rotorpy", action="store_true", help="skip table [3]'s rotorpy run")
     ap.add_argument("--json", metavar="PATH", help="also write the numbers to this JSON file")
+    ap.add_argument("--interpreted-rtf", action="store_true", help=argparse.SUPPRESS)  # the child of [1]
     args = ap.parse_args(argv)
+    if args.interpreted_rtf:
+        print(json.dumps([bench_rtf(p, args.duration, args.repeat).as_dict() for p in SCENARIOS]))
+        return 0
     if args.duration <= SCORE_AFTER_S:
         ap.error(f"--duration must exceed the {SCORE_AFTER_S:g} s scoring start")
     if args.repeat < 1 or args.calls < 100 or args.rotorpy_repeat < 1:
@@ -975,28 +961,23 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{os.cpu_count()} cpus, load average {load0[0]:.2f} at start")
     print()
 
-    rtf = [bench_rtf(p, args.duration, args.repeat, compiled) for p in SCENARIOS
-           for compiled in (True, False)]
+    compiled_rtf = [bench_rtf(p, args.duration, args.repeat) for p in SCENARIOS]
+    python_rtf = bench_rtf_interpreted(args.duration, args.repeat)
+    rtf = [r for pair in zip(compiled_rtf, python_rtf, strict=True) for r in pair]
     print_rtf(rtf, args.repeat)
-    compiled_rtf = [r for r in rtf if r.compiled]
-    python_rtf = [r for r in rtf if not r.compiled]
 
     overhead = timer_overhead_ns()
     micro: dict[str, list[MicroRow]] = {}
     in_situ: dict[str, InSitu] = {}
-    for path, r, rc in zip(SCENARIOS, python_rtf, compiled_rtf, strict=True):
+    for path, rc in zip(SCENARIOS, compiled_rtf, strict=True):
         sc = load_scenario(path)
         rows = bench_micro(sc, args.calls, args.repeat, overhead)
         micro[sc.name] = rows
-        plain = 1000.0 * r.wall_best / r.sim_seconds
-        print_micro(sc.name, rows, args.calls, args.repeat, overhead, plain)
+        best = 1000.0 * rc.wall_best / rc.sim_seconds
+        print_micro(sc.name, rows, args.calls, args.repeat, overhead, best)
         ins = bench_in_situ(path, min(args.duration, 30.0), args.repeat, overhead)
         in_situ[sc.name] = ins
-        print_in_situ(sc.name, ins, rows, args.repeat, plain)
-        ins_c = bench_in_situ(path, min(args.duration, 30.0), args.repeat, overhead, compiled=True)
-        in_situ[sc.name + " (compiled)"] = ins_c
-        print_in_situ(sc.name + ", compiled loop", ins_c, rows, args.repeat,
-                      1000.0 * rc.wall_best / rc.sim_seconds)
+        print_in_situ(sc.name + ", compiled loop", ins, rows, args.repeat, best)
 
     path_error = check_path_matches(load_scenario(SCENARIOS[0]))
     if path_error > 1e-9:

@@ -85,8 +85,8 @@ class SimulatedWorld:
         self._disturbance = scenario.disturbance.table()
         self.motors_enabled = not start.on_ground   # a vehicle that starts in the air is flying
         self.sensor.record(0.0, start)
-        self._stepper: kn.Stepper | None = None
-        self._stepper_for: object = None            # the law constants it was resolved with
+        self._stepper_for: object = self.onboard.controller.constants    # what the stepper is for
+        self._stepper = kn.stepper(self.records())         # (compiled or loaded now, not at step 1)
 
     @property
     def t(self) -> float:
@@ -140,7 +140,7 @@ class SimulatedWorld:
             bool(self._disturbed)
         while self.steps < end:
             r = self.records()
-            if self._stepper is None or r.law_constants is not self._stepper_for:
+            if r.law_constants is not self._stepper_for:
                 self._stepper, self._stepper_for = kn.stepper(r), r.law_constants
             done, status = self._stepper(r, self.steps, end - self.steps, every, dt, motors, disturbed)
             self.steps += done
