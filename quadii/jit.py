@@ -38,7 +38,7 @@ _PACKAGE = Path(__file__).resolve().parent
 SOURCES = (
     "rotation.py", "model/dynamics.py", "model/mixer.py", "model/disturbances.py",
     "model/sensing.py", "control/attitude_law.py", "control/do_attitude.py",
-    "control/nominal_attitude.py", "onboard.py",
+    "control/nominal_attitude.py", "control/px4_attitude.py", "onboard.py",
     "sim/kernel.py",
 )
 

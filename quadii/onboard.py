@@ -22,11 +22,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from quadii.control.attitude_law import OK, LawConstants, R, raise_for_status
+from quadii.control.attitude_law import LAW_PX4, OK, LawConstants, R, raise_for_status
 from quadii.control.base import AttitudeReference
 from quadii.control.do_attitude import DOAttitudeController, law_update
 from quadii.control.gains import AttitudeGains
 from quadii.control.nominal_attitude import NominalAttitudeController
+from quadii.control.px4_attitude import Px4AttitudeController, px4_update, saturation_flags
 from quadii.errors import ControlError
 from quadii.jit import jit
 from quadii.model.mixer import fit_to_limits, mix
@@ -36,16 +37,17 @@ from quadii.rotation import euler_from_quat, euler_from_quat_jit, euler_rates_ji
 from quadii.types import AttitudeThrustSetpoint, Quat, Vec3
 
 Rotor4 = tuple[float, float, float, float]
-OnboardLaw = DOAttitudeController | NominalAttitudeController
+OnboardLaw = DOAttitudeController | NominalAttitudeController | Px4AttitudeController
 
 #: statuses of :func:`onboard_step` beyond the law's (quadii.control.attitude_law)
 BAD_REFERENCE, BAD_OUTPUT = 4, 5
 
-ATTITUDE_LAWS: dict[str, type[OnboardLaw]] = {"do": DOAttitudeController, "nominal": NominalAttitudeController}
+ATTITUDE_LAWS: dict[str, type[OnboardLaw]] = {
+    "do": DOAttitudeController, "nominal": NominalAttitudeController, "px4": Px4AttitudeController}
 
 
 def make_attitude_controller(law: str, nominal: VehicleParams, gains: AttitudeGains) -> OnboardLaw:
-    """The onboard law by name: "do" (eqs. 29-36) or "nominal" (eq. 32)."""
+    """The onboard law by name: "do" (eqs. 29-36), "nominal" (eq. 32) or "px4" (PX4's structure)."""
     cls = ATTITUDE_LAWS.get(law)
     if cls is None:
         raise ValueError(f"attitude law {law!r}: expected one of {', '.join(map(repr, ATTITUDE_LAWS))}")
@@ -69,10 +71,11 @@ class OnboardConstants(NamedTuple):
 
 #: the loop's state. ``has_setpoint``: 1 once a setpoint is held; ``thrust`` (0..1) and
 #: ``rates_d`` (Omega_d, body FLU, rad/s) are its values; ``theta_d``: Theta_d (rad) as last
-#: propagated, at ``t_prop`` (s; NaN: not yet since the setpoint); ``command``: the last
+#: propagated, at ``t_prop`` (s; NaN: not yet since the setpoint; the PX4-style law uses the
+#: setpoint's quaternion ``q_d`` instead and feeds Omega_d forward); ``command``: the last
 #: rotor-speed command, rad/s; ``saturated``: 1 when the mixer's limits changed the last demand.
-ONBOARD = RecordSpec("Onboard", {"has_setpoint": 0, "thrust": 0, "rates_d": 3, "theta_d": 3, "t_prop": 0,
-                                 "command": 4, "saturated": 0})
+ONBOARD = RecordSpec("Onboard", {"has_setpoint": 0, "thrust": 0, "rates_d": 3, "q_d": 4, "theta_d": 3,
+                                 "t_prop": 0, "command": 4, "saturated": 0})
 
 
 @jit
@@ -118,11 +121,15 @@ def onboard_update(oc: OnboardConstants, lc: LawConstants, rec: R, law: R, t: fl
         return OK
     if not propagate(rec, t):
         return BAD_REFERENCE
-    s = oc.spin
-    omega_r = s[0] * rotors[0] + s[1] * rotors[1] + s[2] * rotors[2] + s[3] * rotors[3]
-    status, tau = law_update(lc, law, t, euler_from_quat_jit(attitude), rates, omega_r,
-                             (rec.theta_d[0], rec.theta_d[1], rec.theta_d[2]),
-                             (rec.rates_d[0], rec.rates_d[1], rec.rates_d[2]), (0.0, 0.0, 0.0))
+    rates_d = (rec.rates_d[0], rec.rates_d[1], rec.rates_d[2])
+    if lc.kind == LAW_PX4:
+        status, tau = px4_update(lc.px4, law, t, attitude, rates, (rec.q_d[0], rec.q_d[1], rec.q_d[2], rec.q_d[3]),
+                                 rates_d, rec.thrust)
+    else:
+        s = oc.spin
+        omega_r = s[0] * rotors[0] + s[1] * rotors[1] + s[2] * rotors[2] + s[3] * rotors[3]
+        status, tau = law_update(lc, law, t, euler_from_quat_jit(attitude), rates, omega_r,
+                                 (rec.theta_d[0], rec.theta_d[1], rec.theta_d[2]), rates_d, (0.0, 0.0, 0.0))
     if status != OK:
         return status
     f = rec.thrust * oc.f_full
@@ -135,6 +142,8 @@ def onboard_update(oc: OnboardConstants, lc: LawConstants, rec: R, law: R, t: fl
     else:
         w, _ = fit_to_limits(f, tau, lo, hi)
         rec.saturated = 1.0
+    if lc.kind == LAW_PX4:
+        saturation_flags(law, tau, w)
     rec.command[0], rec.command[1] = math.sqrt(w[0]), math.sqrt(w[1])
     rec.command[2], rec.command[3] = math.sqrt(w[2]), math.sqrt(w[3])
     return OK
@@ -202,6 +211,7 @@ class OnboardAttitudeLoop:
         if sp is not None:
             put(rec, "thrust", sp.thrust)
             put(rec, "rates_d", sp.body_rates)
+            put(rec, "q_d", sp.attitude)
 
     def set_setpoint(self, setpoint: AttitudeThrustSetpoint) -> None:
         """Accept a new offboard setpoint (already validated by whoever decoded it)."""

@@ -14,6 +14,7 @@ from quadii.control.gains import AttitudeGains, PositionGains, SetpointLimits
 from quadii.control.ii_position import IIAdaptivePositionController
 from quadii.control.nominal_attitude import NominalAttitudeController
 from quadii.control.nominal_position import NominalPositionController
+from quadii.control.px4_attitude import Px4AttitudeController
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ControlError
 from quadii.model.params import VehicleParams
@@ -21,7 +22,7 @@ from quadii.rotation import body_z_axis, euler_from_quat, quat_from_euler
 from quadii.types import ReferenceSample, VehicleState
 
 POSITION = [IIAdaptivePositionController, NominalPositionController]
-ATTITUDE = [DOAttitudeController, NominalAttitudeController]
+ATTITUDE = [DOAttitudeController, NominalAttitudeController, Px4AttitudeController]
 
 
 def _make(cls: type, nominal: VehicleParams) -> Any:

@@ -124,7 +124,7 @@ def fly_schedule(w: SimulatedWorld) -> tuple[list[list[object]], dict[str, bool]
 def flights(tmp_path: Path) -> dict[str, object]:
     """The flights compared between the compiled and the interpreted loop."""
     out: dict[str, object] = {}
-    for law in ("do", "nominal"):
+    for law in ("do", "nominal", "px4"):
         out[law], out[f"{law} covered"] = fly_schedule(SimulatedWorld(everything(tmp_path), law))
     out["ideal motors"], _ = fly_schedule(SimulatedWorld(everything(tmp_path, tm=0.0)))
     for name in ("paper-case1-realistic", "paper-case2"):
@@ -157,7 +157,7 @@ def run_child(code: str, env: dict[str, str]) -> subprocess.CompletedProcess[str
 def test_compiled_loop_is_the_interpreted_loop(tmp_path: Path) -> None:
     assert jit.ENABLED, "numba is a dependency: this process runs the compiled loop"
     compiled = flights(tmp_path)
-    assert compiled["do covered"] == compiled["nominal covered"] == {
+    assert compiled["do covered"] == compiled["nominal covered"] == compiled["px4 covered"] == {
         "airborne": True, "saturated": True, "landed_again": True}     # what the schedule covered
     child = run_child(CHILD.format(tests=str(ROOT / "tests"), tmp=str(tmp_path)), {"QUADII_JIT": "0"})
     assert child.returncode == 0, child.stderr

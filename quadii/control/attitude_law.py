@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 from quadii.control.base import AttitudeMeasurement, AttitudeReference, Signal, TorqueCommand
 from quadii.control.gains import AttitudeGains
+from quadii.control.px4_gains import Px4Constants, Px4Gains
 from quadii.errors import ControlError
 from quadii.jit import jit
 from quadii.model.params import VehicleParams
@@ -38,8 +39,8 @@ R = Any
 
 #: statuses of the compiled law functions
 OK, BAD_INPUT, BAD_TIME, BACKWARDS = 0, 1, 2, 3
-#: LawConstants.kind
-LAW_DO, LAW_NOMINAL = 0, 1
+#: LawConstants.kind: the DO law (eqs. 29-36), eq. (32), PX4's (quadii.control.px4_attitude)
+LAW_DO, LAW_NOMINAL, LAW_PX4 = 0, 1, 2
 
 
 def _v3(v: tuple[float, ...]) -> Vec3:
@@ -47,7 +48,9 @@ def _v3(v: tuple[float, ...]) -> Vec3:
 
 
 class LawConstants(NamedTuple):
-    """Gains (:class:`AttitudeGains`) and nominal model terms of eqs. (29)-(36), as floats.
+    """Gains (:class:`AttitudeGains`) and nominal model terms of eqs. (29)-(36), as floats, and
+    the PX4-style law's constants (``px4``; one record type for every law keeps one compiled
+    loop).
 
     ``A1``, ``A2``, ``A3``, ``B``: the diagonals of A_1N = ((J_y - J_z)/J_x, ...),
     A_2N = (J_r/J_x, J_r/J_y, 0), A_3N = K_Theta / J and B_N of eq. (28).
@@ -66,25 +69,30 @@ class LawConstants(NamedTuple):
     A2: Vec3
     A3: Vec3
     B: Vec3
+    px4: Px4Constants
 
     @classmethod
-    def of(cls, kind: int, nominal: VehicleParams, g: AttitudeGains) -> LawConstants:
+    def of(cls, kind: int, nominal: VehicleParams, g: AttitudeGains,
+           px4: Px4Gains | None = None) -> LawConstants:
         jx, jy, jz = _v3(nominal.inertia_kgm2)
         jr = float(nominal.rotor_inertia_kgm2)
         kr, kp, kq = _v3(nominal.rotational_damping)
         return cls(kind, _v3(g.Lambda), _v3(g.k_s), _v3(g.l_Omega), _v3(g.gamma_eta), _v3(g.sigma_eta),
                    1.0 / g.epsilon, float(g.eta_max), float(g.disturbance_max),
                    ((jy - jz) / jx, (jz - jx) / jy, (jx - jy) / jz), (jr / jx, jr / jy, 0.0),
-                   (kr / jx, kp / jy, kq / jz), _v3(nominal.input_matrix_B))
+                   (kr / jx, kp / jy, kq / jz), _v3(nominal.input_matrix_B),
+                   Px4Constants.of(px4 or Px4Gains(), nominal.motor.omega_max_radps))
 
 
 #: an attitude law's state. ``t_prev``: time of the last update, s (NaN before the first);
 #: ``p``: the observer state of eq. (35), valid when ``p_set`` is 1; ``eta_hat`` (34) and
 #: ``D_hat`` (35), rad/s^2; ``s``, ``e_omega``, ``tau_bar``: the last update's sliding
 #: variable, rate error and output, valid when ``ran`` is 1. The nominal law uses t_prev and
-#: the last-update fields only.
+#: the last-update fields only; ``integral`` .. ``rate_sp`` are the PX4-style law's
+#: (quadii.control.px4_attitude).
 LAW_STATE = RecordSpec("LawState", {"t_prev": 0, "p": 3, "p_set": 0, "eta_hat": 3, "D_hat": 3, "s": 3,
-                                    "e_omega": 3, "tau_bar": 3, "ran": 0})
+                                    "e_omega": 3, "tau_bar": 3, "ran": 0, "integral": 3, "rate_prev": 3,
+                                    "accel": 3, "sat_pos": 3, "sat_neg": 3, "rate_sp": 3})
 
 
 def new_law_state() -> Rec:
@@ -206,6 +214,7 @@ class AttitudeLaw(ABC):
 
     name = ""
     kind = LAW_DO
+    px4_gains = Px4Gains()              # (the PX4-style law's own; the others ignore them)
 
     def __init__(self, nominal: VehicleParams, gains: AttitudeGains) -> None:
         self.nominal = nominal
@@ -220,7 +229,7 @@ class AttitudeLaw(ABC):
     def gains(self, gains: AttitudeGains) -> None:
         """New gains from the next update on; the states (p, eta_hat, D_hat) are kept."""
         self._gains = gains
-        self.constants = LawConstants.of(self.kind, self.nominal, gains)
+        self.constants = LawConstants.of(self.kind, self.nominal, gains, self.px4_gains)
 
     def reset(self) -> None:
         clear_law_state(self.state)

@@ -100,7 +100,7 @@ class ControllerConfig:
 
 
 POSITION_LAWS = ("ii", "nominal")
-ATTITUDE_LAWS = ("do", "nominal")
+ATTITUDE_LAWS = ("do", "nominal", "px4")
 
 
 def _v3(values: tuple[float, ...]) -> Vec3:

@@ -34,6 +34,7 @@ def mix(collective: float, tau_bar: Vec3) -> Rotor4:
     )
 
 
+@jit
 def unmix(w: Rotor4) -> tuple[float, Vec3]:
     """(f_bar, tau_bar) of squared rotor speeds: M w."""
     w1, w2, w3, w4 = w
