@@ -17,7 +17,7 @@ from quadii.rotation import euler_from_quat
 
 
 def test_table1_derived_numbers(nominal: VehicleParams) -> None:
-    # DESIGN.md erratum 6/7: m/b = 1.348e5, hover about 0.48 of full throttle
+    # the paper's errata 6/7: m/b = 1.348e5, hover about 0.48 of full throttle
     assert nominal.mass_over_thrust == pytest.approx(1.348e5)
     assert nominal.thrust_to_normalized(nominal.hover_collective) == pytest.approx(0.4756, abs=1e-3)
     # B from eq. (7): sqrt(2)/2 b l / J_x
@@ -94,7 +94,7 @@ def test_first_order_motor_lag(nominal: VehicleParams) -> None:
     assert s.rotor_speeds[0] == pytest.approx(500.0 * (1 - math.exp(-1.0)), rel=1e-9)
     # commands beyond the rated speed are clamped
     for _ in range(2000):
-        s = dyn.step(s, (5000.0,) * 4, 1e-3)  # type: ignore[arg-type]
+        s = dyn.step(s, (5000.0, 5000.0, 5000.0, 5000.0), 1e-3)
     assert s.rotor_speeds[0] == pytest.approx(833.33, rel=1e-6)
 
 
@@ -141,3 +141,29 @@ def test_attitude_stays_unit_quaternion(phi: float, theta: float, psi: float) ->
     for _ in range(100):
         s = dyn.step(s, (600.0, 560.0, 580.0, 590.0), 1e-3)
     assert math.isclose(sum(q * q for q in s.attitude), 1.0, rel_tol=1e-12)
+
+
+def test_disturbances_are_eq_8_and_the_fans() -> None:
+    """DisturbanceModel.evaluate (the compiled disturbance_at) against eq. (8) written plainly:
+    d_i(t) = d_i0 + sum_k a_ik sin(w_ik t + q_ik), plus each fan between t_on and t_off."""
+    from quadii.model.disturbances import DisturbanceModel, Fan, Sinusoid, SumOfSinusoids
+
+    gust = SumOfSinusoids((1e-6, -2e-6, 0.0), (Sinusoid(0, 2e-5, 1.3, 0.3), Sinusoid(2, 1e-6, 0.7, 2.0),
+                                              Sinusoid(0, 5e-6, 4.0, -1.0)))
+    force = SumOfSinusoids((0.0, 0.0, 0.01), (Sinusoid(1, 0.01, 2.0, 0.0),))
+    fans = (Fan(0.5, 1.5, (3e-4, -3e-4, 0.0), (0.02, 0.0, 0.0)), Fan(1.0, 2.0, (0.0, 0.0, 1e-5)))
+    model = DisturbanceModel(gust, force, fans)
+    for t in np.linspace(0.0, 3.0, 61):
+        want_tq = np.array(gust.bias, dtype=float)
+        want_fo = np.array(force.bias, dtype=float)
+        for s in gust.terms:
+            want_tq[s.axis] += s.amplitude * math.sin(s.omega_radps * t + s.phase_rad)
+        for s in force.terms:
+            want_fo[s.axis] += s.amplitude * math.sin(s.omega_radps * t + s.phase_rad)
+        for fan in fans:
+            if fan.t_on_s <= t < fan.t_off_s:
+                want_tq += fan.torque_nm
+                want_fo += fan.force_n
+        tq, fo = model.evaluate(float(t))
+        assert np.allclose(tq, want_tq, rtol=1e-12, atol=1e-18) and np.allclose(fo, want_fo, rtol=1e-12)
+    assert DisturbanceModel().evaluate(1.0) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

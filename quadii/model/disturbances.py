@@ -47,12 +47,6 @@ class SumOfSinusoids:
     bias: Vec3 = ZERO3
     terms: tuple[Sinusoid, ...] = ()
 
-    def value(self, t: float) -> Vec3:
-        out = [self.bias[0], self.bias[1], self.bias[2]]
-        for term in self.terms:
-            out[term.axis] += term.amplitude * math.sin(term.omega_radps * t + term.phase_rad)
-        return (out[0], out[1], out[2])
-
 
 @dataclass(frozen=True, slots=True)
 class Fan:
@@ -62,9 +56,6 @@ class Fan:
     t_off_s: float
     torque_nm: Vec3 = ZERO3
     force_n: Vec3 = ZERO3
-
-    def active(self, t: float) -> bool:
-        return self.t_on_s <= t < self.t_off_s
 
 
 @dataclass(frozen=True, slots=True)

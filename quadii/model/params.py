@@ -2,7 +2,7 @@
 
 One parameter set feeds everything derived from the airframe: the mixer, the
 rigid-body model and the attitude controller's input matrix ``B`` / ``B_N``
-(erratum 2 of DESIGN.md: eq. (7) is X-configured with a sqrt(2)/2 factor while
+(erratum 2 of the paper: eq. (7) is X-configured with a sqrt(2)/2 factor while
 eq. (28) prints ``B = b l / J``; here both come from :attr:`roll_pitch_torque_factor`).
 
 The simulated world uses the *true* parameters; the controllers are built with
