@@ -2,7 +2,7 @@
 
 The 1 kHz vehicle loop (rigid-body dynamics, the onboard attitude laws, the mixer, the
 disturbances and sensors of the simulated world) is written once, as plain functions over
-the named records of :mod:`quadii.vehicle_records`. :func:`jit` is their decorator:
+the named records of :mod:`quadii.records`. :func:`jit` is their decorator:
 
 * with numba importable and ``QUADII_JIT`` not set to ``0``/``false``/``no``/``off``, it
   returns ``numba.njit(cache=True, error_model="numpy")`` of the function: compiled on first

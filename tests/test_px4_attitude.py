@@ -183,3 +183,18 @@ def test_selectable_by_name_in_a_scenario(tmp_path: Path) -> None:
     sc = load_scenario(tmp_path / "s.yaml")
     assert sc.controller.attitude_law == "px4"
     assert SimulatedWorld(sc).onboard.controller.name == "px4"
+
+
+def test_a_zero_setpoint_quaternion_is_an_error_not_a_command() -> None:
+    """Whoever hands the onboard loop a zero attitude gets a ControlError (the world keeps the
+    steps before), never NaN rotor commands."""
+    from quadii.errors import ControlError
+
+    world = SimulatedWorld(load_scenario(CONFIGS / "scenarios" / "paper-case1.yaml"), "px4")
+    world.motors_enabled = True
+    world.onboard.set_setpoint(AttitudeThrustSetpoint(0.0, (1.0, 0.0, 0.0, 0.0), ZERO, 0.5, 0.0))
+    world.advance(3)
+    world.onboard.setpoint = AttitudeThrustSetpoint(0.003, (0.0, 0.0, 0.0, 0.0), ZERO, 0.5, 0.0)
+    with pytest.raises(ControlError, match="non-finite rotor command"):
+        world.advance(2)
+    assert world.steps == 3 and all(math.isfinite(w) for w in world.omega_cmd)

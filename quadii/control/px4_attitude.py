@@ -63,7 +63,10 @@ Rotor4 = tuple[float, float, float, float]
 
 @jit
 def _normalized(q: Quat) -> Quat:
+    """q / |q|; all NaN for a zero quaternion (the output check then rejects the step)."""
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if not n > 0.0:
+        return (math.nan, math.nan, math.nan, math.nan)
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
