@@ -35,7 +35,9 @@ F = TypeVar("F", bound=Callable[..., Any])
 _PACKAGE = Path(__file__).resolve().parent
 
 #: the modules (relative to the package) whose functions make up the compiled vehicle loop
+#: (link/frames.py: the angle wrap, shared with the link's frame conversions)
 SOURCES = (
+    "../link/frames.py",
     "rotation.py", "model/dynamics.py", "model/mixer.py", "model/disturbances.py",
     "model/sensing.py", "control/attitude_law.py", "control/do_attitude.py",
     "control/nominal_attitude.py", "control/px4_attitude.py", "onboard.py",
@@ -94,7 +96,7 @@ def jit(fn: F) -> F:
     if _NUMBA is None:
         return fn
     path = Path(fn.__code__.co_filename).resolve()
-    if not any(path == _PACKAGE / rel for rel in SOURCES):
+    if not any(path == (_PACKAGE / rel).resolve() for rel in SOURCES):
         raise RuntimeError(f"quadii.jit: {fn.__qualname__} is in {path}: expected a module "
                            f"listed in quadii.jit.SOURCES (the cache key)")
     config = _NUMBA.config
