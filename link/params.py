@@ -39,8 +39,8 @@ import struct
 from collections import deque
 from dataclasses import dataclass
 
-from link.messages import Message, ParamRequestRead, ParamSet, ParamValue, Received
 from link.errors import ConfigError, ProtocolError
+from link.messages import Message, ParamRequestRead, ParamSet, ParamValue, Received
 
 __all__ = [
     "MAV_PARAM_TYPE_INT8",

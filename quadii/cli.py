@@ -261,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--read-every", type=int, default=REALTIME_CHUNK_STEPS, metavar="STEPS",
                      help=f"real time: read the link every this many physics steps (default {REALTIME_CHUNK_STEPS}: "
                           "4 ms at 1 kHz; 1: every step, at about twice the CPU)")
-    veh.add_argument("--attitude-law", choices=["do", "nominal"], help="onboard law (default: the scenario's)")
+    veh.add_argument("--attitude-law", choices=["do", "nominal", "px4"], help="onboard law (default: the scenario's)")
     veh.add_argument("--autopilot", choices=["px4", "ardupilot"],
                      help="who the vehicle acts as (default: the scenario's autopilot:, else px4): PX4 modes and "
                           "COM_OF_LOSS_T, or ArduPilot Copter modes, GUID_OPTIONS (climb-rate thrust) and GUID_TIMEOUT")
