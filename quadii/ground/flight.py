@@ -48,6 +48,7 @@ from quadii.ground.failsafes import (
     FailsafeAction,
     FailsafeKind,
     FlightContext,
+    VehicleLost,
     first_fired,
 )
 from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
@@ -443,6 +444,10 @@ class FlightDirector(FlightView):
         elif phase is Phase.STREAM:
             self._stream_step(now)
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
+            lost = VehicleLost().check(self._context(now))
+            if lost is not None:        # armed on the ground or disarming: nobody answers any more
+                self._apply(lost, now)
+                return
             self._change_results(now)
             if self.phase is Phase.DISARM and self.link.modes is not None:
                 self._disarm_news(now, self._disarm.wait(self.link.modes, now, self.armed))

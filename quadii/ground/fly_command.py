@@ -117,6 +117,10 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                      help="with --sim: the simulated world (vehicle, disturbances, sensors)")
     fly.add_argument("--lockstep", action="store_true",
                      help="with --sim: lockstep simulation (as fast as the two sides exchange messages)")
+    fly.add_argument("--sim-attitude-law", choices=("do", "nominal", "px4"), default=None,
+                     help="with --sim: the simulated vehicle's onboard attitude law: do (the paper's DO law), "
+                          "nominal (eq. 32) or px4 (PX4's attitude and rate controller); default: the one that "
+                          "goes with --controller")
     fly.add_argument("--sim-autopilot", choices=("px4", "ardupilot"), default=None,
                      help="with --sim: the simulated vehicle's autopilot (quadii sim --autopilot; default: the "
                           "scenario's, px4). As ardupilot, quadii sets GUID_OPTIONS bit 3 (thrust as thrust)")
@@ -330,8 +334,8 @@ def run_fly(args: argparse.Namespace) -> int:
         parse_fault_overrides(args.sim_fault, sim_scenario.link_faults, source="--sim-fault")
     elif args.sim_fault:
         raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
-    elif args.sim_autopilot:
-        raise ConfigError("--sim-autopilot: only with --sim (it says which autopilot the simulated vehicle is)")
+    elif args.sim_autopilot or args.sim_attitude_law:
+        raise ConfigError("--sim-autopilot, --sim-attitude-law: only with --sim (they describe the simulated vehicle)")
     if args.sim:
         # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
         config = replace(config, allow_set_guid_options=True)
@@ -342,7 +346,7 @@ def run_fly(args: argparse.Namespace) -> int:
             stack.callback(reserved.release)
         # the paper's comparison pairs eq. (47) with the onboard eq. (32): with --sim the simulated
         # firmware runs the attitude law that goes with --controller
-        sim_attitude = "nominal" if args.controller == "nominal" else None
+        sim_attitude = args.sim_attitude_law or ("nominal" if args.controller == "nominal" else None)
         conn = stack.enter_context(simulated_vehicle(
             args.sim_scenario, args.lockstep, sim_attitude, args.sim_fault,
             signing.key if signing is not None else None, config.vehicle_system_id,
