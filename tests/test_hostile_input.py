@@ -128,11 +128,13 @@ def test_a_drifting_spoofed_stream_is_caught_before_it_pushes_the_vehicle_out(mo
     assert outcome is Outcome.FAILSAFE_LANDED, events[-12:]
     assert not armed
     assert not director.telemetry_trusted or director.stats.telemetry_glitches > 0, director.rejections
-    # the true vehicle: inside the fence, and never pushed far from where the attack began
+    # the true vehicle: inside the fence, and never pushed far from where the attack began (the
+    # old ground followed the spoofed stream 3 m out of the box; what remains here is the blind
+    # descent's drift at the speed the vehicle had, up to ~0.35 m/s on case 1, for its ~5 s)
     start = path[0]
     worst = max(math.hypot(p[0] - start[0], p[1] - start[1]) for p in path)
     assert all(_inside_fence(p, director.config) for p in path)
-    assert worst < 1.5, (worst, director.rejections, events[-12:])
+    assert worst < 2.5, (worst, director.rejections, events[-12:])
 
 
 def test_a_blind_descent_ends_disarmed() -> None:
