@@ -178,3 +178,17 @@ def test_the_kill_switch_says_where_the_motors_were_killed() -> None:
     assert director.outcome is Outcome.KILLED, texts
     assert any("motors killed in the air at 1.0 m" in t for t in texts), texts
     assert not vehicle.armed
+
+
+def test_a_check_only_flight_runs_the_preflight_and_never_arms() -> None:
+    director, vehicle = _director(), ScriptedPx4()
+    director.check_only = True
+    fly_scripted(director, vehicle, max_s=30.0)
+    assert director.outcome is Outcome.COMPLETED and director.phase is Phase.DONE
+    assert [p for p, _, _ in director.record.phases] == ["connect", "preflight", "done"]
+    assert not any(cmd == 400 for _, cmd, _ in vehicle.commands)      # no arm request at all
+    director, vehicle = _director(replace(FAST, battery_min_v=4.2)), ScriptedPx4()
+    director.check_only = True
+    fly_scripted(director, vehicle, max_s=30.0)
+    assert director.outcome is Outcome.PREFLIGHT_FAILED
+    assert any("battery 4.00 V below 4.20 V" in t for t in _texts(director))

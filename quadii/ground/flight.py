@@ -126,6 +126,8 @@ class FlightDirector(FlightView):
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
         self.mb_true: float | None = None
+        #: ``quadii fly --check``: connect and run every preflight check, then end; never arm
+        self.check_only = False
 
     # ================================================================== events and phases
     def _event(self, now: float, kind: str, text: str) -> None:
@@ -437,6 +439,10 @@ class FlightDirector(FlightView):
                 problems = self._preflight_problems(now)
                 if problems:
                     self._fail(Outcome.PREFLIGHT_FAILED, now, "preflight failed: " + "; ".join(problems))
+                elif self.check_only:
+                    self.outcome = Outcome.COMPLETED
+                    self._event(now, "info", "preflight checks passed; a check only: not arming")
+                    self._go(Trigger.ENDED, now, "preflight checks passed (check only)")
                 else:
                     self._event(now, "info", "preflight checks passed")
                     self.state.streamed_since = None
