@@ -34,34 +34,38 @@ from __future__ import annotations
 import atexit
 import contextlib
 import itertools
-import json
 import logging
 import math
 import os
 import queue
-import shlex
-import sys
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, Literal, Protocol, cast
+from typing import IO, Any, Literal, cast
 
-import mcap
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
 from quadii import __version__ as quadii_version
 from quadii.flightlog.errors import LogError
-from quadii.flightlog.float32 import float32_text
+from quadii.flightlog.json_payload import PayloadEncoder
+from quadii.flightlog.metadata import (
+    LOG_FORMAT,
+    MetadataArg,
+    default_quadii_record,
+    flight_metadata,
+    mcap_version,
+    metadata_value,
+    normalize_metadata,
+)
+from quadii.flightlog.sink import BinarySink, Opener, fsync_sink, open_log_file
 from quadii.flightlog.topics import (
     FLOAT32_FIELDS_KEY,
     FOXGLOVE_LEVEL_WARNING,
-    FULL_PRECISION_KEY,
     LOG_STATS_TOPIC,
     LOG_TOPIC,
     MESSAGE_ENCODING,
@@ -74,32 +78,6 @@ __all__ = ["LOG_FORMAT", "BinarySink", "FlightLogWriter", "LogStats", "Opener", 
 
 logger = logging.getLogger(__name__)
 
-#: Value of the ``format`` key of the ``quadii`` metadata record. Format 2 (quadii 0.1.0 after
-#: format 1): float32 fields with float32's digits (:mod:`quadii.flightlog.float32`), raw frames
-#: without ``wall_time_s``, ``msg_name`` and ``len`` (the log time, ``msg_id`` and the bytes say
-#: them); the readers read both.
-LOG_FORMAT = "quadii-flightlog/2"
-
-
-
-class BinarySink(Protocol):
-    """What the writer needs of its file (a binary file object has it; tests inject others).
-
-    ``fileno()`` is optional: without it there is no ``os.fsync``.
-    """
-
-    def write(self, data: bytes, /) -> int: ...
-
-    def flush(self) -> None: ...
-
-    def tell(self) -> int: ...
-
-    def close(self) -> None: ...
-
-
-Opener = Callable[[Path], BinarySink]
-MetadataArg = Mapping[str, "str | Mapping[str, Any]"]
-
 # queue item kinds
 _MSG = 0
 _FRAME = 1
@@ -107,7 +85,6 @@ _META = 2
 _STOP = 3
 
 _DROP_WARNING_INTERVAL_S = 5.0
-_MAX_DEPTH = 32
 _SEQ_MASK = 0xFFFFFFFF
 _FLUSH_AIM = 0.9  # the flush timer runs at 0.9 x flush_interval_s
 _U64_MAX = 2**64 - 1
@@ -119,6 +96,7 @@ def _close_live_writers() -> None:
     """At interpreter exit, close writers still open (the thread is a daemon)."""
     for writer in list(_LIVE):
         writer.close(timeout_s=5.0)
+
 
 try:  # mcap >= 1.6 has Writer.flush() (finish the open chunk); older ones: write unchunked
     _HAS_CHUNK_FLUSH = callable(McapWriter.flush)
@@ -163,121 +141,6 @@ class LogStats:
     writer_cpu_s: float
     error: str | None
     closed: bool
-
-
-def _default(o: object) -> Any:
-    """JSON fallback: bytes -> base64, numpy arrays/scalars -> Python values."""
-    if isinstance(o, (bytes, bytearray, memoryview)):
-        import base64
-
-        return base64.b64encode(bytes(o)).decode("ascii")
-    tolist = getattr(o, "tolist", None)
-    if callable(tolist):
-        return tolist()
-    raise TypeError(f"{type(o).__name__} is not JSON serializable")
-
-
-def _float32_json(value: Any, nonfinite: list[int]) -> str | None:
-    """JSON of a float32 field's value (a float or a list/tuple of floats); None if not all float32."""
-    tolist = getattr(value, "tolist", None)
-    if callable(tolist) and not isinstance(value, (float, list, tuple)):
-        value = tolist()                # numpy arrays and scalars, as the plain encoder takes them
-    if value is None:
-        return "null"
-    if type(value) is float:
-        if not math.isfinite(value):
-            nonfinite[0] += 1
-            return "null"
-        return float32_text(value)
-    if isinstance(value, (list, tuple)):
-        items = []
-        for x in value:
-            text = _float32_json(x, nonfinite) if x is None or type(x) is float else None
-            if text is None:
-                return None
-            items.append(text)
-        return "[" + ",".join(items) + "]"
-    return None
-
-
-def _sanitize(o: Any, counter: list[int], depth: int = 0) -> Any:
-    """``o`` with every non-finite float replaced by ``None`` (counted in ``counter[0]``)."""
-    if depth > _MAX_DEPTH:
-        raise ValueError("payload nested too deeply (circular?)")
-    if isinstance(o, float):
-        if math.isfinite(o):
-            return o
-        counter[0] += 1
-        return None
-    if o is None or isinstance(o, (str, int)):
-        return o
-    if isinstance(o, Mapping):
-        return {k: _sanitize(v, counter, depth + 1) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_sanitize(v, counter, depth + 1) for v in o]
-    if isinstance(o, (bytes, bytearray, memoryview)):
-        return o
-    tolist = getattr(o, "tolist", None)
-    if callable(tolist):
-        return _sanitize(tolist(), counter, depth + 1)
-    return o
-
-
-def _metadata_value(v: Any) -> str:
-    if isinstance(v, str):
-        return v
-    return json.dumps(v, default=str, ensure_ascii=False)
-
-
-def _iso(ns: int) -> str:
-    return datetime.fromtimestamp(ns / 1e9, tz=timezone.utc).isoformat(timespec="milliseconds")
-
-
-def flight_metadata(
-    *,
-    vehicle_name: str,
-    controller_law: str,
-    config: Mapping[str, str] | None = None,
-    command_line: Iterable[str] | None = None,
-    extra: Mapping[str, Mapping[str, Any]] | None = None,
-    **quadii_fields: Any,
-) -> dict[str, dict[str, str]]:
-    """The metadata records of a flight, for ``FlightLogWriter(metadata=...)``.
-
-    Args:
-        vehicle_name: the vehicle's name (also in the file name).
-        controller_law: e.g. ``"ii+do"`` or ``"nominal"``.
-        config: the resolved configuration as YAML texts, e.g.
-            ``{"vehicle": ..., "controller": ..., "trajectory": ..., "scenario": ...}``;
-            becomes the ``config`` record.
-        command_line: the command line (default ``sys.argv``).
-        extra: further records, name -> key/value mapping.
-        **quadii_fields: further keys of the ``quadii`` record (values made strings).
-
-    The writer adds the software version, start time, clocks and frames to ``quadii``.
-    """
-    argv = list(sys.argv if command_line is None else command_line)
-    records: dict[str, dict[str, str]] = {
-        "quadii": {"vehicle": vehicle_name, "controller_law": controller_law,
-                   "command_line": shlex.join(argv),
-                   **{k: _metadata_value(v) for k, v in quadii_fields.items()}},
-    }
-    if config:
-        records["config"] = {k: _metadata_value(v) for k, v in config.items()}
-    for name, rec in (extra or {}).items():
-        records[name] = {k: _metadata_value(v) for k, v in rec.items()}
-    return records
-
-
-def _normalize_metadata(metadata: MetadataArg | None) -> dict[str, dict[str, str]]:
-    """Flat string values go into the ``quadii`` record; mapping values are records."""
-    out: dict[str, dict[str, str]] = {"quadii": {}}
-    for key, value in (metadata or {}).items():
-        if isinstance(value, Mapping):
-            out.setdefault(str(key), {}).update({str(k): _metadata_value(v) for k, v in value.items()})
-        else:
-            out["quadii"][str(key)] = _metadata_value(value)
-    return out
 
 
 class FlightLogWriter:
@@ -348,10 +211,7 @@ class FlightLogWriter:
         on_error: Callable[[str], None] | None = None,
         message_indexes: bool = True,
     ) -> None:
-        if queue_size < 1:
-            raise ValueError(f"queue_size = {queue_size}: expected >= 1")
-        if not flush_interval_s > 0:
-            raise ValueError(f"flush_interval_s = {flush_interval_s}: expected > 0 (s)")
+        _check_intervals(queue_size, flush_interval_s)
         self.path = Path(path)
         self._on_error = on_error
         self._topics = topics
@@ -362,8 +222,21 @@ class FlightLogWriter:
         self._chunked = _HAS_CHUNK_FLUSH if chunked is None else chunked
         if self._chunked and not _HAS_CHUNK_FLUSH:
             raise ValueError("chunked=True needs mcap >= 1.6 (Writer.flush())")
+        self._init_caller_state(queue_size)
+        self._init_writer_state()
 
-        # caller-side state (guarded by _lock where several threads may touch it)
+        start_ns = int(clock())
+        self._stream = open_log_file(self.path, create_dirs, overwrite, opener)
+        self._start_file(metadata, start_ns, compression, message_indexes)
+        self._last_flush_mono = time.monotonic()
+        self._last_fsync_mono = self._last_flush_mono
+        self._last_stats_mono = self._last_flush_mono
+        self._thread = threading.Thread(target=self._run, name=f"flightlog:{self.path.name}", daemon=True)
+        self._thread.start()
+        _LIVE.add(self)
+
+    def _init_caller_state(self, queue_size: int) -> None:
+        """The queue and the counters callers touch (guarded by ``_lock`` where several threads may)."""
         self._queue: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=queue_size)
         self._seq = itertools.count()
         self._lock = threading.Lock()
@@ -377,12 +250,12 @@ class FlightLogWriter:
         self._close_lock = threading.Lock()
         self._close_done = False
 
-        # writer-thread state
+    def _init_writer_state(self) -> None:
+        """The counters and MCAP registrations only the writer thread changes."""
         self._written = 0
         self._pending = 0
         self._drop_invalid = 0
         self._drop_error = 0
-        self._nonfinite = 0
         self._bytes = 0
         self._flushes = 0
         self._last_flush_wall: float | None = None
@@ -392,12 +265,15 @@ class FlightLogWriter:
         self._channels: dict[str, int] = {}
         self._schemas: dict[tuple[str, bytes], int] = {}
         self._invalid_topics: set[str] = set()
-        self._encode = json.JSONEncoder(
-            allow_nan=False, ensure_ascii=False, separators=(",", ":"), default=_default
-        ).encode
+        self._payloads = PayloadEncoder()
 
-        start_ns = int(clock())
-        self._stream = self._open(self.path, create_dirs, overwrite, opener)
+    def _start_file(self, metadata: MetadataArg | None, start_ns: int,
+                    compression: Literal["zstd", "lz4", "none"], message_indexes: bool) -> None:
+        """Write the MCAP header and the metadata records, and flush them to the file.
+
+        Raises:
+            LogError: they cannot be written (the file is closed again).
+        """
         try:
             self._mcap = McapWriter(
                 cast(IO[bytes], self._stream),
@@ -407,9 +283,9 @@ class FlightLogWriter:
                 index_types=IndexType.ALL if message_indexes else IndexType.ALL & ~IndexType.MESSAGE,
             )
             self._mcap_flush: Callable[[], object] = getattr(self._mcap, "flush", self._stream.flush)
-            self._mcap.start(profile="", library=f"quadii/{quadii_version} mcap-python/{_mcap_version()}")
-            records = _normalize_metadata(metadata)
-            records["quadii"] = {**self._default_quadii_record(start_ns), **records["quadii"]}
+            self._mcap.start(profile="", library=f"quadii/{quadii_version} mcap-python/{mcap_version()}")
+            records = normalize_metadata(metadata)
+            records["quadii"] = {**default_quadii_record(start_ns, self._flush_interval), **records["quadii"]}
             for name, data in records.items():
                 self._mcap.add_metadata(name, data)
             self._stream.flush()
@@ -419,12 +295,6 @@ class FlightLogWriter:
                 self._stream.close()
             reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
             raise LogError(f"cannot write the flight log {self.path}: {reason}") from err
-        self._last_flush_mono = time.monotonic()
-        self._last_fsync_mono = self._last_flush_mono
-        self._last_stats_mono = self._last_flush_mono
-        self._thread = threading.Thread(target=self._run, name=f"flightlog:{self.path.name}", daemon=True)
-        self._thread.start()
-        _LIVE.add(self)
 
     # ------------------------------------------------------------------ caller side
 
@@ -490,7 +360,7 @@ class FlightLogWriter:
 
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> bool:
         """Queue a further metadata record (e.g. a flight summary at the end); never blocks."""
-        return self._put((_META, name, 0, 0, {str(k): _metadata_value(v) for k, v in data.items()}))
+        return self._put((_META, name, 0, 0, {str(k): metadata_value(v) for k, v in data.items()}))
 
     def _put(self, item: tuple[Any, ...]) -> bool:
         if self._closed or self._failed:
@@ -534,7 +404,7 @@ class FlightLogWriter:
             dropped_invalid=invalid,
             dropped_error=error,
             dropped_closed=closed,
-            nonfinite=self._nonfinite,
+            nonfinite=self._payloads.nonfinite,
             queued=self._queue.qsize(),
             bytes=self._bytes,
             flushes=self._flushes,
@@ -606,48 +476,6 @@ class FlightLogWriter:
     ) -> None:
         self.close()
 
-    # ------------------------------------------------------------------ set-up
-
-    @staticmethod
-    def _open(path: Path, create_dirs: bool, overwrite: bool, opener: Opener | None) -> BinarySink:
-        parent = path.parent
-        if not parent.is_dir():
-            if parent.exists():
-                raise LogError(f"cannot create the flight log {path}: {parent} is not a directory")
-            if not create_dirs:
-                raise LogError(f"cannot create the flight log {path}: directory {parent} does not exist")
-            try:
-                parent.mkdir(parents=True, exist_ok=True)
-            except OSError as err:
-                raise LogError(f"cannot create the log directory {parent}: {err.strerror or err}") from err
-        try:
-            if opener is not None:
-                return opener(path)
-            return open(path, "wb" if overwrite else "xb")
-        except FileExistsError as err:
-            raise LogError(f"cannot create the flight log {path}: the file exists "
-                           "(refusing to overwrite a log)") from err
-        except OSError as err:
-            raise LogError(f"cannot create the flight log {path}: {err.strerror or err}") from err
-
-    def _default_quadii_record(self, start_ns: int) -> dict[str, str]:
-        return {
-            "format": LOG_FORMAT,
-            "software_version": quadii_version,
-            "start_time_utc": _iso(start_ns),
-            "start_time_ns": str(start_ns),
-            "log_time_clock": "ground wall clock, ns since the Unix epoch (log_time = publish_time)",
-            "payload_time": "t_s: vehicle time, s (telemetry timestamps)",
-            "frames": "world ENU, body FLU, quaternions [w,x,y,z] body->world, Euler Z-Y-X, SI units",
-            "float32_fields": "numbers of a channel's float32_fields (channel metadata) are float32's "
-                              "shortest digits: round them through float32 to get the values as flown, "
-                              f"unless the message has {FULL_PRECISION_KEY}",
-            "raw_frames": "receive/send time = log_time; msg_name from msg_id; length from data_b64",
-            "flush_interval_s": repr(self._flush_interval),
-            "python": sys.version.split()[0],
-            "mcap_python": _mcap_version(),
-        }
-
     # ------------------------------------------------------------------ writer thread
 
     def _run(self) -> None:
@@ -703,19 +531,8 @@ class FlightLogWriter:
             return
         spec = self._topics[topic]
         try:
-            text = self._encode_float32(payload, spec.float32_fields) if spec.float32_fields else None
-            data = (text if text is not None else self._encode(payload)).encode("utf-8", "replace")
-        except ValueError:  # NaN or inf (or a circular payload)
-            counter = [0]
-            # written with float64 digits: a float32 topic's message must then say so
-            plain = {**payload, FULL_PRECISION_KEY: True} if spec.float32_fields else payload
-            try:
-                data = self._encode(_sanitize(plain, counter)).encode("utf-8", "replace")
-            except (TypeError, ValueError) as err:
-                self._invalid(topic, err)
-                return
-            self._nonfinite += counter[0]
-        except TypeError as err:
+            data = self._payloads.payload_bytes(payload, spec.float32_fields)
+        except (TypeError, ValueError) as err:
             self._invalid(topic, err)
             return
         channel = self._channels.get(topic)
@@ -725,40 +542,6 @@ class FlightLogWriter:
         self._pending += 1
         if spec.log_line is not None:
             self._mirror(spec, topic, log_time, payload)
-
-    def _encode_float32(self, payload: Mapping[str, Any], fields: tuple[str, ...]) -> str | None:
-        """JSON of a payload with its float32 fields in float32's digits (:mod:`~quadii.flightlog.float32`).
-
-        None when a float32 field holds anything but floats that are float32 (and ``None``):
-        the caller then writes the payload as usual, marked with ``FULL_PRECISION_KEY`` so that
-        no reader rounds it. Non-finite numbers become ``null`` and are counted.
-        """
-        encode = self._encode
-        parts = []
-        nonfinite = [0]
-        for key, value in payload.items():
-            if key in fields:
-                text = _float32_json(value, nonfinite)
-                if text is None:
-                    return self._encode_full_precision(payload)
-            else:
-                try:
-                    text = encode(value)
-                except ValueError:          # NaN or inf: null, counted
-                    text = encode(_sanitize(value, nonfinite))
-            parts.append(f"{encode(str(key))}:{text}")
-        self._nonfinite += nonfinite[0]
-        return "{" + ",".join(parts) + "}"
-
-    def _encode_full_precision(self, payload: Mapping[str, Any]) -> str:
-        marked = {**payload, FULL_PRECISION_KEY: True}
-        try:
-            return self._encode(marked)
-        except ValueError:
-            counter = [0]
-            text = self._encode(_sanitize(marked, counter))
-            self._nonfinite += counter[0]
-            return text
 
     def _mirror(self, spec: TopicSpec, topic: str, log_time: int, payload: Mapping[str, Any]) -> None:
         try:
@@ -774,7 +557,7 @@ class FlightLogWriter:
         payload = {"timestamp": {"sec": log_time // 1_000_000_000, "nsec": log_time % 1_000_000_000},
                    "level": level, "message": text, "name": name, "file": "", "line": 0}
         channel = self._channels.get(LOG_TOPIC) or self._register(LOG_TOPIC)
-        self._mcap.add_message(channel, log_time, self._encode(payload).encode("utf-8"), log_time, 0)
+        self._mcap.add_message(channel, log_time, self._payloads.encode(payload).encode("utf-8"), log_time, 0)
         self._pending += 1
 
     def _register(self, topic: str) -> int:
@@ -809,7 +592,7 @@ class FlightLogWriter:
             self._flush(now)
             if self._fsync_interval is not None and now - self._last_fsync_mono >= self._fsync_interval:
                 self._last_fsync_mono = now
-                self._fsync()
+                fsync_sink(self._stream)
         except Exception as err:
             self._fail(err)
 
@@ -836,16 +619,6 @@ class FlightLogWriter:
         self._last_flush_wall = time.time()
         self._bytes = self._stream.tell()
         self._cpu_s = time.thread_time()
-
-    def _fsync(self) -> None:
-        fileno = getattr(self._stream, "fileno", None)
-        if fileno is None:
-            return
-        try:
-            fd = fileno()
-        except (OSError, ValueError):  # not a real file
-            return
-        os.fsync(fd)
 
     def _fail(self, err: Exception) -> None:
         """Stop logging after a write error: count what is lost, report once."""
@@ -881,17 +654,15 @@ class FlightLogWriter:
             self._flushes += 1
             self._bytes = self._stream.tell()
             self._last_flush_wall = time.time()
-            self._fsync()
+            fsync_sink(self._stream)
             self._stream.close()
         except Exception as err:
             self._fail(err)
         self._cpu_s = time.thread_time()
 
 
-def _mcap_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("mcap")
-    except Exception:  # pragma: no cover - metadata missing
-        return str(getattr(mcap, "__version__", "unknown"))
+def _check_intervals(queue_size: int, flush_interval_s: float) -> None:
+    if queue_size < 1:
+        raise ValueError(f"queue_size = {queue_size}: expected >= 1")
+    if not flush_interval_s > 0:
+        raise ValueError(f"flush_interval_s = {flush_interval_s}: expected > 0 (s)")
