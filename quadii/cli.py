@@ -260,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="advance only when the ground answers each telemetry frame (tests)")
     veh.add_argument("--read-every", type=int, default=REALTIME_CHUNK_STEPS, metavar="STEPS",
                      help=f"real time: read the link every this many physics steps (default {REALTIME_CHUNK_STEPS}: "
-                          "4 ms at 1 kHz; 1: every step, at about twice the CPU)")
+                          "4 ms at 1 kHz; 1: every step, at more CPU)")
     veh.add_argument("--attitude-law", choices=["do", "nominal", "px4"], help="onboard law (default: the scenario's)")
     veh.add_argument("--autopilot", choices=["px4", "ardupilot"],
                      help="who the vehicle acts as (default: the scenario's autopilot:, else px4): PX4 modes and "

@@ -225,7 +225,7 @@ def test_estimate_out_of_bounds_switches_to_nominal() -> None:
 
 
 def test_sim_refuses_offboard_before_a_second_of_setpoints() -> None:
-    """PX4's rule (DESIGN.md): OFFBOARD needs setpoints at >= 2 Hz for more than 1 s first."""
+    """PX4's rule (docs/safety.md): OFFBOARD needs setpoints at >= 2 Hz for more than 1 s first."""
     from link.messages import CommandLong, MavResult, Received, SetAttitudeTarget
     from quadii.sim.world import SimulatedWorld
     from quadii.simvehicle.autopilot import SimAutopilot

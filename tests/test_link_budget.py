@@ -1,4 +1,4 @@
-"""Link budget numbers from DESIGN.md ("MAVLink facts")."""
+"""Link budget numbers (docs/configuration.md, "Link budget": frame sizes and rates of MAVLink 2)."""
 
 from __future__ import annotations
 

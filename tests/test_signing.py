@@ -196,7 +196,7 @@ def test_mavlink1_frames_count_as_unsigned() -> None:
 
 
 def test_signing_survives_what_drops_it_in_mavutil() -> None:
-    """DESIGN.md's trap: mavutil's automatic MAVLink 1 -> 2 switch re-creates its MAVLink object
+    """A trap of mavutil: its automatic MAVLink 1 -> 2 switch re-creates its MAVLink object
     and loses the signing setup. The codec is MAVLink 2 from the start and never switches:
     after v1 and v2 traffic in both directions every frame it sends is still signed."""
     t = [NOW]

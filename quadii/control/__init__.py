@@ -1,7 +1,7 @@
 """Controllers of the paper, as pure objects (no I/O; time is an argument).
 
 * :class:`~quadii.control.ii_position.IIAdaptivePositionController`: I&I adaptive position law,
-  eqs. (14)-(19) with DESIGN.md errata 3-5 (ground side).
+  eqs. (14)-(19) with errata 3-5 of docs/paper-as-implemented.md (ground side).
 * :class:`~quadii.control.nominal_position.NominalPositionController`: eq. (47) (ground side).
 * :class:`~quadii.control.setpoint.ThrustAttitudeMapper`: u -> collective, attitude (eq. 13), Omega_d.
 * :class:`~quadii.control.do_attitude.DOAttitudeController`: DO-based robust adaptive attitude

@@ -69,10 +69,10 @@ def _stdlib_bulk(blob: bytes) -> Any:
 
 
 def _bulk_decoder() -> Callable[[bytes], Any]:
-    """UTF-8 JSON bytes -> object for a batch of messages: orjson when installed (a dependency),
-    ~2.8x faster than the standard library on a log's float-heavy messages and the same values
-    (both parse numbers correctly rounded: the replay stays bit for bit; tests/test_replay.py),
-    else the standard library's decoder."""
+    """UTF-8 JSON bytes -> object for a batch of messages: orjson when installed (a dependency;
+    faster than the standard library on a log's float-heavy messages, docs/benchmarks.md) and the
+    same values (both parse numbers correctly rounded: the replay stays bit for bit;
+    tests/test_replay.py), else the standard library's decoder."""
     try:
         import orjson
     except ImportError:
@@ -94,11 +94,10 @@ class _IndexMismatchError(Exception):
 def gc_paused() -> Iterator[None]:
     """No automatic cyclic garbage collection inside the block (restored after it, nesting allowed).
 
-    Decoding a long log allocates dicts and lists that all stay alive (850,000 of them for the
-    replay topics of a 10-minute log): every 700 allocations the collector would scan the young
-    ones and, again and again, the growing older generations, for nothing (JSON payloads hold no
-    reference cycles). Pausing it made that read 25-45 % faster (measured, 4 runs on the shared
-    2-core machine). Reference counting still frees memory.
+    Decoding a long log allocates hundreds of thousands of dicts and lists that all stay alive:
+    every 700 allocations the collector would scan the young ones and, again and again, the
+    growing older generations, for nothing (JSON payloads hold no reference cycles). Pausing it
+    makes that read markedly faster (docs/benchmarks.md). Reference counting still frees memory.
     """
     was_enabled = gc.isenabled()
     gc.disable()

@@ -69,8 +69,9 @@ def sensing_from_config(node: ConfigNode) -> SensingParams:
 class GaussianNoise:
     """Zero-mean Gaussian 3-vectors with standard deviation ``sigma``, drawn in blocks.
 
-    Drawing 1024 samples at once from the injected generator is ~50x cheaper per
-    sample than one ``rng.normal(size=3)`` call at 1 kHz, and just as reproducible.
+    Samples are drawn 1024 at a time from the injected generator: far cheaper per sample
+    than one ``rng.normal(size=3)`` call at 1 kHz (docs/benchmarks.md), and just as
+    reproducible.
     ``array`` is the current block and ``cursor[0]`` the samples of it used so far: the
     compiled vehicle loop (:mod:`quadii.sim.kernel`) reads both and advances the cursor itself.
     """

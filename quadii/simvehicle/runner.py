@@ -14,8 +14,8 @@ Two clocks:
 In real time the vehicle reads the link every :data:`REALTIME_CHUNK_STEPS` physics steps
 (4 ms, 250 Hz) and runs the steps in between in one call, stopping before any step with
 telemetry due: a setpoint is applied at most 4 ms after it arrived, telemetry leaves at its
-own step. Reading it every step costs about 1.4x the CPU (``benchmarks/bench_sim_realtime.py``:
-0.13 vs 0.09 of a core over a flight), which several simulated vehicles on one machine (the
+own step. Reading it every step costs markedly more CPU (``benchmarks/bench_sim_realtime.py``;
+the figures are in docs/benchmarks.md), which several simulated vehicles on one machine (the
 test suite's fault matrix) could not afford.
 
 The answer to the telemetry of step k is applied before step k is integrated,

@@ -22,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from quadii.flightlog import LogError
+from quadii.flightlog import FlightLogData, LogError
 from quadii.flightlog.fastread import fast_read_log
 from quadii.rotation import euler_from_quat
 
@@ -307,6 +307,51 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
             (no take-off phase and no motion).
     """
     p = Path(path)
+    log = _read_plot_topics(p)
+    position_all = _position_or_fail(p, log)
+    phases = _events(log.payloads(PHASE), "phase", ["reason"])
+    t0, t0_source = _time_origin(p, phases, position_all)
+
+    meta_q = log.metadata.get("quadii", {})
+    meta_sim = log.metadata.get("simulation", {})
+    meta_cfg = log.metadata.get("config", {})
+    controller_payloads = log.payloads(CONTROLLER)
+    first_law, law_changes = _law_changes(controller_payloads)
+    setpoint = _series(_with_euler(log.payloads(SETPOINT)),
+                       [("euler_rad", 3), ("thrust", 1), ("collective_rad2ps2", 1)])
+    controller = _series(controller_payloads, [("mb_estimate", 1), ("u", 3)])
+    estimates = _series(log.payloads(ESTIMATES), [("d_hat", 3), ("eta_hat", 3)])
+    return FlightData(
+        path=p,
+        stem=p.name[:-5] if p.name.endswith(".mcap") else p.name,
+        law=meta_q.get("controller_law") or first_law or "?",
+        attitude_law=meta_q.get("attitude_law", ""),
+        t0=t0,
+        t0_source=t0_source,
+        t_end=float(np.nanmax(position_all.t)),
+        position=Series(position_all.t, position_all.v[:, :3]),
+        velocity=Series(position_all.t, position_all.v[:, 3:]),
+        reference=_series(log.payloads(REFERENCE), [("position_m", 3)]),
+        attitude=_series(_with_euler(log.payloads(ATTITUDE)), [("euler_rad", 3)]),
+        desired=Series(setpoint.t, setpoint.v[:, :3]),
+        thrust=Series(setpoint.t, setpoint.v[:, 3:5]),
+        mb=Series(controller.t, controller.v[:, :1]),
+        u=Series(controller.t, controller.v[:, 1:]),
+        law_changes=law_changes,
+        d_hat=Series(estimates.t, estimates.v[:, :3]),
+        eta_hat=Series(estimates.t, estimates.v[:, 3:]),
+        phases=phases,
+        failsafes=_events(log.payloads(FAILSAFE), "kind", ["reason", "action"]),
+        fan_windows=_fan_windows(meta_sim.get("fan_windows_s")),
+        mb_true=_finite_float(_try_float(meta_sim.get("mb_true"))),
+        mb_nominal=_nominal_mb(meta_cfg.get("vehicle")),
+        truncated=log.truncated,
+        notes=_log_notes(log),
+    )
+
+
+def _check_mcap_file(p: Path) -> None:
+    """Raise :class:`PlotInputError` unless ``p`` is a non-empty file that starts with the MCAP magic."""
     if p.is_dir():
         raise PlotInputError(f"{p}: is a directory, not a flight log")
     if not p.exists():
@@ -327,6 +372,11 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
             raise PlotInputError(f"{p}: the file ends inside the MCAP magic ({size} bytes): not a flight log")
         raise PlotInputError(f"{p}: not an MCAP file (it starts with {head!r}, an MCAP file with "
                              f"{_MCAP_MAGIC!r})")
+
+
+def _read_plot_topics(p: Path) -> FlightLogData:
+    """The log's :data:`PLOT_TOPICS`; :class:`PlotInputError` if it is not a readable MCAP file."""
+    _check_mcap_file(p)
     try:
         log = fast_read_log(p, topics=PLOT_TOPICS)
     except PlotInputError:
@@ -338,15 +388,31 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
     if not log.messages and not log.metadata and not log.topics:
         raise PlotInputError(f"{p}: an MCAP file without any readable record ({log.error or 'empty'}): "
                              "nothing to plot")
+    return log
 
+
+def _position_or_fail(p: Path, log: FlightLogData) -> Series:
+    """``/vehicle/local_position`` as position (m, columns 0-2) and velocity (m/s, columns 3-5).
+
+    Raises:
+        PlotInputError: no sample with a time and a position.
+    """
     position_all = _series(log.payloads(POSITION), [("position_m", 3), ("velocity_mps", 3)])
     if not position_all.has_values():
         what = "no /vehicle/local_position messages" if not log.payloads(POSITION) else \
             "no /vehicle/local_position sample with a time and a position"
         trunc = f" (the file ends early: {log.error})" if log.truncated and log.error else ""
         raise PlotInputError(f"{p}: {what}: nothing to plot{trunc}")
+    return position_all
 
-    phases = _events(log.payloads(PHASE), "phase", ["reason"])
+
+def _time_origin(p: Path, phases: Sequence[Event], position_all: Series) -> tuple[float, str]:
+    """``(t0, t0_source)``: the first take-off phase, else the first position sample (vehicle time, s).
+
+    Raises:
+        PlotInputError: no take-off phase and the position spans less than
+            :data:`MOTION_THRESHOLD_M` on every axis (the flight never left the ground).
+    """
     takeoffs = [e.t for e in phases if e.name == "takeoff"]
     pos = position_all.v[:, :3]
     span = float(np.nanmax(np.nanmax(pos, axis=0) - np.nanmin(pos, axis=0)))
@@ -355,56 +421,18 @@ def load_flight(path: str | os.PathLike[str]) -> FlightData:
             f"{p}: the flight never left the ground (no take-off phase on /ground/phase and the position "
             f"moved {100.0 * span:.1f} cm, less than {100.0 * MOTION_THRESHOLD_M:.0f} cm): nothing to plot")
     if takeoffs:
-        t0, t0_source = takeoffs[0], "take-off"
-    else:
-        t0, t0_source = float(position_all.t[0]), "first sample"
+        return takeoffs[0], "take-off"
+    return float(position_all.t[0]), "first sample"
 
-    meta_q = log.metadata.get("quadii", {})
-    meta_sim = log.metadata.get("simulation", {})
-    meta_cfg = log.metadata.get("config", {})
-    controller_payloads = log.payloads(CONTROLLER)
-    first_law, law_changes = _law_changes(controller_payloads)
-    law = meta_q.get("controller_law") or first_law or "?"
-    mb_true = _finite_float(_try_float(meta_sim.get("mb_true")))
 
+def _log_notes(log: FlightLogData) -> list[str]:
+    """What is odd about the file itself (cut short, undecodable messages), for the footers."""
     notes: list[str] = []
     if log.truncated:
         notes.append(f"log cut short ({log.error or 'no summary'}): plotted up to its last complete chunk")
     if log.decode_errors:
         notes.append(f"{log.decode_errors} messages could not be decoded")
-
-    setpoint = _series(_with_euler(log.payloads(SETPOINT)),
-                       [("euler_rad", 3), ("thrust", 1), ("collective_rad2ps2", 1)])
-    controller = _series(controller_payloads, [("mb_estimate", 1), ("u", 3)])
-    estimates = _series(log.payloads(ESTIMATES), [("d_hat", 3), ("eta_hat", 3)])
-    data = FlightData(
-        path=p,
-        stem=p.name[:-5] if p.name.endswith(".mcap") else p.name,
-        law=law,
-        attitude_law=meta_q.get("attitude_law", ""),
-        t0=t0,
-        t0_source=t0_source,
-        t_end=float(np.nanmax(position_all.t)),
-        position=Series(position_all.t, position_all.v[:, :3]),
-        velocity=Series(position_all.t, position_all.v[:, 3:]),
-        reference=_series(log.payloads(REFERENCE), [("position_m", 3)]),
-        attitude=_series(_with_euler(log.payloads(ATTITUDE)), [("euler_rad", 3)]),
-        desired=Series(setpoint.t, setpoint.v[:, :3]),
-        thrust=Series(setpoint.t, setpoint.v[:, 3:5]),
-        mb=Series(controller.t, controller.v[:, :1]),
-        u=Series(controller.t, controller.v[:, 1:]),
-        law_changes=law_changes,
-        d_hat=Series(estimates.t, estimates.v[:, :3]),
-        eta_hat=Series(estimates.t, estimates.v[:, 3:]),
-        phases=phases,
-        failsafes=_events(log.payloads(FAILSAFE), "kind", ["reason", "action"]),
-        fan_windows=_fan_windows(meta_sim.get("fan_windows_s")),
-        mb_true=mb_true,
-        mb_nominal=_nominal_mb(meta_cfg.get("vehicle")),
-        truncated=log.truncated,
-        notes=notes,
-    )
-    return data
+    return notes
 
 
 def _try_float(text: str | None) -> float | None:

@@ -465,35 +465,9 @@ def serve(
             on_start(recs, link)
         try:
             _wait_for_peer(link, peer, clock, wait_for_peer_s)
-
-            def wait_on_link(dt: float) -> None:
-                # the link's wait (poll) rounds up to whole ms: wait on it only for all but the
-                # last ms, then sleep the rest (the pacer calls again until the frame is due)
-                if dt > 2 * _POLL_RESOLUTION_S:
-                    peer.read(min(dt - _POLL_RESOLUTION_S, _MAX_WAIT_S))
-                else:
-                    time.sleep(dt)
-
             pacer = FramePacer(recs.records, speed=speed, loop=loop, clock=clock,
-                               sleep=sleep if sleep is not None else wait_on_link, max_passes=max_passes)
-            stats.recorded_s = pacer.span_s
-            dropped0 = link.stats.dropped_tx
-            t0 = clock()
-            try:
-                for frame in pacer:
-                    link.send(frame.data)
-                    stats.frames_sent += 1
-                    stats.bytes_sent += len(frame.data)
-                    if sleep is not None:
-                        peer.drain()
-                    if stop is not None and stop():
-                        stats.interrupted = True
-                        pacer.stop()
-            finally:
-                stats.wall_duration_s = clock() - t0
-                stats.passes = pacer.passes_done
-                stats.max_late_s = pacer.max_late_s
-                stats.frames_dropped = link.stats.dropped_tx - dropped0
+                               sleep=sleep if sleep is not None else _waiter_on_link(peer), max_passes=max_passes)
+            _send_paced(link, pacer, peer, stats, clock, drain_each=sleep is not None, stop=stop)
             peer.drain()
         except KeyboardInterrupt:
             stats.interrupted = True
@@ -501,6 +475,46 @@ def serve(
         if transport is None:
             link.close()
     return stats
+
+
+def _waiter_on_link(peer: _PeerReader) -> Sleep:
+    """A ``sleep`` that reads the peer's frames while it waits (real time)."""
+    def wait_on_link(dt: float) -> None:
+        # the link's wait (poll) rounds up to whole ms: wait on it only for all but the
+        # last ms, then sleep the rest (the pacer calls again until the frame is due)
+        if dt > 2 * _POLL_RESOLUTION_S:
+            peer.read(min(dt - _POLL_RESOLUTION_S, _MAX_WAIT_S))
+        else:
+            time.sleep(dt)
+
+    return wait_on_link
+
+
+def _send_paced(link: Transport, pacer: FramePacer, peer: _PeerReader, stats: ServeStats, clock: Clock, *,
+                drain_each: bool, stop: Callable[[], bool] | None) -> None:
+    """Send every frame the pacer yields, counting into ``stats`` (also when interrupted).
+
+    ``drain_each``: read the peer's frames without blocking after each send (the pacer's
+    ``sleep`` does not read the link). ``stop`` is polled after each send; True ends the replay.
+    """
+    stats.recorded_s = pacer.span_s
+    dropped0 = link.stats.dropped_tx
+    t0 = clock()
+    try:
+        for frame in pacer:
+            link.send(frame.data)
+            stats.frames_sent += 1
+            stats.bytes_sent += len(frame.data)
+            if drain_each:
+                peer.drain()
+            if stop is not None and stop():
+                stats.interrupted = True
+                pacer.stop()
+    finally:
+        stats.wall_duration_s = clock() - t0
+        stats.passes = pacer.passes_done
+        stats.max_late_s = pacer.max_late_s
+        stats.frames_dropped = link.stats.dropped_tx - dropped0
 
 
 def _wait_for_peer(link: Transport, peer: _PeerReader, clock: Clock, timeout_s: float | None) -> None:

@@ -10,8 +10,9 @@ position, velocity, acceleration, jerk, yaw, yaw rate and yaw acceleration, all
 analytic (Assumption 2 of the paper; the I&I law uses the jerk, erratum 3).
 ``t < 0`` holds ``sample(0)``; from ``t >= duration`` the end point is held with
 zero derivatives. Fly a trajectory from the vehicle's current state through
-:class:`StartFromState` (DESIGN.md: "Trajectories must start from the vehicle's
-state"): the paper's case 1 starts moving at 0.35 m/s and 1 m above the ground.
+:class:`StartFromState` (docs/paper-as-implemented.md, "Decisions where the paper is
+silent": every trajectory starts from the vehicle's state): the paper's case 1 starts
+moving at 0.35 m/s and 1 m above the ground.
 
 Python API
 ----------

@@ -4,7 +4,7 @@ A trajectory is the paper's desired position ``xi_d(t)`` (world ENU, z up, m)
 and desired yaw ``psi_d(t)`` (rad about world z, counter-clockwise from east)
 together with their analytic derivatives up to order 3: Assumption 2 asks for
 ``xi_d, xi_d', xi_d'', xi_d'''`` bounded, and the I&I controller uses all four
-(erratum 3 in DESIGN.md). Every kind here computes them in closed form; none
+(erratum 3 of docs/paper-as-implemented.md). Every kind here computes them in closed form; none
 uses finite differences.
 
 Time ``t`` is seconds from the trajectory's start. Outside ``[0, duration)``:

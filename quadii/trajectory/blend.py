@@ -1,9 +1,9 @@
 """Make any trajectory start exactly at the vehicle's current state.
 
-DESIGN.md: with motor lag or measurement delay, the I&I law diverged within about
-1.2 s when case 1 started with the vehicle at rest on the ground (a 1 m step in
-height at t = 0): "Trajectories must start from the vehicle's state". The remedy
-here adds a correction that starts at the state offset and fades out smoothly::
+Why (docs/paper-as-implemented.md, "Decisions where the paper is silent"): with motor
+lag or measurement delay, the I&I law diverges when case 1 starts with the vehicle at
+rest on the ground (a 1 m step in height at t = 0), so every trajectory starts from the
+vehicle's state. The remedy here adds a correction that starts at the state offset and fades out smoothly::
 
     xi_d(t) = inner(t) + w(t) * g(t),     g(t) = dp + dv t + da t^2 / 2
     w(t)    = 1 - S(t / blend_s) for t < blend_s, else 0

@@ -7,7 +7,7 @@ reported wrapped to [-pi, pi). All derivatives are closed-form. Each has
 None of them starts at rest (case 1 starts at the centre with velocity
 ``(A_x w_x, A_y w_y, 0)``): wrap them in
 :class:`~quadii.trajectory.blend.StartFromState` before flying them from the
-vehicle's state (DESIGN.md: "Trajectories must start from the vehicle's state").
+vehicle's state (docs/paper-as-implemented.md, "Decisions where the paper is silent").
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ class TwoSine(TrajectoryBase):
     ``x = cx + A_x sin(w_x t + phi_x)``, ``y = cy + A_y sin(w_y t + phi_y)``, ``z = height``,
     ``psi = yaw``. Defaults: ``A = 0.7 m`` on both axes, ``w_x = 0.5 rad/s``, ``w_y = 0.3 rad/s``,
     zero phases, centre (0, 0), height 1 m, yaw 0 (the paper gives the amplitude, height and
-    yaw; the frequencies are those of DESIGN.md's reference run).
+    yaw, not the frequencies; these are quadii's choice for case 1).
     """
 
     __slots__ = ("_ax", "_ay", "_center", "_height", "_k", "_phx", "_phy", "_wx", "_wy", "_yaw")
