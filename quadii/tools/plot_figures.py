@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from quadii.tools.plot_data import (
+    Event,
     FlightData,
     FloatArray,
     Series,
@@ -221,33 +222,14 @@ class FigurePlotter:
             whose = "" if self.single else f" ({first.label})"
             extra.append(Line2D([], [], color=_PHASE_COLOR, linestyle=":", label=f"phase change{whose}"))
 
-        n_fail = 0
-        for f in self.flights:
-            for e in f.failsafes:
-                if e.t < f.t0:
-                    continue
-                n_fail += 1
-                xe = self.x(f, e.t)
-                for ax in axes:
-                    ax.axvline(xe, color=_FAILSAFE_COLOR, linestyle="--", linewidth=1.3, zorder=3)
-                who = "" if self.single else f" [{f.stem}]"
-                axes[0].text(xe, 0.02, f"failsafe: {e.name}{who}", transform=axes[0].get_xaxis_transform(),
-                             rotation=90, va="bottom", ha="right", fontsize=7, color=_FAILSAFE_COLOR)
-        if n_fail:
-            extra.append(Line2D([], [], color=_FAILSAFE_COLOR, linestyle="--", label="failsafe"))
+        def failsafe_text(f: FlightData, e: Event) -> str:
+            return f"failsafe: {e.name}" + ("" if self.single else f" [{f.stem}]")
 
-        n_law = 0
-        for f in self.flights:
-            for e in f.law_changes:
-                if e.t < f.t0:
-                    continue
-                n_law += 1
-                xe = self.x(f, e.t)
-                for ax in axes:
-                    ax.axvline(xe, color=_LAW_COLOR, linestyle="-.", linewidth=1.1, zorder=3)
-                axes[0].text(xe, 0.02, e.text, transform=axes[0].get_xaxis_transform(), rotation=90,
-                             va="bottom", ha="left", fontsize=7, color=_LAW_COLOR)
-        if n_law:
+        if self._mark_events(axes, lambda f: f.failsafes, failsafe_text,
+                             color=_FAILSAFE_COLOR, linestyle="--", linewidth=1.3, ha="right"):
+            extra.append(Line2D([], [], color=_FAILSAFE_COLOR, linestyle="--", label="failsafe"))
+        if self._mark_events(axes, lambda f: f.law_changes, lambda f, e: e.text,
+                             color=_LAW_COLOR, linestyle="-.", linewidth=1.1, ha="left"):
             extra.append(Line2D([], [], color=_LAW_COLOR, linestyle="-.", label="position law switch"))
 
         for ax in axes:
@@ -257,6 +239,27 @@ class FigurePlotter:
             handles, _ = ax.get_legend_handles_labels()
             ax.legend(handles=list(handles) + (extra if i == 0 else []), loc="upper left",
                       bbox_to_anchor=(1.005, 1.0), borderaxespad=0.0, frameon=True, framealpha=0.9)
+
+    def _mark_events(self, axes: Sequence[Axes], events: Callable[[FlightData], Sequence[Event]],
+                     text: Callable[[FlightData, Event], str], *, color: str, linestyle: str, linewidth: float,
+                     ha: str) -> int:
+        """A vertical line on every axis per event from each flight's t0 on, labelled on the top axis.
+
+        Returns:
+            How many events were drawn.
+        """
+        n = 0
+        for f in self.flights:
+            for e in events(f):
+                if e.t < f.t0:
+                    continue
+                n += 1
+                xe = self.x(f, e.t)
+                for ax in axes:
+                    ax.axvline(xe, color=color, linestyle=linestyle, linewidth=linewidth, zorder=3)
+                axes[0].text(xe, 0.02, text(f, e), transform=axes[0].get_xaxis_transform(), rotation=90,
+                             va="bottom", ha=ha, fontsize=7, color=color)
+        return n
 
     def references_to_draw(self, get: Callable[[FlightData], Series]) -> list[tuple[FlightData, str]]:
         """The flights whose reference is drawn: the first, and any other that differs from it (> 1 cm)."""
