@@ -36,7 +36,7 @@ from quadii.types import Vec3
 #: rate, plus this much (s): covers the jitter of the two sides' scheduling
 _WALL_RATE_SLACK_S = 0.5
 #: until TIMESYNC has measured it, the vehicle clock may run this many times faster than the
-#: ground's (lockstep simulation runs ~10x real time); afterwards twice the measured rate
+#: ground's (a lockstep simulation runs many times real time); afterwards twice the measured rate
 _RATE_BEFORE_SYNC = 50.0
 #: measured clock rates (vehicle s per ground s) taken as a real-time clock ...
 _REAL_TIME_RATES = (0.5, 2.0)
