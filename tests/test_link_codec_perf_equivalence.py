@@ -29,6 +29,7 @@ import pytest
 from pymavlink.dialects.v20 import common as dialect
 
 from link import codec as codec_mod
+from link import framing
 from link.codec import MavlinkCodec, signing_timestamp
 from link.messages import (
     AdaptiveBoundEstimate,
@@ -53,6 +54,7 @@ from link.messages import (
     RadioStatus,
     Received,
     SetAttitudeTarget,
+    SetMode,
     StatusText,
     SysStatus,
     Timesync,
@@ -140,6 +142,11 @@ class ReferenceCodec(MavlinkCodec):
                 plen = buf[pos + 1]
                 hlen = 6
                 msg_id = buf[pos + 5]
+                known = codec_mod._MAP.get(msg_id)
+                if known is not None and plen > int(known.unpacker.size):
+                    c.bad_frames += 1          # MAVLink 1 has no extensions: no longer payload
+                    self._ref_skip(1)
+                    continue
                 signed = False
                 total = hlen + plen + 2
                 version = 1
@@ -190,7 +197,7 @@ class ReferenceCodec(MavlinkCodec):
             iflags = buf[p + 2] if hlen == 10 else 0
             msg_id = buf[p + 7] | (buf[p + 8] << 8) | (buf[p + 9] << 16) if hlen == 10 else buf[p + 5]
             cls = codec_mod._MAP.get(msg_id)
-            if cls is None or iflags & ~0x01:
+            if cls is None or iflags & ~0x01 or (hlen == 6 and buf[p + 1] > int(cls.unpacker.size)):
                 continue
             end = p + hlen + buf[p + 1]
             if end + 2 + (13 if iflags & 0x01 else 0) > len(buf):
@@ -349,6 +356,7 @@ MAKERS: list[Callable[[random.Random], Message]] = [
     lambda r: ParamSet(_u(r, 8), _u(r, 8), _text(r, 16), _f(r), _u(r, 8)),
     lambda r: ParamRequestRead(_u(r, 8), _u(r, 8), _text(r, 16), _i(r, 16)),
     lambda r: ParamRequestList(_u(r, 8), _u(r, 8)),
+    lambda r: SetMode(_u(r, 8), _u(r, 8), _u(r, 32)),
     lambda r: NamedValueFloat(_t(r), _text(r, 10), _f(r)),
     lambda r: DebugVect(_u(r, 63) / 1e6, r.choice(["DOBS", "ETA", "FOO", _text(r, 10)]), _v(r)),
     lambda r: DisturbanceEstimate(_u(r, 63) / 1e6, _v(r)),
@@ -639,8 +647,11 @@ def test_every_dialect_message_unpacks_like_pymavlink(monkeypatch: pytest.Monkey
     rng = random.Random(42)
     frames = []
     for seq, msg_id in enumerate(DIALECT_IDS * 4):
-        frames.append(craft(msg_id, random_payload(rng, msg_id), seq=seq % 256,
-                            v1=msg_id < 256 and rng.random() < 0.2))
+        v1 = msg_id < 256 and rng.random() < 0.2
+        payload = random_payload(rng, msg_id)
+        if v1:  # a MAVLink 1 payload longer than its message is refuted by the framer
+            payload = payload[: int(dialect.mavlink_map[msg_id].unpacker.size)]
+        frames.append(craft(msg_id, payload, seq=seq % 256, v1=v1))
     data = b"".join(frames)
 
     want = run_codec(ReferenceCodec(255, 190), [data], random.Random(0))
@@ -677,8 +688,8 @@ def test_pure_python_crc_fallback_gives_the_same_results(monkeypatch: pytest.Mon
     rng = random.Random(9)
     for _ in range(300):
         body, extra = rng.randbytes(rng.randrange(0, 280)), bytes((rng.randrange(256),))
-        assert codec_mod._frame_crc_x25(body, extra) == codec_mod._frame_crc(body, extra)
-    monkeypatch.setattr(codec_mod, "_frame_crc", codec_mod._frame_crc_x25)
+        assert framing._frame_crc_x25(body, extra) == framing._frame_crc(body, extra)
+    monkeypatch.setattr(framing, "_frame_crc", framing._frame_crc_x25)
     data = random_stream(11, 800)
     want = run_codec(ReferenceCodec(255, 190), [data], random.Random(0))
     got = run_codec(MavlinkCodec(255, 190), [data], random.Random(0))

@@ -196,7 +196,7 @@ def test_mavlink1_frames_count_as_unsigned() -> None:
 
 
 def test_signing_survives_what_drops_it_in_mavutil() -> None:
-    """DESIGN.md's trap: mavutil's automatic MAVLink 1 -> 2 switch re-creates its MAVLink object
+    """A trap of mavutil: its automatic MAVLink 1 -> 2 switch re-creates its MAVLink object
     and loses the signing setup. The codec is MAVLink 2 from the start and never switches:
     after v1 and v2 traffic in both directions every frame it sends is still signed."""
     t = [NOW]
@@ -369,3 +369,12 @@ def test_autopilot_reports_link_rejections_every_2_s_while_they_grow() -> None:
     assert texts[-1][1] == "Sign rej: unsigned 9 bad 3 replay 1" and len(texts) == 2
     assert texts[1][0] - texts[0][0] >= 2.0
     assert ap.counters.link_rejected == counts
+
+
+def test_a_key_path_that_never_ends_is_read_bounded() -> None:
+    """#12.7: a key path of /dev/zero reads 4 KiB at most and is refused in one line."""
+    from link.errors import ConfigError
+    from link.signing import load_key_file
+
+    with pytest.raises(ConfigError, match="/dev/zero"):
+        load_key_file("/dev/zero")

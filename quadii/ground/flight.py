@@ -33,9 +33,8 @@ from link.messages import (
     Received,
     SetAttitudeTarget,
 )
-from link.modes import VehicleProfile, profile_by_name
+from link.modes import profile_by_name
 from quadii.control.base import PositionCommand
-from quadii.control.factory import PositionController
 from quadii.control.gains import ControllerConfig
 from quadii.errors import ControlError
 from quadii.ground import preflight
@@ -49,19 +48,21 @@ from quadii.ground.failsafes import (
     FailsafeAction,
     FailsafeKind,
     FlightContext,
+    VehicleLost,
     first_fired,
 )
 from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
+from quadii.ground.flight_view import FlightView
 from quadii.ground.latency import LatencyEstimate
 from quadii.ground.phases import ARMED_PHASES, FLYING, FlightEvent, Outcome, Phase, Trigger, next_phase
-from quadii.ground.summary import flight_summary
 from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
+from quadii.ground.thrust_check import CheckState, ThrustModeCheck
 from quadii.ground.vehicle_link import VehicleLink
 from quadii.model.params import VehicleParams
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.trajectory import Trajectory
-from quadii.types import AttitudeThrustSetpoint, Quat, ReferenceSample, VehicleState
+from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
 __all__ = ["FLYING", "FlightDirector", "FlightEvent", "FlightRecord", "FlightStats", "Outcome", "Phase",
            "TrackingScore"]
@@ -70,13 +71,9 @@ log = logging.getLogger(__name__)
 
 #: the level, slowly descending setpoints of a blind descent go out this often, wall s
 BLIND_SEND_PERIOD_S = 0.02
-#: a fault landing holds the horizontal position measured when it began; a measurement farther
-#: than this from it moves the hold point there instead (the position that tripped the fault may
-#: have been a bogus one: never steer back to it from afar), m
-HOLD_RELATCH_M = 1.0
 
 
-class FlightDirector:
+class FlightDirector(FlightView):
     """One flight. See the module docstring.
 
     Args:
@@ -119,6 +116,7 @@ class FlightDirector:
         self._height_at_blind: float | None = None
         self._rate_window: list[float] = []      # wall s of each position sample during PREFLIGHT
         self._disarm = DisarmSequence(config)
+        self._thrust_check: ThrustModeCheck | None = None
         self._plan: Trajectory | None = None
         self._started = False
         self.last_setpoint: AttitudeThrustSetpoint | None = None
@@ -132,81 +130,8 @@ class FlightDirector:
         self.flight_duration_s: float | None = None
         #: the simulator's true m/b when flying ``--sim`` (for the summary), else None
         self.mb_true: float | None = None
-
-    # ================================================================== what it shows
-    @property
-    def finished(self) -> bool:
-        return self.phase in (Phase.DONE, Phase.FAILED)
-
-    @property
-    def position_controller(self) -> PositionController:
-        """The position law in use (it changes when the I&I law faults)."""
-        return self.step.controller
-
-    @property
-    def law(self) -> str:
-        return self.step.law
-
-    @property
-    def profile(self) -> VehicleProfile | None:
-        return self.link.profile
-
-    @property
-    def vehicle(self) -> tuple[int, int] | None:
-        """The flight controller flown (system, component), None until its HEARTBEAT."""
-        return self.link.vehicle
-
-    @property
-    def other_vehicles(self) -> dict[int, float]:
-        """Flight controllers heard other than the one flown: system id -> first heard, wall s."""
-        return self.link.other_vehicles
-
-    @property
-    def last_attitude(self) -> Quat | None:
-        return self.link.last_attitude
-
-    @property
-    def mode_name(self) -> str | None:
-        """The vehicle's mode from its latest HEARTBEAT."""
-        return self.link.mode_name
-
-    @property
-    def armed(self) -> bool | None:
-        """The vehicle's latest HEARTBEAT's armed flag (None before one)."""
-        return self.link.armed
-
-    @property
-    def rtt_s(self) -> float | None:
-        """Round-trip time of the link from TIMESYNC (minimum-RTT filter), s."""
-        return self.link.rtt_s
-
-    @property
-    def recent_rtt_s(self) -> float | None:
-        """The link's round trip now (median of the latest 3 TIMESYNC exchanges), s; None before any."""
-        return self.link.recent_rtt_s
-
-    @property
-    def vehicle_time(self) -> float | None:
-        return self.last_state.t if self.last_state else None
-
-    @property
-    def telemetry_trusted(self) -> bool:
-        """False once the position stream is untrusted (too many rejections, or the law failed)."""
-        return not self._gate.untrusted
-
-    @property
-    def rejections(self) -> dict[str, int]:
-        """Position samples rejected by the gate, by reason."""
-        return {k.value: n for k, n in self._gate.counts.items()}
-
-    def take_events(self) -> list[FlightEvent]:
-        out = self.events
-        self.events = []
-        return out
-
-    def summary(self, score_after_s: float | None = None) -> dict[str, object]:
-        """Scores and what happened (the ``--json`` of ``quadii fly``; see :func:`flight_summary`)."""
-        return flight_summary(self, score_after_s)
+        #: ``quadii fly --check``: connect and run every preflight check, then end; never arm
+        self.check_only = False
 
     # ================================================================== events and phases
     def _event(self, now: float, kind: str, text: str) -> None:
@@ -429,16 +354,20 @@ class FlightDirector:
         return done
 
     def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
-        """The horizontal point a fault landing holds (world ENU, m), moved if the vehicle is far from it."""
-        hold = self.state.land_hold
-        if hold is None:
+        """The horizontal point a fault landing holds (world ENU, m).
+
+        After an estimator reset (a jump the gate accepted as real) the point moves to where the
+        vehicle now is measured: the point may have been taken from the bogus side of the jump.
+        """
+        st = self.state
+        if st.land_hold is None:
             return None
-        if math.hypot(state.position[0] - hold[0], state.position[1] - hold[1]) > HOLD_RELATCH_M:
-            hold = (state.position[0], state.position[1])
-            self.state.land_hold = hold
-            self._event(now, "warning", f"the landing's hold point moved to ({hold[0]:.2f}, {hold[1]:.2f}) m: "
-                        f"the vehicle was measured over {HOLD_RELATCH_M:g} m from it")
-        return hold
+        if self._gate.resets != st.land_hold_resets:
+            st.land_hold = (state.position[0], state.position[1])
+            st.land_hold_resets = self._gate.resets
+            self._event(now, "warning", f"the position jumped: the landing now holds ({st.land_hold[0]:.2f}, "
+                        f"{st.land_hold[1]:.2f}) m")
+        return st.land_hold
 
     def _go_blind(self, now: float, why: str) -> None:
         """Level, slowly descending setpoints from now on, until telemetry is back or the bound."""
@@ -490,11 +419,13 @@ class FlightDirector:
         else:
             p0, v0 = s.position, s.velocity
         st = self.state
-        self._plan = landing_plan(p0, v0, euler_from_quat(s.attitude)[2], self.config.land_speed_mps)
+        self._plan = landing_plan(p0, v0, euler_from_quat(s.attitude)[2], self.config.land_speed_mps,
+                                  brake=not from_reference)
         st.plan_t0 = s.t
         st.land_started_t = s.t
         st.touchdown_since = None
         st.land_hold = None if from_reference else (p0[0], p0[1])
+        st.land_hold_resets = self._gate.resets
         self._go(Trigger.LAND, now, why)
 
     # ================================================================== time
@@ -514,10 +445,20 @@ class FlightDirector:
         if phase is Phase.CONNECT:
             self._connect_step(now)
         elif phase is Phase.PREFLIGHT:
-            if now - self.state.phase_since >= self.config.preflight_window_s:
+            check = self._thrust_check
+            if check is not None:
+                check.on_results(self.link.param_results(), now)
+            waited = now - self.state.phase_since
+            asking = check is not None and check.state is CheckState.PENDING and \
+                waited < self.config.preflight_window_s + self.config.mode_timeout_s
+            if waited >= self.config.preflight_window_s and not asking:
                 problems = self._preflight_problems(now)
                 if problems:
                     self._fail(Outcome.PREFLIGHT_FAILED, now, "preflight failed: " + "; ".join(problems))
+                elif self.check_only:
+                    self.outcome = Outcome.COMPLETED
+                    self._event(now, "info", "preflight checks passed; a check only: not arming")
+                    self._go(Trigger.ENDED, now, "preflight checks passed (check only)")
                 else:
                     self._event(now, "info", "preflight checks passed")
                     self.state.streamed_since = None
@@ -525,6 +466,10 @@ class FlightDirector:
         elif phase is Phase.STREAM:
             self._stream_step(now)
         elif phase in (Phase.ARM, Phase.OFFBOARD, Phase.DISARM):
+            lost = VehicleLost().check(self._context(now))
+            if lost is not None:        # armed on the ground or disarming: nobody answers any more
+                self._apply(lost, now)
+                return
             self._change_results(now)
             if self.phase is Phase.DISARM and self.link.modes is not None:
                 self._disarm_news(now, self._disarm.wait(self.link.modes, now, self.armed))
@@ -563,7 +508,10 @@ class FlightDirector:
         if why:
             self._fail(Outcome.REFUSED, now, why)
             return
-        assert self.profile is not None
+        assert self.profile is not None and self.link.params is not None
+        self._thrust_check = ThrustModeCheck(self.profile, self.link.params,
+                                             allow_set=self.config.allow_set_guid_options)
+        self._thrust_check.start(now)
         self._event(now, "info", f"vehicle {peer[0]}/{peer[1]} found, profile {self.profile.name}")
         self._rate_window.clear()
         self._go(Trigger.VEHICLE_FOUND, now, "checking telemetry, battery and link")
@@ -574,10 +522,16 @@ class FlightDirector:
             self._event(now, "warning", "the vehicle answered no TIMESYNC: the link's delay is not checked")
         untrusted = "" if self.telemetry_trusted else \
             f"the position stream is not trusted (rejected samples: {self.rejections})"
+        check, thrust = self._thrust_check, ""
+        if check is not None and check.state is not CheckState.OK:
+            thrust = check.detail or "the vehicle did not answer about GUID_OPTIONS (how it reads thrust)"
+        elif check is not None and check.detail:
+            self._event(now, "info", check.detail)
         return preflight.problems(
             preflight.PreflightFacts(
                 now=now, arrivals=self._rate_window, vehicle=self.vehicle, other_vehicles=sorted(self.other_vehicles),
-                has_position=self.last_state is not None, untrusted=untrusted, battery_v=self.link.battery_v,
+                has_position=self.last_state is not None, untrusted=untrusted, thrust=thrust,
+                battery_v=self.link.battery_v,
                 recent_rtt_s=self.recent_rtt_s, baud=self.baud, signed=self.signed),
             self.trajectory, self.flight_duration_s, cfg)
 
@@ -613,8 +567,15 @@ class FlightDirector:
     def _end_disarmed(self, now: float) -> None:
         pending = self.state.pending_outcome
         self.outcome = Outcome(pending) if pending is not None else self._landed_outcome()
-        self._go(Trigger.DISARMED, now, "disarmed after: " + self.state.pending_text if pending is not None
-                 else "landed and disarmed")
+        if pending is not None:
+            why = "disarmed after: " + self.state.pending_text
+        elif self.state.killed:
+            h = self.state.killed_at_height_m
+            why = "motors killed" + (f" {'in the air' if h > 0.1 else 'on the ground'} at {h:.1f} m"
+                                     if h is not None else "")
+        else:
+            why = "landed and disarmed"
+        self._go(Trigger.DISARMED, now, why)
 
     def _request_disarm(self, now: float) -> None:
         assert self.link.modes is not None
@@ -685,20 +646,24 @@ class FlightDirector:
             return
         st.aborting = True
         st.operator_abort = True
-        self._failsafe(now, FailsafeKind.ABORT, why, "land and disarm")
+        if self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
+            self._end_interrupted(now, why)
+            return
+        self._failsafe(now, FailsafeKind.ABORT, why, "land and disarm; a second interrupt kills the motors")
         if self.phase in (Phase.TAKEOFF, Phase.TRAJECTORY):
             self._begin_land(now, why=why, from_reference=True)
-        elif self.phase in (Phase.CONNECT, Phase.PREFLIGHT):
-            self.outcome = Outcome.ABORTED_LANDED
-            self._go(Trigger.ENDED, now, "aborted before arming")
+
+    def _end_interrupted(self, now: float, why: str) -> None:
+        self.outcome = Outcome.INTERRUPTED
+        self._event(now, "info", f"{why}: stopped before arming; nothing was armed")
+        self._go(Trigger.ENDED, now, "interrupted before arming")
 
     def _finish_abort(self, now: float) -> None:
         if self.link.modes is not None and self.phase in (Phase.ARM, Phase.OFFBOARD):
             self._go(Trigger.DISARM, now, "aborted on the ground")
             self._request_disarm(now)
         else:
-            self.outcome = self._landed_outcome()
-            self._go(Trigger.ENDED, now, "aborted before arming")
+            self._end_interrupted(now, "operator abort")
 
     def kill(self, now: float) -> None:
         """Disarm immediately, in the air too (the kill switch)."""
@@ -711,7 +676,10 @@ class FlightDirector:
                 self._finish_abort(now)
             return
         st.killed = True
-        self._failsafe(now, FailsafeKind.KILL, "second abort", "disarm now (force)")
+        s = self.last_state
+        st.killed_at_height_m = s.position[2] if s is not None else None
+        where = f"at {s.position[2]:.1f} m" if s is not None else "at an unknown height"
+        self._failsafe(now, FailsafeKind.KILL, "second interrupt", f"motors killed {where} (forced disarm)")
         # a running change's result sends the forced disarm (DisarmSequence.on_result)
         self._disarm.kill(self.link.modes, now)
         self._go(Trigger.DISARM, now, "kill switch")

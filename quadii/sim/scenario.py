@@ -17,10 +17,11 @@ from typing import TypeVar
 
 import numpy as np
 
-from link.faults import NO_FAULTS, FaultConfig, faults_from_config  # the link_faults: mapping
+from link.faults import NO_FAULTS, FaultConfig
 from quadii.configio import ConfigNode
 from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError
+from quadii.fault_config import faults_from_config  # the link_faults: mapping
 from quadii.model.disturbances import DisturbanceModel, disturbance_from_config
 from quadii.model.params import (
     VehicleParams,
@@ -108,6 +109,8 @@ class Scenario:
     latency: LatencyParams = LatencyParams()
     #: faults of the vehicle's MAVLink link (``quadii sim``): the ``link_faults:`` mapping, see link/faults.py
     link_faults: FaultConfig = NO_FAULTS
+    #: the simulated vehicle's autopilot personality (``quadii sim``): "px4" or "ardupilot"
+    autopilot: str = "px4"
 
     def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
         """The same scenario flown with other control laws."""
@@ -222,10 +225,11 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
     )
     lat_node.finish()
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
+    autopilot = node.string("autopilot", "px4", choices=("px4", "ardupilot"))
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
-        start_from_state=start_from_state, latency=latency, link_faults=link_faults,
+        start_from_state=start_from_state, latency=latency, link_faults=link_faults, autopilot=autopilot,
     )
