@@ -13,13 +13,10 @@ glitches, consistency); the law runs in :mod:`~quadii.ground.control_step` (shar
 and simulate); the failsafes are the objects of :mod:`~quadii.ground.failsafes` in priority
 order; the state between frames is one :class:`~quadii.ground.flight_state.FlightState`.
 
-Once the vehicle may be armed, every way out goes through DISARM: a refusal after arming
-(say, an OFFBOARD that never shows) disarms, sees the disarm confirmed, then ends with the
-refusal's outcome; a disarm that is never confirmed ends ``LEFT_ARMED`` (exit code 10) with one
-line saying so. Only a lost link ends without it, saying the vehicle may still be armed.
-A refused disarm after touchdown is asked again after 1, 2, 4, 8, 8, ... s while zero thrust
-is streamed; after ``disarm_warn_after`` refusals the operator is told to disarm by RC or the
-kill switch, and after ``disarm_timeout_s`` the director stops.
+Once the vehicle may be armed, every way out goes through DISARM (:mod:`~quadii.ground.disarm`):
+a refusal after arming disarms, sees the disarm confirmed, then ends with the refusal's outcome;
+a disarm never confirmed ends ``LEFT_ARMED`` (exit code 10); only a lost link ends without it,
+saying in one line that the vehicle may still be armed.
 """
 
 from __future__ import annotations
@@ -51,7 +48,7 @@ from quadii.ground.failsafes import (
     VehicleLost,
     first_fired,
 )
-from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, takeoff_plan, touchdown
+from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, reference_at, takeoff_plan, touchdown
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
 from quadii.ground.flight_view import FlightView
 from quadii.ground.latency import LatencyEstimate
@@ -104,13 +101,8 @@ class FlightDirector(FlightView):
         self.stats = FlightStats()
         self.state = FlightState()
         self.link = VehicleLink(config, profile_by_name(profile) if profile else None)
-        self._gate = PositionGate(GateLimits(
-            clock_tolerance_s=config.vehicle_clock_tolerance_s, max_position_jump_m=config.max_position_jump_m,
-            glitch_accept_after=config.glitch_accept_after,
-            max_inconsistency_m=config.max_velocity_inconsistency_m,
-            max_rejected_fraction=config.max_rejected_fraction), self.link.clock)
+        self._gate = PositionGate(GateLimits.of(config), self.link.clock)
         self.step = ControlStep(nominal, controller)
-        # telemetry
         self.last_state: VehicleState | None = None
         self.last_telemetry_wall: float | None = None
         self._height_at_blind: float | None = None
@@ -282,16 +274,7 @@ class FlightDirector(FlightView):
         if fired is not None:
             self._apply(fired, now)
         t = self.step.target_time(state.t, delays.horizon_s)
-        ref = self._plan.sample(t - st.plan_t0)
-        hold = self._hold_point(state, now)
-        if hold is not None:
-            # a fault landing: hold the measured point horizontally (no drift outward), descend
-            p, v, a, j = ref.position, ref.velocity, ref.acceleration, ref.jerk
-            ref = ReferenceSample(t, (hold[0], hold[1], p[2]), (0.0, 0.0, v[2]), (0.0, 0.0, a[2]), (0.0, 0.0, j[2]),
-                                  ref.yaw, 0.0, 0.0)
-        else:
-            ref = ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw,
-                                  ref.yaw_rate, ref.yaw_accel)
+        ref = reference_at(self._plan.sample(t - st.plan_t0), t, self._hold_point(state, now))
         self.last_reference = ref
         adapt, airborne = not self.link.left_offboard(), not self.link.on_ground(now)
         self.last_step_log = {"t_sample_s": state.t, "adapt": adapt, "airborne": airborne,
@@ -354,29 +337,15 @@ class FlightDirector(FlightView):
         return done
 
     def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
-        """The horizontal point a fault landing holds (world ENU, m).
-
-        After an estimator reset (a jump the gate accepted as real) the point moves to where the
-        vehicle now is measured: the point may have been taken from the bogus side of the jump.
-        """
-        st = self.state
-        if st.land_hold is None:
-            return None
-        if self._gate.resets != st.land_hold_resets:
-            st.land_hold = (state.position[0], state.position[1])
-            st.land_hold_resets = self._gate.resets
-            self._event(now, "warning", f"the position jumped: the landing now holds ({st.land_hold[0]:.2f}, "
-                        f"{st.land_hold[1]:.2f}) m")
-        return st.land_hold
+        """The horizontal point a fault landing holds (world ENU, m); see FlightState.hold_point."""
+        hold, moved = self.state.hold_point(state.position, self._gate.resets)
+        if moved and hold is not None:
+            self._event(now, "warning", f"the position jumped: the landing now holds ({hold[0]:.2f}, {hold[1]:.2f}) m")
+        return hold
 
     def _go_blind(self, now: float, why: str) -> None:
         """Level, slowly descending setpoints from now on, until telemetry is back or the bound."""
-        st = self.state
-        st.stale = True
-        st.stale_why = why
-        st.stale_next_send = now
-        if st.blind_since is None:
-            st.blind_since = now
+        if self.state.go_blind(now, why):
             self._height_at_blind = self.last_state.position[2] if self.last_state is not None else None
 
     def _controller_fault(self, now: float, why: str) -> None:
@@ -686,18 +655,11 @@ class FlightDirector(FlightView):
 
     # ================================================================== the link (from the runner)
     def link_lost(self, now: float, reason: str, reopen_for_s: float) -> None:
-        """The transport died (device gone): the fail-safe rule is "level the vehicle and land".
-
-        In flight: a ``link`` failsafe; level, slowly descending setpoints are prepared (they go
-        out as soon as a link exists again) and the first position sample after the link is back
-        starts a landing from where the vehicle is: the trajectory is never resumed. Before
-        arming: the flight ends (LINK_LOST, nothing was armed). Armed on the ground: the flight
-        is aborted (disarm when the link is back).
-
-        Args:
-            now: ground monotonic time, s.
-            reason: what the transport said (names the device).
-            reopen_for_s: how long the runner will try to reopen it, wall s (0: it will not).
+        """The transport died (``reason`` names the device; the runner tries to reopen it for
+        ``reopen_for_s`` wall s, 0: not). In flight: a ``link`` failsafe and a blind descent, and
+        the first sample after the link is back lands from where the vehicle is (never resumes).
+        Before arming: the flight ends (LINK_LOST, nothing armed). Armed on the ground: abort
+        (disarm when the link is back).
         """
         if self.finished:
             return
@@ -729,11 +691,8 @@ class FlightDirector(FlightView):
         self._fail(Outcome.LINK_LOST, now, f"link lost: {reason}; {fate}")
 
     def report(self, now: float, kind: str, text: str) -> None:
-        """An event from outside the flight (e.g. the flight log failing): shown and logged.
-
-        ``kind`` is one of FlightEvent's kinds except "phase" and "failsafe" (those change the
-        flight and only the director makes them).
-        """
+        """An event from outside the flight (the log failing, say), shown and logged: kind "info",
+        "warning" or "error" ("phase" and "failsafe" change the flight: only the director makes them)."""
         if kind not in ("info", "warning", "error"):
             raise ValueError(f"report kind {kind!r}: expected 'info', 'warning' or 'error'")
         self._event(now, kind, text)

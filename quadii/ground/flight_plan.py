@@ -16,7 +16,7 @@ from quadii.ground.config import GroundConfig
 from quadii.model.params import VehicleParams
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.trajectory import Concat, GoTo, StartFromState, Trajectory
-from quadii.types import AttitudeThrustSetpoint, Vec3, VehicleState
+from quadii.types import AttitudeThrustSetpoint, ReferenceSample, Vec3, VehicleState
 
 #: time_boot_ms is a uint32 of ms: a setpoint cannot be stamped later than this, s
 MAX_TIME_BOOT_S = (2**32 - 1) / 1000.0
@@ -113,3 +113,14 @@ def level_descent_setpoint(state: VehicleState, silence_s: float, mb_estimate: f
     return AttitudeThrustSetpoint(t=min(state.t + silence_s, MAX_TIME_BOOT_S), attitude=quat_from_euler(0.0, 0.0, yaw),
                                   body_rates=(0.0, 0.0, 0.0), thrust=thrust,
                                   collective=nominal.normalized_to_collective(thrust))
+
+
+def reference_at(ref: ReferenceSample, t: float, hold: tuple[float, float] | None) -> ReferenceSample:
+    """The plan's sample stamped with the step's time ``t`` (vehicle s); with a ``hold`` point (a
+    fault landing), horizontally that point at rest (no drift outward) and the plan's descent."""
+    if hold is None:
+        return ReferenceSample(t, ref.position, ref.velocity, ref.acceleration, ref.jerk, ref.yaw, ref.yaw_rate,
+                               ref.yaw_accel)
+    p, v, a, j = ref.position, ref.velocity, ref.acceleration, ref.jerk
+    return ReferenceSample(t, (hold[0], hold[1], p[2]), (0.0, 0.0, v[2]), (0.0, 0.0, a[2]), (0.0, 0.0, j[2]),
+                           ref.yaw, 0.0, 0.0)

@@ -53,6 +53,27 @@ class FlightState:
     land_hold_resets: int = 0
     #: consecutive position samples outside the geofence
     outside_count: int = 0
+    def go_blind(self, now: float, why: str) -> bool:
+        """Start (or go on with) a blind descent at wall ``now``; True when a new blind stretch begins."""
+        self.stale, self.stale_why, self.stale_next_send = True, why, now
+        if self.blind_since is not None:
+            return False
+        self.blind_since = now
+        return True
+
+    def hold_point(self, position: Vec3, resets: int) -> tuple[tuple[float, float] | None, bool]:
+        """The point a fault landing holds (world ENU, m) and whether it just moved.
+
+        After an estimator reset (``resets``: the position gate's count of jumps accepted as real)
+        the point moves to ``position``: it may have been taken on the bogus side of the jump.
+        """
+        if self.land_hold is None:
+            return None, False
+        if resets == self.land_hold_resets:
+            return self.land_hold, False
+        self.land_hold, self.land_hold_resets = (position[0], position[1]), resets
+        return self.land_hold, True
+
     #: the plan's start (vehicle s), the take-off's length and the trajectory's (s)
     plan_t0: float = 0.0
     takeoff_s: float = 0.0

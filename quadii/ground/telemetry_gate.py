@@ -30,6 +30,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from link.timesync import TimesyncSample
+from quadii.ground.config import GroundConfig
 from quadii.types import Vec3
 
 #: a sample may run ahead of the last accepted one by the wall time since then times the clock
@@ -160,6 +161,14 @@ class GateLimits:
     glitch_accept_after: int = 5
     max_inconsistency_m: float = 0.15
     max_rejected_fraction: float = 0.3
+
+    @classmethod
+    def of(cls, config: GroundConfig) -> GateLimits:
+        """The limits a ground config sets."""
+        return cls(clock_tolerance_s=config.vehicle_clock_tolerance_s, max_position_jump_m=config.max_position_jump_m,
+                   glitch_accept_after=config.glitch_accept_after,
+                   max_inconsistency_m=config.max_velocity_inconsistency_m,
+                   max_rejected_fraction=config.max_rejected_fraction)
 
 
 @dataclass(frozen=True, slots=True)
