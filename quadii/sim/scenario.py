@@ -30,6 +30,7 @@ from quadii.model.params import (
     vehicle_from_config,
 )
 from quadii.model.sensing import SensingParams, sensing_from_config
+from quadii.shipped import config_dir
 from quadii.trajectory import StartFromState, Trajectory, trajectory_from_config
 from quadii.trajectory.limits import MAX_ANGLE_RAD, MAX_DISTANCE_M, MAX_TIME_S, MIN_TIME_S
 from quadii.types import Vec3
@@ -37,7 +38,7 @@ from quadii.types import Vec3
 T = TypeVar("T")
 
 #: Where the shipped configs live (used when a scenario names a bare file).
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+CONFIG_DIR = config_dir()
 
 
 @dataclass(frozen=True, slots=True)
