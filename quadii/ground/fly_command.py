@@ -48,9 +48,10 @@ from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.fault_config import parse_fault_overrides
 from quadii.flightlog import LogError
+from quadii.ground.check_report import CheckReport
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
-from quadii.ground.flight import FlightDirector, Outcome
+from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
@@ -112,6 +113,8 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                           "minimal (compact without the frames received (/mavlink/rx) too: replay --serve "
                           "cannot play it)")
     fly.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    fly.add_argument("--check", action="store_true", help="bring-up: connect, run every preflight check and the "
+                     "link budget, print the report, never arm (exit 0 passed, 5 failed)")
     fly.add_argument("--quiet", action="store_true", help="only failsafes and errors on the screen")
     fly.add_argument("--sim-scenario", default=str(DEFAULT_SIM_SCENARIO),
                      help="with --sim: the simulated world (vehicle, disturbances, sensors)")
@@ -360,6 +363,8 @@ def run_fly(args: argparse.Namespace) -> int:
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
                                   baud=budget_baud(conn, args.baud, transport), signed=signing is not None)
         director.flight_duration_s = args.duration
+        director.check_only = args.check
+        report = CheckReport()
         if sim_scenario is not None:
             director.mb_true = sim_scenario.true.mass_over_thrust
         recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn,
@@ -372,7 +377,11 @@ def run_fly(args: argparse.Namespace) -> int:
 
         view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
                           log_size=recorder.size_bytes if recorder is not None else None)
-        runner = GroundRunner(transport, director, recorder=recorder, on_event=view.event, on_tick=view.tick,
+        def on_event(ev: FlightEvent) -> None:
+            report.event(ev)
+            view.event(ev)
+
+        runner = GroundRunner(transport, director, recorder=recorder, on_event=on_event, on_tick=view.tick,
                               reopen=(lambda: _signed_transport(open_transport(conn, baud=args.baud), signing))
                               if not args.sim else None)
         runner_box.append(runner)
@@ -417,8 +426,12 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
         summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
         summary["trajectory_steps"] = director.record.trajectory_steps
+        if args.check:
+            summary["check"] = report.as_dict(director)
         if args.json:
             print(jsonout.dumps(summary))
+        elif args.check:
+            print("\n".join(printable(line) for line in report.lines(director)))
         else:
             _print_summary(summary)
         if outcome is Outcome.NO_VEHICLE and signing is not None and runner.codec.counters.unsigned_rejected:
