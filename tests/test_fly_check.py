@@ -59,7 +59,7 @@ def test_a_failing_check_names_the_problem_and_exits_5_without_arming(tmp_path: 
     assert code == 5, err
     check = summary["check"]
     assert isinstance(check, dict) and check["passed"] is False
-    assert any("battery" in p for p in check["problems"]), check   # type: ignore[attr-defined]
+    assert any("battery" in p for p in check["problems"]), check
     _never_armed(summary)
 
 
