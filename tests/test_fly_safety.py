@@ -18,6 +18,7 @@ from link.codec import whole_v2_frames
 from link.transport import SerialTransport, Transport, open_transport
 from quadii.ground.config import GroundConfig
 from quadii.ground.flight import FlightDirector, Outcome
+from quadii.ground.interrupts import InterruptPolicy
 from quadii.ground.runner import GroundRunner
 from quadii.simvehicle.autopilot import SimVehicleConfig
 from quadii.trajectory import Hover, named_trajectory
@@ -152,6 +153,9 @@ def _interrupt_at(vehicle_t: float, times: int = 1):  # type: ignore[no-untyped-
     def hook(runner: GroundRunner) -> None:
         fired = [0]
         original = runner.on_tick
+        # lockstep: 0.5 s of vehicle time may be less wall time than the runner's guard against a
+        # hasty double press (tested on an injected clock in test_runner_interrupts.py)
+        runner.interrupt_policy = InterruptPolicy(guard_s=0.0)
 
         def tick(d: FlightDirector) -> None:
             if original:

@@ -4,7 +4,8 @@ The loop answers every telemetry frame as soon as it is decoded (the setpoint
 leaves in the same iteration), polls the director for timeouts and periodic
 messages every few milliseconds, hands every raw frame and every event to the
 recorder (the flight log) and the status display, and turns the operator's
-interrupts into an abort (first) or the kill switch (second).
+interrupts into an abort (first: it says a second press kills the motors), nothing (a second
+press within 0.5 s of the first: :mod:`quadii.ground.interrupts`) or the kill switch (a later one).
 
 Once the vehicle is known (the director has identified it, or ``vehicle_system_id`` names
 it), the codec decodes only its system's frames: those of every other system (our own
@@ -34,6 +35,8 @@ from link.messages import Message, Received
 from link.transport import Transport
 from quadii.errors import LinkError
 from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
+from quadii.ground.interrupts import ANNOUNCE_IGNORED, ANNOUNCE_LANDING, InterruptPolicy, Press
+from quadii.ground.phases import ARMED_PHASES
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +96,10 @@ class GroundRunner:
         self.sleep = sleep
         self.interrupts = 0
         self._handled_interrupts = 0
+        #: when each interrupt came (wall s, ``clock``), in order
+        self._pressed_at: list[float] = []
+        #: how interrupts are read (replaceable: a lockstep test's vehicle time outruns the wall clock)
+        self.interrupt_policy = InterruptPolicy()
         #: why the link died (the last time), for the summary; None if it never did
         self.link_error: str | None = None
         #: reopen attempts made, and how many succeeded
@@ -101,7 +108,9 @@ class GroundRunner:
         self._counters_attached_to: object | None = None
 
     def interrupt(self) -> None:
-        """The operator pressed Ctrl-C (or SIGTERM came): abort first, kill on the second."""
+        """The operator pressed Ctrl-C (or SIGTERM came): abort first, kill on a later one
+        (not one within 0.5 s of the first). Safe in a signal handler: it only notes the time."""
+        self._pressed_at.append(self.clock())
         self.interrupts += 1
 
     def _send(self, messages: list[Message]) -> None:
@@ -120,11 +129,29 @@ class GroundRunner:
 
     def _operator(self, now: float) -> None:
         while self._handled_interrupts < self.interrupts:
+            at = self._pressed_at[self._handled_interrupts] if self._handled_interrupts < len(self._pressed_at) \
+                else now
             self._handled_interrupts += 1
-            if self._handled_interrupts == 1:
-                self.director.abort(now, "operator interrupt (Ctrl-C / SIGTERM)")
+            press = self.interrupt_policy.press(at)
+            d = self.director
+            if press is Press.ABORT:
+                d.abort(now, "operator interrupt (Ctrl-C / SIGTERM)")
+                if not d.finished and d.phase in ARMED_PHASES:
+                    self._announce(now, ANNOUNCE_LANDING)
+            elif press is Press.IGNORED:
+                if not d.finished:
+                    self._announce(now, ANNOUNCE_IGNORED)
             else:
-                self.director.kill(now)
+                d.kill(now)
+
+    def _announce(self, now: float, text: str) -> None:
+        """An operator message into the flight's event stream (after the director's own events)."""
+        self._events()
+        ev = FlightEvent(now, self.director.vehicle_time, "warning", text)
+        if self.recorder is not None:
+            self.recorder.event(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
 
     def link_counters(self) -> dict[str, int]:
         """Frames of other systems dropped by the codec: in total, and per system id
