@@ -41,6 +41,8 @@ from link.messages import (
     DebugVect,
     DisturbanceEstimate,
     ExtendedSysState,
+    GlobalPosition,
+    GpsRaw,
     Heartbeat,
     HomePosition,
     LocalPosition,
@@ -85,6 +87,8 @@ class MsgId(enum.IntEnum):
     TIMESYNC = _id("TIMESYNC")
     AUTOPILOT_VERSION = _id("AUTOPILOT_VERSION")
     HOME_POSITION = _id("HOME_POSITION")
+    GLOBAL_POSITION_INT = _id("GLOBAL_POSITION_INT")
+    GPS_RAW_INT = _id("GPS_RAW_INT")
     EXTENDED_SYS_STATE = _id("EXTENDED_SYS_STATE")
     DEBUG_VECT = _id("DEBUG_VECT")
     NAMED_VALUE_FLOAT = _id("NAMED_VALUE_FLOAT")
@@ -141,6 +145,8 @@ CATALOGUE: tuple[MessageSpec, ...] = (
     MessageSpec(MsgId.TIMESYNC, (Timesync,), dec.timesync, enc.timesync),
     MessageSpec(MsgId.AUTOPILOT_VERSION, (AutopilotVersion,), dec.autopilot_version, enc.autopilot_version),
     MessageSpec(MsgId.HOME_POSITION, (HomePosition,), dec.home_position, enc.home_position),
+    MessageSpec(MsgId.GLOBAL_POSITION_INT, (GlobalPosition,), dec.global_position, enc.global_position),
+    MessageSpec(MsgId.GPS_RAW_INT, (GpsRaw,), dec.gps_raw, enc.gps_raw),
     MessageSpec(MsgId.EXTENDED_SYS_STATE, (ExtendedSysState,), dec.extended_sys_state, enc.extended_sys_state),
     MessageSpec(MsgId.DEBUG_VECT, (DebugVect, DisturbanceEstimate, AdaptiveBoundEstimate), dec.debug_vect,
                 _encode_debug_vect),

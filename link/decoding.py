@@ -35,6 +35,8 @@ from link.messages import (
     DebugVect,
     DisturbanceEstimate,
     ExtendedSysState,
+    GlobalPosition,
+    GpsRaw,
     Heartbeat,
     HomePosition,
     LocalPosition,
@@ -215,6 +217,40 @@ def home_position(m: Any) -> Message:
         attitude=quat_ned_frd_to_enu_flu(_q4(m.q)),
         approach=ned_to_enu(_v3(m.approach_x, m.approach_y, m.approach_z)),
         t=int(m.time_usec) / 1e6,
+    )
+
+
+def global_position(m: Any) -> Message:
+    hdg = int(m.hdg)
+    return GlobalPosition(
+        t=int(m.time_boot_ms) / 1000.0,
+        latitude=int(m.lat) / 1e7,
+        longitude=int(m.lon) / 1e7,
+        altitude=int(m.alt) / 1000.0,
+        relative_altitude=int(m.relative_alt) / 1000.0,
+        velocity=ned_to_enu(_v3(int(m.vx) / 100.0, int(m.vy) / 100.0, int(m.vz) / 100.0)),
+        heading_deg=None if hdg == 0xFFFF else hdg / 100.0,
+    )
+
+
+def _u16(value: Any, scale: float) -> float | None:
+    raw = int(value)
+    return None if raw == 0xFFFF else raw / scale
+
+
+def gps_raw(m: Any) -> Message:
+    sats = int(m.satellites_visible)
+    return GpsRaw(
+        t=int(m.time_usec) / 1e6,
+        fix_type=int(m.fix_type),
+        latitude=int(m.lat) / 1e7,
+        longitude=int(m.lon) / 1e7,
+        altitude=int(m.alt) / 1000.0,
+        hdop=_u16(m.eph, 100.0),
+        vdop=_u16(m.epv, 100.0),
+        ground_speed=_u16(m.vel, 100.0),
+        course_deg=_u16(m.cog, 100.0),
+        satellites_visible=None if sats == 255 else sats,
     )
 
 

@@ -27,6 +27,8 @@ from link.messages import (
     DebugVect,
     DisturbanceEstimate,
     ExtendedSysState,
+    GlobalPosition,
+    GpsRaw,
     Heartbeat,
     HomePosition,
     LocalPosition,
@@ -165,6 +167,28 @@ def home_position(m: HomePosition) -> Any:
         ay,
         az,
         _us(m.t),
+    )
+
+
+def global_position(m: GlobalPosition) -> Any:
+    east, north, up = m.velocity
+    hdg = 0xFFFF if m.heading_deg is None else round(m.heading_deg * 100.0) % 36000
+    return _dialect.MAVLink_global_position_int_message(
+        _ms(m.t), round(m.latitude * 1e7), round(m.longitude * 1e7), round(m.altitude * 1000.0),
+        round(m.relative_altitude * 1000.0), round(north * 100.0), round(east * 100.0), round(-up * 100.0), hdg,
+    )
+
+
+def _u16_or_unknown(value: float | None, scale: float) -> int:
+    return 0xFFFF if value is None else min(0xFFFE, max(0, round(value * scale)))
+
+
+def gps_raw(m: GpsRaw) -> Any:
+    return _dialect.MAVLink_gps_raw_int_message(
+        _us(m.t), m.fix_type, round(m.latitude * 1e7), round(m.longitude * 1e7), round(m.altitude * 1000.0),
+        _u16_or_unknown(m.hdop, 100.0), _u16_or_unknown(m.vdop, 100.0), _u16_or_unknown(m.ground_speed, 100.0),
+        0xFFFF if m.course_deg is None else round(m.course_deg * 100.0) % 36000,
+        255 if m.satellites_visible is None else min(254, max(0, m.satellites_visible)),
     )
 
 

@@ -5,7 +5,10 @@ published as ``mavsdk`` up to 3.x. PyPI's ``mavsdk>=4`` is a different, native b
 The wheel ships a statically linked ``mavsdk_server`` (``mavsdk_grpc/bin/``), so nothing
 is downloaded at run time.
 
-The flight: connect, read one position and attitude sample and the health, arm, stream
+The flight is the stock MAVSDK-Python offboard example's: connect, wait until
+``health.is_global_position_ok and health.is_home_position_ok`` (the sim publishes
+GLOBAL_POSITION_INT, GPS_RAW_INT and SYS_STATUS's GPS bit from its home), read one local and
+global position, the GPS fix, the home and an attitude sample, arm, stream
 ``offboard.set_attitude`` (level, current heading, thrust above hover), ``offboard.start()``,
 climb, back to hover thrust, ``offboard.stop()`` (MAVSDK switches to HOLD), ``action.land()``,
 touchdown, disarm (or the sim's own disarm 1 s after touchdown). The sim runs in real time
@@ -29,6 +32,7 @@ from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.scenario import load_scenario
 from quadii.sim.world import SimulatedWorld
 from quadii.simvehicle.autopilot import SimAutopilot
+from quadii.simvehicle.reports import HOME_LAT_LON_ALT
 
 from .conftest import SCENARIOS
 from .interop_helpers import LOOPBACK, OutputWatcher, child, free_port, require_module, sim_argv, sim_env, sim_summary
@@ -73,7 +77,7 @@ def hover_thrust() -> float:
 async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
     """The flight of the module docstring; ``log`` collects what happened (for a failure message)."""
     from mavsdk_grpc.offboard import Attitude
-    from mavsdk_grpc.telemetry import FlightMode
+    from mavsdk_grpc.telemetry import FixType, FlightMode
 
     hover = hover_thrust()
     assert 0.4 < hover < CLIMB_THRUST
@@ -110,10 +114,21 @@ async def fly(drone: Any, mavsdk: Any, log: list[str]) -> None:
                                                first(tel.armed(), "armed", 5.0),
                                                first(tel.in_air(), "in_air", 5.0))
     assert (mode, armed, in_air) == (FlightMode.POSCTL, False, False)
-    # SYS_STATUS: pre-arm checks pass, local position (optical flow) ok; no GPS on this vehicle
-    health = await first(tel.health(), "health armable", 5.0, lambda h: bool(h.is_armable))
+    # the stock offboard example's wait: a global position (SYS_STATUS's GPS bit) and a home
+    health = await first(tel.health(), "global and home position ok", 10.0,
+                         lambda h: bool(h.is_global_position_ok and h.is_home_position_ok))
     note(f"health {health}")
-    assert health.is_local_position_ok and health.is_home_position_ok
+    assert health.is_armable and health.is_local_position_ok
+    # GLOBAL_POSITION_INT (what QGroundControl's map needs) at the sim's home, on the ground
+    where = await first(tel.position(), "position (GLOBAL_POSITION_INT)", 5.0)
+    note(f"global position {where}")
+    lat, lon, alt = HOME_LAT_LON_ALT
+    assert abs(where.latitude_deg - lat) < 1e-6 and abs(where.longitude_deg - lon) < 1e-6
+    assert abs(where.absolute_altitude_m - alt) < 0.05 and abs(where.relative_altitude_m) < 0.05
+    gps = await first(tel.gps_info(), "gps_info (GPS_RAW_INT)", 5.0)
+    assert gps.fix_type == FixType.FIX_3D and gps.num_satellites >= 8, str(gps)
+    home = await first(tel.home(), "home (HOME_POSITION)", 5.0)
+    assert abs(home.latitude_deg - lat) < 1e-6 and abs(home.longitude_deg - lon) < 1e-6
 
     await drone.action.arm()
     await first(tel.armed(), "armed after arm()", 5.0, lambda a: a is True)

@@ -37,6 +37,8 @@ from link.messages import (
     DebugVect,
     DisturbanceEstimate,
     ExtendedSysState,
+    GlobalPosition,
+    GpsRaw,
     Heartbeat,
     HomePosition,
     LandedState,
@@ -125,6 +127,12 @@ SAMPLES: list[Message] = [
         approach=(0.0, 1.0, 0.0),
         t=10.5,
     ),
+    GlobalPosition(t=12.345, latitude=47.3977418, longitude=8.5455938, altitude=489.25, relative_altitude=1.25,
+                   velocity=(0.25, -0.5, 0.75), heading_deg=271.5),
+    GlobalPosition(t=0.0, latitude=-33.8688197, longitude=151.2092955, altitude=-1.0, relative_altitude=0.0),
+    GpsRaw(t=12.5, fix_type=3, latitude=47.3977418, longitude=8.5455938, altitude=489.25, hdop=0.8, vdop=1.25,
+           ground_speed=0.56, course_deg=359.99, satellites_visible=12),
+    GpsRaw(t=0.0, fix_type=0, latitude=0.0, longitude=0.0, altitude=0.0),   # no GPS: every "unknown"
     AutopilotVersion(
         capabilities=0xE4EF,
         flight_sw_version=0x010E0300,

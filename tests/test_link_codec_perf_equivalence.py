@@ -42,6 +42,8 @@ from link.messages import (
     DebugVect,
     DisturbanceEstimate,
     ExtendedSysState,
+    GlobalPosition,
+    GpsRaw,
     Heartbeat,
     HomePosition,
     LocalPosition,
@@ -346,6 +348,15 @@ MAKERS: list[Callable[[random.Random], Message]] = [
     lambda r: ExtendedSysState(_u(r, 8), _u(r, 8)),
     lambda r: HomePosition(
         _i(r, 32) / 1e7, _i(r, 32) / 1e7, _i(r, 32) / 1000.0, _v(r), _q(r), _v(r), _u(r, 63) / 1e6
+    ),
+    lambda r: GlobalPosition(
+        _t(r), _i(r, 32) / 1e7, _i(r, 32) / 1e7, _i(r, 32) / 1000.0, _i(r, 32) / 1000.0,
+        (_i(r, 16) / 100.0, _i(r, 16) / 100.0, _i(r, 16) / 100.0), r.choice([None, r.randrange(36000) / 100.0]),
+    ),
+    lambda r: GpsRaw(
+        _u(r, 63) / 1e6, _u(r, 8), _i(r, 32) / 1e7, _i(r, 32) / 1e7, _i(r, 32) / 1000.0,
+        *(r.choice([None, r.randrange(0xFFFF) / 100.0]) for _ in range(3)),
+        r.choice([None, r.randrange(36000) / 100.0]), r.choice([None, r.randrange(255)]),
     ),
     lambda r: AutopilotVersion(
         _u(r, 64), _u(r, 32), _u(r, 32), _u(r, 32), _u(r, 32), _u(r, 16), _u(r, 16), _u(r, 64),

@@ -173,7 +173,7 @@ def test_telemetry_parts_put_the_position_frame_last_and_the_deferrable_streams_
     assert {type(m).__name__ for m in first} == {
         "Heartbeat", "AttitudeQuaternion", "Attitude", "SysStatus", "ExtendedSysState", "LocalPosition"}
     # (ATTITUDE_TARGET and DEBUG_VECT only once the attitude loop has a setpoint; disarmed: none)
-    assert {type(m).__name__ for m in later} == {"HomePosition"}
+    assert {type(m).__name__ for m in later} == {"HomePosition", "GlobalPosition", "GpsRaw"}   # gnss: true
     assert MSG_ATTITUDE_TARGET in DEFERRABLE_STREAMS
 
 
@@ -235,7 +235,8 @@ def test_lockstep_runner_sends_the_position_frame_alone_then_the_rest() -> None:
     runner.run(duration_s=0.5)
     assert runner.stats.lockstep_timeouts == 0 and runner.stats.lockstep_waits >= 40
     locked = transport.datagrams[5:]           # lockstep engages at the first answer
-    deferrable = {"AttitudeTarget", "DisturbanceEstimate", "AdaptiveBoundEstimate", "HomePosition"}
+    deferrable = {"AttitudeTarget", "DisturbanceEstimate", "AdaptiveBoundEstimate", "HomePosition", "GlobalPosition",
+                  "GpsRaw"}
     with_position = [d for d in locked if "LocalPosition" in d]
     assert len(with_position) >= 40
     for names in with_position:                # the frame the ground answers ends its datagram ...

@@ -92,6 +92,9 @@ class Scenario:
     link_faults: FaultConfig = NO_FAULTS
     #: the simulated vehicle's autopilot personality (``quadii sim``): "px4" or "ardupilot"
     autopilot: str = "px4"
+    #: the simulated vehicle has GNSS (``gnss:``, default true): it sends GLOBAL_POSITION_INT and
+    #: GPS_RAW_INT and reports the GPS sensor healthy; false: local position only (indoor, motion capture)
+    gnss: bool = True
 
     def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
         """The same scenario flown with other control laws."""
@@ -191,10 +194,12 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
     score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
     autopilot = node.string("autopilot", "px4", choices=("px4", "ardupilot"))
+    gnss = node.boolean("gnss", True)
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
         start_from_state=start_from_state, link_faults=link_faults, autopilot=autopilot,
+        gnss=gnss,
     )

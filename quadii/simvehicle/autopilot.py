@@ -86,7 +86,7 @@ from link.messages import (
 from link.modes import PX4_MODES
 from link.timesync import TimeSync
 from quadii.sim.world import SimulatedWorld
-from quadii.simvehicle import reports
+from quadii.simvehicle import gnss, reports
 from quadii.simvehicle.config import SimCounters, SimVehicleConfig
 from quadii.simvehicle.failsafes import FailsafeInputs, GcsLoss, Trip, failsafes_for
 from quadii.simvehicle.flightmodes import Event, FailsafeKind, FlightState, Kind, ModeId, next_kind
@@ -103,10 +103,12 @@ from quadii.simvehicle.setpoints import (
 from quadii.simvehicle.telemetry import (
     DEFAULT_RATES_HZ,
     DEFERRABLE_STREAMS,
+    GNSS_STREAMS,
     MSG_ATTITUDE_TARGET,
     MSG_AUTOPILOT_VERSION,
     MSG_DEBUG_VECT,
     MSG_EXTENDED_SYS_STATE,
+    MSG_GLOBAL_POSITION_INT,
     MSG_HEARTBEAT,
     MSG_HOME_POSITION,
     MSG_LOCAL_POSITION_NED,
@@ -158,7 +160,9 @@ class SimAutopilot:
         self._hb = HeartbeatSupervisor(self._heartbeat(), accept=is_gcs_heartbeat,
                                        own_sysid=self.config.system_id)
         self._timesync = TimeSync(own_sysid=self.config.system_id, send_requests=False)
-        self._schedule = StreamSchedule(world.dt, self.config.rates_hz)
+        # a vehicle without GNSS has no global position to stream (quadii.simvehicle.gnss)
+        rates = {i: hz for i, hz in self.config.rates_hz.items() if world.scenario.gnss or i not in GNSS_STREAMS}
+        self._schedule = StreamSchedule(world.dt, rates)
         self._pending: deque[Message] = deque()
         self._stream = SetpointStream()
         self._answers = AnswerMatcher()
@@ -651,6 +655,12 @@ class SimAutopilot:
             return reports.autopilot_version()
         if msg_id == MSG_HOME_POSITION:
             return reports.home_position(world)
+        if msg_id in GNSS_STREAMS:
+            if not world.scenario.gnss:
+                return None
+            if msg_id == MSG_GLOBAL_POSITION_INT:
+                return gnss.global_position(world, reports.HOME_LAT_LON_ALT)
+            return gnss.gps_raw(world, reports.HOME_LAT_LON_ALT)
         if msg_id == MSG_SYS_STATUS:
             return reports.sys_status(world, self.armed, self._used_mah, self.config.battery_capacity_mah)
         if msg_id == MSG_EXTENDED_SYS_STATE:

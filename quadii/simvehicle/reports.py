@@ -21,13 +21,15 @@ from link.messages import (
 from quadii import __version__
 from quadii.rotation import euler_from_quat, quat_from_euler
 from quadii.sim.world import SimulatedWorld
+from quadii.simvehicle.gnss import SENSOR_GPS
 from quadii.simvehicle.telemetry import MSG_ATTITUDE_QUATERNION, MSG_LOCAL_POSITION_NED
 from quadii.types import VehicleState
 
 MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT = 2
 MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET = 128
 MAV_PROTOCOL_CAPABILITY_MAVLINK2 = 8192
-#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow, and
+#: Sensors reported in SYS_STATUS: 3D gyro, accel, mag, absolute pressure, optical flow (and GPS
+#: with GNSS: :data:`quadii.simvehicle.gnss.SENSOR_GPS`), and
 #: MAV_SYS_STATUS_PREARM_CHECK (pre-arm checks pass, as PX4 reports it: MAVSDK's
 #: ``health.is_armable`` and QGC's "Ready To Fly" read it).
 SENSOR_BITS = 1 | 2 | 4 | 8 | 64 | 0x10000000
@@ -68,9 +70,11 @@ def battery_amps(world: SimulatedWorld, armed: bool) -> float:
 
 
 def sys_status(world: SimulatedWorld, armed: bool, used_mah: float, capacity_mah: float) -> SysStatus:
+    """SYS_STATUS: the sensors (with the GPS bit when the scenario has GNSS) and the battery."""
     remaining = max(0.0, 1.0 - used_mah / capacity_mah)
-    return SysStatus(sensors_present=SENSOR_BITS, sensors_enabled=SENSOR_BITS,
-                     sensors_health=SENSOR_BITS, load=0.2, battery_voltage=3.5 + 0.7 * remaining,
+    bits = SENSOR_BITS | (SENSOR_GPS if world.scenario.gnss else 0)
+    return SysStatus(sensors_present=bits, sensors_enabled=bits,
+                     sensors_health=bits, load=0.2, battery_voltage=3.5 + 0.7 * remaining,
                      battery_current=battery_amps(world, armed), battery_remaining=round(100 * remaining))
 
 

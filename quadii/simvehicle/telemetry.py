@@ -14,9 +14,11 @@ import math
 # MAVLink message ids of the telemetry the vehicle streams
 MSG_HEARTBEAT = 0
 MSG_SYS_STATUS = 1
+MSG_GPS_RAW_INT = 24
 MSG_ATTITUDE = 30
 MSG_ATTITUDE_QUATERNION = 31
 MSG_LOCAL_POSITION_NED = 32
+MSG_GLOBAL_POSITION_INT = 33
 MSG_ATTITUDE_TARGET = 83
 MSG_AUTOPILOT_VERSION = 148
 MSG_DEBUG_VECT = 250
@@ -32,13 +34,19 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_SYS_STATUS: 2.0,
     MSG_EXTENDED_SYS_STATE: 5.0,
     MSG_HOME_POSITION: 0.5,
+    MSG_GLOBAL_POSITION_INT: 5.0,       # PX4's rate on a telemetry radio link; QGC's map, MAVSDK's position()
+    MSG_GPS_RAW_INT: 1.0,
 }
 
+#: Streams of a vehicle with GNSS only (scenario ``gnss: true``; see quadii.simvehicle.gnss).
+GNSS_STREAMS = frozenset({MSG_GLOBAL_POSITION_INT, MSG_GPS_RAW_INT})
+
 #: Streams no answer to LOCAL_POSITION_NED depends on: the echo of the ground's own command
-#: (ATTITUDE_TARGET), the onboard loop's internals (DEBUG_VECT) and HOME_POSITION. In lockstep
+#: (ATTITUDE_TARGET), the onboard loop's internals (DEBUG_VECT), HOME_POSITION and the global
+#: position (GLOBAL_POSITION_INT, GPS_RAW_INT). In lockstep
 #: they leave in a second datagram right after the position frame, so the vehicle encodes them
 #: and the ground decodes them while the other side computes (off the lockstep's critical path).
-DEFERRABLE_STREAMS = frozenset({MSG_ATTITUDE_TARGET, MSG_DEBUG_VECT, MSG_HOME_POSITION})
+DEFERRABLE_STREAMS = frozenset({MSG_ATTITUDE_TARGET, MSG_DEBUG_VECT, MSG_HOME_POSITION, *GNSS_STREAMS})
 #: Streams sampled from the telemetry sensor (one sample per step serves all of them).
 SENSOR_STREAMS = frozenset({MSG_LOCAL_POSITION_NED, MSG_ATTITUDE_QUATERNION, MSG_ATTITUDE})
 
