@@ -70,6 +70,8 @@ SAMPLES: dict[str, dict[str, Any]] = {
     "/vehicle/local_position": pl.state_messages(STATE, T0_NS)[0],
     "/vehicle/attitude": pl.state_messages(STATE, T0_NS)[1],
     "/vehicle/pose": pl.state_messages(STATE, T0_NS)[2],
+    "/vehicle/tf": pl.frame_transform(T0_NS, STATE.position, STATE.attitude),
+    "/vehicle/path": pl.poses_in_frame(T0_NS, [(STATE.position, STATE.attitude), ((0.0, 0.0, 1.0), (1.0, 0, 0, 0))]),
     "/vehicle/heartbeat": {"sysid": 1, "compid": 1, "type": 2, "autopilot": 12, "base_mode": 129,
                            "custom_mode": 393216, "system_status": 4, "mavlink_version": 3,
                            "armed": True, "mode": "OFFBOARD"},

@@ -49,7 +49,8 @@ def test_fly_sim_case1_completes(tmp_path: Path) -> None:
 
 
 DOCUMENTED_TOPICS = {
-    "/vehicle/local_position", "/vehicle/attitude", "/vehicle/pose", "/vehicle/heartbeat", "/vehicle/sys_status",
+    "/vehicle/local_position", "/vehicle/attitude", "/vehicle/pose", "/vehicle/tf", "/vehicle/path",
+    "/vehicle/heartbeat", "/vehicle/sys_status",
     "/vehicle/extended_sys_state", "/vehicle/attitude_target", "/vehicle/onboard_estimates",
     "/vehicle/statustext", "/ground/reference", "/ground/setpoint", "/ground/controller", "/ground/phase",
     "/ground/link", "/ground/log_stats", "/mavlink/rx", "/mavlink/tx", "/log",

@@ -54,7 +54,7 @@ def _message_index_bytes(path: Path) -> int:
 
 
 def test_each_content_holds_what_it_says(logs: dict[str, Path]) -> None:
-    derived = {"/vehicle/pose", "/ground/reference_pose"}
+    derived = {"/vehicle/pose", "/vehicle/tf", "/vehicle/path", "/ground/reference_pose"}
     full, compact, minimal = (set(read_log(logs[c]).messages) for c in ("full", "compact", "minimal"))
     assert derived | {"/mavlink/rx", "/mavlink/tx"} <= full
     assert not (derived | {"/mavlink/tx"}) & compact and "/mavlink/rx" in compact

@@ -22,11 +22,13 @@ __all__ = [
     "extended_sys_state",
     "failsafe",
     "foxglove_time",
+    "frame_transform",
     "heartbeat",
     "local_position",
     "onboard_estimates",
     "phase",
     "pose_in_frame",
+    "poses_in_frame",
     "reference",
     "reference_pose",
     "setpoint",
@@ -68,6 +70,39 @@ def pose_in_frame(stamp_ns: int, position: Vec3, q_wxyz: Quat, frame_id: str = "
         "pose": {"position": {"x": position[0], "y": position[1], "z": position[2]},
                  "orientation": {"x": x, "y": y, "z": z, "w": w}},
     }
+
+
+def _pose(position: Vec3, q_wxyz: Quat) -> Payload:
+    w, x, y, z = q_wxyz
+    return {"position": {"x": position[0], "y": position[1], "z": position[2]},
+            "orientation": {"x": x, "y": y, "z": z, "w": w}}
+
+
+#: the body frame's name in ``/vehicle/tf`` (child of ``world``)
+BODY_FRAME = "base_link"
+
+
+def frame_transform(stamp_ns: int, position: Vec3, q_wxyz: Quat, parent: str = "world",
+                    child: str = BODY_FRAME) -> Payload:
+    """``foxglove.FrameTransform`` (``/vehicle/tf``): the body frame (FLU) in the world (ENU), m.
+
+    Foxglove's transform maps the child's coordinates into the parent's: the translation is the
+    body origin in world ENU, the rotation body FLU -> world ENU (the attitude quaternion).
+    """
+    w, x, y, z = q_wxyz
+    return {
+        "timestamp": foxglove_time(stamp_ns),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": {"x": position[0], "y": position[1], "z": position[2]},
+        "rotation": {"x": x, "y": y, "z": z, "w": w},
+    }
+
+
+def poses_in_frame(stamp_ns: int, poses: list[tuple[Vec3, Quat]], frame_id: str = "world") -> Payload:
+    """``foxglove.PosesInFrame`` (``/vehicle/path``): poses in world ENU (m), oldest first."""
+    return {"timestamp": foxglove_time(stamp_ns), "frame_id": frame_id,
+            "poses": [_pose(p, q) for p, q in poses]}
 
 
 def state_messages(state: VehicleState, stamp_ns: int) -> tuple[Payload, Payload, Payload]:

@@ -88,7 +88,7 @@ FULL_PRECISION_KEY = "full_precision"
 #: The MCAP channel metadata key listing a channel's float32 fields (comma-separated).
 FLOAT32_FIELDS_KEY = "float32_fields"
 #: Topics derived from other topics (for Foxglove's 3D panel), left out of a compact log.
-DERIVED_TOPICS = ("/vehicle/pose", "/ground/reference_pose")
+DERIVED_TOPICS = ("/vehicle/pose", "/vehicle/tf", "/vehicle/path", "/ground/reference_pose")
 #: Fields derived from other fields of the same message (Euler angles of ``q_wxyz``), left out
 #: of a compact log.
 DERIVED_FIELDS = ("euler_rad",)
@@ -269,6 +269,37 @@ _POSE_IN_FRAME = message_schema(
     },
 )
 
+_VECTOR3 = obj("foxglove.Vector3", "a vector in world ENU, m", {
+    "x": number("east, m"), "y": number("north, m"), "z": number("up, m")})
+_QUATERNION = obj("foxglove.Quaternion", "rotation body FLU -> world ENU (x, y, z, w order of foxglove)", {
+    "x": number("quaternion x"), "y": number("quaternion y"), "z": number("quaternion z"),
+    "w": number("quaternion w")})
+
+_FRAME_TRANSFORM = message_schema(
+    "foxglove.FrameTransform",
+    "The transform from a parent frame to a child frame (Foxglove's 3D panel: the body frame following "
+    "the vehicle).",
+    {
+        "timestamp": _TIME,
+        "parent_frame_id": string('the parent frame: "world" (world ENU, m)'),
+        "child_frame_id": string('the child frame: "base_link" (the body, FLU)'),
+        "translation": _VECTOR3,
+        "rotation": _QUATERNION,
+    },
+)
+
+_POSES_IN_FRAME = message_schema(
+    "foxglove.PosesInFrame",
+    "An array of timestamped poses in one frame (Foxglove's 3D panel draws them as a path).",
+    {
+        "timestamp": _TIME,
+        "frame_id": string('frame of the poses: "world" (world ENU, m)'),
+        "poses": {"type": "array", "description": "the poses, oldest first",
+                  "items": obj("foxglove.Pose", "position and orientation in frame_id",
+                               {"position": _VECTOR3, "orientation": _QUATERNION})},
+    },
+)
+
 _LOG = message_schema(
     "foxglove.Log",
     "A log message (Foxglove's Log panel): STATUSTEXT, phase changes, failsafes, log warnings.",
@@ -355,6 +386,20 @@ _SPECS: tuple[TopicSpec, ...] = (
         _TELEMETRY, 100.0,
         "the vehicle's pose for Foxglove's 3D panel (timestamp = ground wall clock)",
         'frame_id "world" = world ENU, m; orientation body FLU -> ENU (x, y, z, w)',
+    ),
+    TopicSpec(
+        "/vehicle/tf",
+        _FRAME_TRANSFORM,
+        _TELEMETRY, 100.0,
+        "world -> base_link: the body frame following the vehicle, for Foxglove's 3D panel",
+        "translation world ENU, m; rotation body FLU -> ENU (x, y, z, w); timestamp = ground wall clock",
+    ),
+    TopicSpec(
+        "/vehicle/path",
+        _POSES_IN_FRAME,
+        "1 Hz of vehicle time", 1.0,
+        "the recent path (the last 10 s at 10 Hz), a trail for Foxglove's 3D panel",
+        'frame_id "world" = world ENU, m; oldest pose first',
     ),
     TopicSpec(
         "/vehicle/heartbeat",

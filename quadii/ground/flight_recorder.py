@@ -22,6 +22,7 @@ import shutil
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -43,6 +44,7 @@ from quadii.control.gains import ControllerConfig, dump_controller_config
 from quadii.flightlog import FlightLogWriter, LogError, default_log_path, flight_metadata
 from quadii.flightlog import payloads as pl
 from quadii.flightlog.topics import DERIVED_FIELDS, DERIVED_TOPICS
+from quadii.flightlog.trail import Trail
 from quadii.flightlog.writer import Opener
 from quadii.ground.flight import FlightDirector, FlightEvent
 from quadii.model.params import VehicleParams, dump_vehicle
@@ -54,12 +56,13 @@ LOG_DIR = Path("logs")
 #:
 #: * ``full``: every topic of the catalogue (the default);
 #: * ``compact``: without what can be derived again or is only the ground's own traffic: the
-#:   Foxglove pose topics (``/vehicle/pose``, ``/ground/reference_pose``), the ``euler_rad``
-#:   fields (Euler angles of ``q_wxyz``; ``quadii plot`` computes them), the frames the ground
-#:   sent (``/mavlink/tx``; ``/ground/setpoint`` holds what they carried) and the MCAP message
-#:   indexes, and the diagnostic topics (:data:`DIAGNOSTIC_TOPICS`) at most at
-#:   :data:`DIAGNOSTIC_HZ`; ``quadii replay`` (it needs none of these) and ``replay --serve``
-#:   work as on a full log, ``quadii plot`` draws every figure;
+#:   Foxglove topics (``/vehicle/pose``, ``/vehicle/tf``, ``/vehicle/path``,
+#:   ``/ground/reference_pose``), the ``euler_rad`` fields (Euler angles of ``q_wxyz``;
+#:   ``quadii plot`` computes them), the frames the ground sent (``/mavlink/tx``;
+#:   ``/ground/setpoint`` holds what they carried) and the MCAP message indexes, and the
+#:   diagnostic topics (:data:`DIAGNOSTIC_TOPICS`) at most at :data:`DIAGNOSTIC_HZ`;
+#:   ``quadii replay`` (it needs none of these) and ``replay --serve`` work as on a full log,
+#:   ``quadii plot`` draws every figure;
 #: * ``minimal``: ``compact`` without the frames received (``/mavlink/rx``) too: ``replay
 #:   --serve`` cannot play it (it says so), everything else works.
 LOG_CONTENTS: dict[str, tuple[str, ...]] = {
@@ -91,7 +94,10 @@ class FlightRecorder:
         self.content = content
         left_out = set(LOG_CONTENTS[content])
         # what this log holds, decided once (the hooks run for every frame)
-        self._pose = "/vehicle/pose" not in left_out
+        self._pose = "/vehicle/pose" not in left_out     # with /vehicle/tf and /vehicle/path
+        self._trail = Trail()
+        #: also called with every decoded message written (``quadii fly --live``), or None
+        self.live: Callable[[str, Mapping[str, Any]], None] | None = None
         self._reference_pose = "/ground/reference_pose" not in left_out
         self._euler = "euler_rad" not in left_out
         self._rx = "/mavlink/rx" not in left_out
@@ -113,6 +119,12 @@ class FlightRecorder:
         #: set from the writer thread (FlightLogWriter's on_error), shown once from the runner's
         self.write_error: str | None = None
         self._write_error_shown = False
+
+    def _write(self, topic: str, payload: Mapping[str, Any]) -> None:
+        """A decoded message into the log, and to the live stream when there is one."""
+        self.writer.write(topic, payload)
+        if self.live is not None:
+            self.live(topic, payload)
 
     def add_link_counters(self, source: Callable[[], Mapping[str, int]]) -> None:
         """More numeric counters for every ``/ground/link`` message (the runner's codec
@@ -140,22 +152,26 @@ class FlightRecorder:
                               vehicle_time_s=vt if isinstance(vt, float) else None)
         m = rx.message
         if isinstance(m, LocalPosition):
-            w.write("/vehicle/local_position", pl.local_position(m.t, m.position, m.velocity))
+            self._write("/vehicle/local_position", pl.local_position(m.t, m.position, m.velocity))
             if self._pose:
                 att = self.director.last_attitude or (1.0, 0.0, 0.0, 0.0)
-                w.write("/vehicle/pose", pl.pose_in_frame(_ns(), m.position, att))
+                stamp = _ns()
+                self._write("/vehicle/pose", pl.pose_in_frame(stamp, m.position, att))
+                self._write("/vehicle/tf", pl.frame_transform(stamp, m.position, att))
+                if self._trail.add(m.t, m.position, att):
+                    self._write("/vehicle/path", pl.poses_in_frame(stamp, self._trail.poses()))
         elif isinstance(m, AttitudeQuaternion):
-            w.write("/vehicle/attitude", pl.attitude(m.t, m.attitude, m.body_rates, euler=self._euler))
+            self._write("/vehicle/attitude", pl.attitude(m.t, m.attitude, m.body_rates, euler=self._euler))
         elif isinstance(m, Heartbeat):
-            w.write("/vehicle/heartbeat", pl.heartbeat(m, rx.sysid, rx.compid, self.director.mode_name or ""))
+            self._write("/vehicle/heartbeat", pl.heartbeat(m, rx.sysid, rx.compid, self.director.mode_name or ""))
         elif isinstance(m, SysStatus):
-            w.write("/vehicle/sys_status", pl.sys_status(m))
+            self._write("/vehicle/sys_status", pl.sys_status(m))
         elif isinstance(m, ExtendedSysState):
-            w.write("/vehicle/extended_sys_state", pl.extended_sys_state(m))
+            self._write("/vehicle/extended_sys_state", pl.extended_sys_state(m))
         elif isinstance(m, AttitudeTarget):
             if not self._diagnostic_due("/vehicle/attitude_target", m.t):
                 return
-            w.write("/vehicle/attitude_target", pl.attitude_target(m.t, m.attitude, m.body_rates, m.thrust,
+            self._write("/vehicle/attitude_target", pl.attitude_target(m.t, m.attitude, m.body_rates, m.thrust,
                                                                    m.type_mask, euler=self._euler))
         elif isinstance(m, (DisturbanceEstimate, AdaptiveBoundEstimate)):
             if isinstance(m, DisturbanceEstimate):
@@ -164,9 +180,9 @@ class FlightRecorder:
                 self._eta_hat = m.eta_hat
             if not self._diagnostic_due("/vehicle/onboard_estimates", m.t):
                 return
-            w.write("/vehicle/onboard_estimates", pl.onboard_estimates(m.t, self._d_hat, self._eta_hat))
+            self._write("/vehicle/onboard_estimates", pl.onboard_estimates(m.t, self._d_hat, self._eta_hat))
         elif isinstance(m, StatusText):
-            w.write("/vehicle/statustext", pl.statustext(m, rx.sysid, rx.compid))
+            self._write("/vehicle/statustext", pl.statustext(m, rx.sysid, rx.compid))
 
     def _diagnostic_due(self, topic: str, t: float | None) -> bool:
         """Whether a diagnostic topic's message at vehicle time ``t`` (s) goes into the log."""
@@ -197,7 +213,6 @@ class FlightRecorder:
             self._write_error_shown = True
             director.report(wall_s, "error", f"{self.write_error}: the flight continues without a log; "
                             "further log messages are dropped and counted (see the summary)")
-        w = self.writer
         m = rx.message
         if isinstance(m, LocalPosition) and m.t != self._last_step_t:
             # a duplicated sample is rejected by the director (no control step): the step of its
@@ -205,40 +220,39 @@ class FlightRecorder:
             ref, sp = director.last_reference, director.last_setpoint
             if ref is not None and ref.t == m.t:
                 self._last_step_t = m.t
-                w.write("/ground/reference", pl.reference(ref))
+                self._write("/ground/reference", pl.reference(ref))
                 if self._reference_pose:
-                    w.write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
+                    self._write("/ground/reference_pose", pl.reference_pose(ref, _ns()))
                 law_changed = director.law != self._logged_law
                 if law_changed or self._diagnostic_due("/ground/controller", ref.t):
                     internals = director.position_controller.internals()
                     if internals:
                         self._logged_law = director.law
-                        w.write("/ground/controller", pl.controller(ref.t, director.law, internals))
+                        self._write("/ground/controller", pl.controller(ref.t, director.law, internals))
             if sp is not None and sp.t == m.t:
                 self._last_step_t = m.t
-                w.write("/ground/setpoint", pl.setpoint(sp, euler=self._euler))
+                self._write("/ground/setpoint", pl.setpoint(sp, euler=self._euler))
         now = _ns()
         if now >= self._next_link_ns:
             self._next_link_ns = now + 1_000_000_000
             self._link_stats(director)
 
     def event(self, ev: FlightEvent) -> None:
-        w = self.writer
         if ev.kind == "phase":
             name, _, reason = ev.text.partition(": ")
-            w.write("/ground/phase", pl.phase(ev.t_vehicle, name, self._last_phase, reason))
+            self._write("/ground/phase", pl.phase(ev.t_vehicle, name, self._last_phase, reason))
             self._last_phase = name
         elif ev.kind == "failsafe":
             kind, _, rest = ev.text.partition(": ")
             reason, _, action = rest.partition(" -> ")
-            w.write("/ground/failsafe", pl.failsafe(ev.t_vehicle, kind, reason, action))
+            self._write("/ground/failsafe", pl.failsafe(ev.t_vehicle, kind, reason, action))
 
     def _link_stats(self, d: FlightDirector) -> None:
         rtt = d.rtt_s
         counts: dict[str, int] = {}
         for source in self._more_link_counters:
             counts.update(source())
-        self.writer.write("/ground/link", {
+        self._write("/ground/link", {
             "t_s": d.vehicle_time, "rtt_s": rtt, "rx_frames": d.stats.telemetry_samples,
             "tx_frames": d.stats.setpoints_sent, **counts,
             **(self.link_counters() if self.link_counters is not None else {})})

@@ -53,6 +53,7 @@ from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
 from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
+from quadii.ground.live import start_live
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
@@ -113,6 +114,9 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                           "minimal (compact without the frames received (/mavlink/rx) too: replay --serve "
                           "cannot play it)")
     fly.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    fly.add_argument("--live", action="store_true", help="stream the log's topics to Foxglove while flying: a "
+                     "Foxglove WebSocket server on 127.0.0.1 (needs foxglove-sdk: pip install 'quadii[live]')")
+    fly.add_argument("--live-port", type=int, default=8765, help="with --live: its port (0: a free one; default 8765)")
     fly.add_argument("--check", action="store_true", help="bring-up: connect, run every preflight check and the "
                      "link budget, print the report, never arm (exit 0 passed, 5 failed)")
     fly.add_argument("--quiet", action="store_true", help="only failsafes and errors on the screen")
@@ -342,6 +346,8 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.sim:
         # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
         config = replace(config, allow_set_guid_options=True)
+    if args.live and args.no_log:
+        raise ConfigError("--live streams the flight log's topics: not with --no-log")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
@@ -369,6 +375,11 @@ def run_fly(args: argparse.Namespace) -> int:
             director.mb_true = sim_scenario.true.mass_over_thrust
         recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn,
                              opener=reserved.take if reserved is not None else None)
+        if args.live:
+            server = start_live(args.live_port, recorder)
+            stack.callback(server.close)
+            print(f"quadii fly: live on {server.url} (Foxglove: Open connection -> Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
         live = sys.stderr.isatty() and not args.quiet and not args.json
 
         def link_stats() -> tuple[int, int, int]:
