@@ -27,6 +27,8 @@ from quadii.flightlog.errors import LogError
 
 if TYPE_CHECKING:
     from quadii.sim.scenario import Scenario
+    from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle.live import SimLivePublisher
 
 log = logging.getLogger("quadii")
 
@@ -170,6 +172,7 @@ def _sim(args: argparse.Namespace) -> int:
         enable_signing(runner.codec, signing, VEHICLE_UNSIGNED_OK)
         autopilot.require_signed = True
         autopilot.link_rejections = lambda: rejection_counts(runner.codec.counters)
+    live = _sim_live(world, args.live_port) if args.live else None
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
     print(f"{READY_BANNER}{config.system_id} ({scenario.name}, autopilot {config.autopilot}, attitude law "
           f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
@@ -188,6 +191,8 @@ def _sim(args: argparse.Namespace) -> int:
     finally:
         with contextlib.suppress(LinkError, OSError):
             transport.close()
+        if live is not None:
+            live.stop()
     c = autopilot.counters
     print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
@@ -280,6 +285,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_signing_args(veh)
     veh.add_argument("--quiet", action="store_true",
                      help="no console events (armed, mode changes, failsafes, status texts) during the run")
+    veh.add_argument("--live", action="store_true", help="the vehicle's state to Foxglove: a Foxglove WebSocket "
+                     "server on 127.0.0.1 (needs foxglove-sdk: pip install 'quadii[live]')")
+    veh.add_argument("--live-port", type=int, default=8765, help="with --live: its port (0: a free one; default 8765)")
     veh.add_argument("--stop-with-parent", nargs="?", type=int, const=0, metavar="PID", help=argparse.SUPPRESS)
     veh.set_defaults(func=_sim)
 
@@ -292,6 +300,18 @@ def build_parser() -> argparse.ArgumentParser:
     from quadii.tools.log_command import add_log_parser
     add_log_parser(sub)
     return parser
+
+
+def _sim_live(world: SimulatedWorld, port: int) -> SimLivePublisher:
+    """``quadii sim --live``: start publishing the world (quadii.simvehicle.live); says where."""
+    from quadii.ground.live import LiveServer
+    from quadii.simvehicle.live import SimLivePublisher
+
+    server = LiveServer(port=port)
+    publisher = SimLivePublisher(world, server)
+    publisher.start()
+    print(f"quadii sim: live on {server.url} (Foxglove: Open connection -> Foxglove WebSocket)", flush=True)
+    return publisher
 
 
 def _default_sim_scenario() -> object:

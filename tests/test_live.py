@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import re
 import struct
 import subprocess
@@ -33,7 +34,8 @@ WATCHED = ("/vehicle/pose", "/vehicle/tf", "/vehicle/path")
 
 
 async def _watch(url: str, until_z_m: float, timeout_s: float) -> dict[str, list[dict[str, Any]]]:
-    """Subscribe to WATCHED; collect decoded messages until a pose above ``until_z_m`` and a path came."""
+    """Subscribe to WATCHED; collect decoded messages until a pose at or above ``until_z_m`` and a
+    path came (a pose above -inf: the first of each)."""
     import websockets
     from websockets.typing import Subprotocol
 
@@ -65,7 +67,7 @@ async def _watch(url: str, until_z_m: float, timeout_s: float) -> dict[str, list
                 got[topic].append(json.loads(frame[13:]))
                 poses = got["/vehicle/pose"]
                 if got["/vehicle/path"] and got["/vehicle/tf"] and poses and \
-                        poses[-1]["pose"]["position"]["z"] > until_z_m:
+                        poses[-1]["pose"]["position"]["z"] >= until_z_m:
                     return
 
         await asyncio.wait_for(run(), timeout_s)
@@ -79,15 +81,7 @@ def test_a_websocket_client_decodes_the_pose_transform_and_path_while_it_flies(t
                              "--live", "--live-port", "0", "--log", str(log), "--json"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert proc.stderr is not None
-        url = None
-        for line in proc.stderr:
-            m = re.search(r"live on (ws://127\.0\.0\.1:\d+)", line)
-            if m:
-                url = m.group(1)
-                break
-        assert url is not None, "no 'live on ws://...' line"
-        got = asyncio.run(_watch(url, until_z_m=0.3, timeout_s=120.0))
+        got = asyncio.run(_watch(_live_url(proc.stderr), until_z_m=0.3, timeout_s=120.0))
         out, err = proc.communicate(timeout=180)
     finally:
         if proc.poll() is None:
@@ -123,3 +117,28 @@ def test_live_without_a_log_is_refused(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--live", "--no-log"],
                           cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "--live" in done.stderr and "--no-log" in done.stderr
+
+
+def _live_url(stream: Any) -> str:
+    """The ``ws://`` address from a ``... live on ws://127.0.0.1:PORT ...`` line of ``stream``."""
+    for line in stream:
+        m = re.search(r"live on (ws://127\.0\.0\.1:\d+)", line)
+        if m:
+            return m.group(1)
+    raise AssertionError("no 'live on ws://...' line")
+
+
+def test_the_sim_streams_its_vehicle_live(tmp_path: Path) -> None:
+    """``quadii sim --live``: the vehicle's true state (on the ground, no ground station) reaches a client."""
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "sim", "--connect", "udpin:127.0.0.1:0",
+                             "--live", "--live-port", "0", "--duration", "30", "--quiet"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        got = asyncio.run(_watch(_live_url(proc.stdout), until_z_m=-math.inf, timeout_s=60.0))
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    for topic, messages in got.items():
+        jsonschema.Draft202012Validator(TOPICS[topic].schema).validate(messages[-1])
+    position = got["/vehicle/pose"][-1]["pose"]["position"]
+    assert abs(position["z"]) < 0.05 and got["/vehicle/tf"][-1]["child_frame_id"] == "base_link"
