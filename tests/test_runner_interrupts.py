@@ -105,7 +105,7 @@ def texts(events: list[FlightEvent]) -> list[str]:
 def test_the_first_press_lands_and_says_how_to_kill() -> None:
     director, seen = fly([1.0])
     assert [c for c, _ in director.calls] == ["abort"]
-    said = [t for t in texts(seen) if t.startswith("Ctrl-C")]
+    said = [e.text for e in seen if e.kind == "operator"]
     assert said == ["Ctrl-C: landing; press Ctrl-C again to kill the motors"]
     # after the director's own abort event, so the screen reads in order
     assert texts(seen).index(said[0]) > next(i for i, t in enumerate(texts(seen)) if t.startswith("abort"))
@@ -138,3 +138,15 @@ def test_the_policy_times_presses_from_the_first() -> None:
     policy = InterruptPolicy(guard_s=0.5)
     assert [policy.press(t) for t in (10.0, 10.2, 10.49, 10.5, 11.0)] == [
         Press.ABORT, Press.IGNORED, Press.IGNORED, Press.KILL, Press.KILL]
+
+
+def test_the_announcements_show_with_quiet(capsys: pytest.CaptureFixture[str]) -> None:
+    from quadii.ground.status import StatusView
+
+    view = StatusView(live=False, quiet=True)
+    _, seen = fly([1.0, 1.2])
+    for ev in [*seen, FlightEvent(2.0, 12.0, "info", "an info line --quiet hides")]:
+        view.event(ev)
+    err = capsys.readouterr().err
+    assert "press Ctrl-C again to kill the motors" in err and "ignored" in err
+    assert "--quiet hides" not in err

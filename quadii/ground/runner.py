@@ -147,7 +147,7 @@ class GroundRunner:
     def _announce(self, now: float, text: str) -> None:
         """An operator message into the flight's event stream (after the director's own events)."""
         self._events()
-        ev = FlightEvent(now, self.director.vehicle_time, "warning", text)
+        ev = FlightEvent(now, self.director.vehicle_time, "operator", text)
         if self.recorder is not None:
             self.recorder.event(ev)
         if self.on_event is not None:

@@ -54,10 +54,12 @@ class StatusView:
             self._live.start()
 
     def event(self, ev: FlightEvent) -> None:
-        if self.quiet and ev.kind not in ("failsafe", "error"):
+        # the operator's own messages (what Ctrl-C did, how to kill) show even with --quiet
+        if self.quiet and ev.kind not in ("failsafe", "error", "operator"):
             return
         tv = f"{ev.t_vehicle:8.2f}" if ev.t_vehicle is not None else "       -"
-        style = {"failsafe": "bold yellow", "error": "bold red", "phase": "bold cyan"}.get(ev.kind, "")
+        style = {"failsafe": "bold yellow", "error": "bold red", "phase": "bold cyan",
+                 "operator": "bold magenta"}.get(ev.kind, "")
         # an event's text may quote the vehicle (STATUSTEXT, reasons): never raw on the terminal
         # soft_wrap: one event, one line, also when stderr is a file or a pipe (rich would cut it at 80 columns)
         self.console.print(f"[{tv} s] {ev.kind:<10} {printable(ev.text)}", style=style, highlight=False,
