@@ -46,6 +46,8 @@ from link.enums import MavResult as MavResult
 from link.enums import MavSeverity as MavSeverity
 from link.enums import MavState as MavState
 from link.enums import MavType as MavType
+from link.gnss_messages import GlobalPosition as GlobalPosition
+from link.gnss_messages import GpsRaw as GpsRaw
 from link.types import IDENTITY_QUAT, ZERO3, AttitudeThrustSetpoint, Quat, Vec3
 
 
@@ -621,6 +623,8 @@ Message: TypeAlias = (
     | SysStatus
     | ExtendedSysState
     | HomePosition
+    | GlobalPosition
+    | GpsRaw
     | AutopilotVersion
     | ParamValue
     | ParamSet

@@ -48,10 +48,12 @@ from quadii.control.gains import ControllerConfig, load_controller_config
 from quadii.errors import ConfigError, LinkError
 from quadii.fault_config import parse_fault_overrides
 from quadii.flightlog import LogError
+from quadii.ground.check_report import CheckReport
 from quadii.ground.config import GroundConfig, load_ground_config
 from quadii.ground.feasibility import check_controller, check_trajectory, kind_hint
-from quadii.ground.flight import FlightDirector, Outcome
+from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
+from quadii.ground.live import start_live
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
@@ -112,6 +114,11 @@ def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                           "minimal (compact without the frames received (/mavlink/rx) too: replay --serve "
                           "cannot play it)")
     fly.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    fly.add_argument("--live", action="store_true", help="stream the log's topics to Foxglove while flying: a "
+                     "Foxglove WebSocket server on 127.0.0.1 (needs foxglove-sdk: pip install 'quadii[live]')")
+    fly.add_argument("--live-port", type=int, default=8765, help="with --live: its port (0: a free one; default 8765)")
+    fly.add_argument("--check", action="store_true", help="bring-up: connect, run every preflight check and the "
+                     "link budget, print the report, never arm (exit 0 passed, 5 failed)")
     fly.add_argument("--quiet", action="store_true", help="only failsafes and errors on the screen")
     fly.add_argument("--sim-scenario", default=str(DEFAULT_SIM_SCENARIO),
                      help="with --sim: the simulated world (vehicle, disturbances, sensors)")
@@ -339,6 +346,8 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.sim:
         # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
         config = replace(config, allow_set_guid_options=True)
+    if args.live and args.no_log:
+        raise ConfigError("--live streams the flight log's topics: not with --no-log")
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
@@ -360,10 +369,17 @@ def run_fly(args: argparse.Namespace) -> int:
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
                                   baud=budget_baud(conn, args.baud, transport), signed=signing is not None)
         director.flight_duration_s = args.duration
+        director.check_only = args.check
+        report = CheckReport()
         if sim_scenario is not None:
             director.mb_true = sim_scenario.true.mass_over_thrust
         recorder = _open_log(args, log_path, default_log, stack, director, nominal, controller, conn,
                              opener=reserved.take if reserved is not None else None)
+        if args.live:
+            server = start_live(args.live_port, recorder)
+            stack.callback(server.close)
+            print(f"quadii fly: live on {server.url} (Foxglove: Open connection -> Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
         live = sys.stderr.isatty() and not args.quiet and not args.json
 
         def link_stats() -> tuple[int, int, int]:
@@ -372,7 +388,11 @@ def run_fly(args: argparse.Namespace) -> int:
 
         view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
                           log_size=recorder.size_bytes if recorder is not None else None)
-        runner = GroundRunner(transport, director, recorder=recorder, on_event=view.event, on_tick=view.tick,
+        def on_event(ev: FlightEvent) -> None:
+            report.event(ev)
+            view.event(ev)
+
+        runner = GroundRunner(transport, director, recorder=recorder, on_event=on_event, on_tick=view.tick,
                               reopen=(lambda: _signed_transport(open_transport(conn, baud=args.baud), signing))
                               if not args.sim else None)
         runner_box.append(runner)
@@ -417,8 +437,12 @@ def run_fly(args: argparse.Namespace) -> int:
         summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
         summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
         summary["trajectory_steps"] = director.record.trajectory_steps
+        if args.check:
+            summary["check"] = report.as_dict(director)
         if args.json:
             print(jsonout.dumps(summary))
+        elif args.check:
+            print("\n".join(printable(line) for line in report.lines(director)))
         else:
             _print_summary(summary)
         if outcome is Outcome.NO_VEHICLE and signing is not None and runner.codec.counters.unsigned_rejected:

@@ -30,6 +30,7 @@ from quadii.model.params import (
     vehicle_from_config,
 )
 from quadii.model.sensing import SensingParams, sensing_from_config
+from quadii.shipped import config_dir
 from quadii.trajectory import StartFromState, Trajectory, trajectory_from_config
 from quadii.trajectory.limits import MAX_ANGLE_RAD, MAX_DISTANCE_M, MAX_TIME_S, MIN_TIME_S
 from quadii.types import Vec3
@@ -37,7 +38,7 @@ from quadii.types import Vec3
 T = TypeVar("T")
 
 #: Where the shipped configs live (used when a scenario names a bare file).
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+CONFIG_DIR = config_dir()
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,6 +112,9 @@ class Scenario:
     link_faults: FaultConfig = NO_FAULTS
     #: the simulated vehicle's autopilot personality (``quadii sim``): "px4" or "ardupilot"
     autopilot: str = "px4"
+    #: the simulated vehicle has GNSS (``gnss:``, default true): it sends GLOBAL_POSITION_INT and
+    #: GPS_RAW_INT and reports the GPS sensor healthy; false: local position only (indoor, motion capture)
+    gnss: bool = True
 
     def with_laws(self, position_law: str | None = None, attitude_law: str | None = None) -> Scenario:
         """The same scenario flown with other control laws."""
@@ -226,10 +230,12 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
     lat_node.finish()
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
     autopilot = node.string("autopilot", "px4", choices=("px4", "ardupilot"))
+    gnss = node.boolean("gnss", True)
     node.finish()
     return Scenario(
         name=name, source=node.source, nominal=nominal, true=true, controller=controller,
         trajectory=trajectory, initial=initial, disturbance=disturbance, sensing=sensing,
         rates=rates, duration_s=duration, score_after_s=score_after, seed=seed_value,
         start_from_state=start_from_state, latency=latency, link_faults=link_faults, autopilot=autopilot,
+        gnss=gnss,
     )
