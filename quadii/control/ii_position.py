@@ -1,4 +1,4 @@
-"""I&I adaptive position controller, eqs. (14)-(19), with the errata of DESIGN.md.
+"""I&I adaptive position controller, eqs. (14)-(19), with the errata of docs/paper-as-implemented.md (3-5).
 
 Per axis i (x, y, z of world ENU; G = (0, 0, g)), with e_P = xi - xi_d,
 e_D = xi_dot - xi_dot_d, e_I = integral of e_P, and the reference's velocity
@@ -31,8 +31,8 @@ Remark 4 (the default, ``mb_estimator: single``): one m/b estimate,
 theta_hat_23 + beta_23 from the height loop, multiplies r of all three axes.
 ``per_axis`` is the paper's over-parametrized form with three estimates.
 
-Bounds (not in the paper; DESIGN.md reports the printed law diverging after a
-1 m step with motor lag): the totals theta_hat_1 + beta_1 (K/m) and
+Bounds (not in the paper; the printed law diverges after a 1 m step with motor lag,
+docs/paper-as-implemented.md "Decisions where the paper is silent"): the totals theta_hat_1 + beta_1 (K/m) and
 theta_hat_2 + beta_2 (m/b) are projected into configured intervals by moving
 theta_hat (the integrated state), and |e_I| is limited (anti-windup).
 

@@ -126,7 +126,8 @@ class FlightEvent:
 
     Attributes:
         t_wall: ground monotonic time, s. t_vehicle: vehicle time, s (None before telemetry).
-        kind: "phase", "failsafe", "info", "warning", "error" or "statustext".
+        kind: "phase", "failsafe", "info", "warning", "error", "statustext" or "operator" (what the
+            operator's own action did: shown with --quiet too).
         text: one line for the screen.
     """
 
