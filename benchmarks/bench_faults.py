@@ -3,7 +3,11 @@
 Command (from the repository root)::
 
     python benchmarks/bench_faults.py [--duration 30] [--parallel 4] [--only SUBSTRING] [--json out.json]
-        [--max-rtt S]
+        [--max-rtt S] [--busy N]
+
+``--busy N`` runs N processes that burn CPU (a busy loop each, niced 0, ended with the run) beside
+the flights: ``--only none-0-realtime --parallel 1 --busy 2`` is the fault-free flight on a machine
+whose two cores are taken.
 
 Each row is one flight of ``quadii fly --connect udpout:127.0.0.1:PORT --json`` (the CLI) against
 the simulated vehicle of ``quadii sim`` in its own process (``tests/fault_vehicle.py``: the same
@@ -45,6 +49,7 @@ import json
 import math
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -146,10 +151,24 @@ def main() -> int:
     p.add_argument("--max-rtt", type=float, metavar="S",
                    help="the ground's max_rtt_s (default: configs/ground.yaml's; 0: no latency failsafe, to see "
                         "what the delay does to the position loop)")
+    p.add_argument("--busy", type=int, default=0, metavar="N",
+                   help="run N CPU-burning processes beside the flights (a loaded machine)")
     args = p.parse_args()
+    # each stops by itself after an hour even if this process is killed
+    burn = "import time\nend = time.monotonic() + 3600\nwhile time.monotonic() < end: pass"
+    hogs = [subprocess.Popen([sys.executable, "-c", burn]) for _ in range(max(args.busy, 0))]
+    try:
+        return _run(args)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+def _run(args: argparse.Namespace) -> int:
     todo = [c for c in cases(args.cut_at) if not args.only or args.only in c.name]
-    print(f"bench_faults: {len(todo)} flights, paper-case1 {args.duration:g} s, {args.parallel} at a time; "
-          f"load average {_loadavg()} (cpus {os.cpu_count()})", flush=True)
+    print(f"bench_faults: {len(todo)} flights, paper-case1 {args.duration:g} s, {args.parallel} at a time, "
+          f"{args.busy} busy processes; load average {_loadavg()} (cpus {os.cpu_count()})", flush=True)
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
         root = Path(args.keep) if args.keep else Path(tmp)
