@@ -56,16 +56,27 @@ def test_what_if_changes_outputs_says_so_and_writes_a_log(flight_log: Path, tmp_
     assert "replay" in data.metadata
 
 
-def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Path) -> None:
+@pytest.mark.parametrize("policy", ["nominal", "land"])
+def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Path, policy: str) -> None:
+    """The law switch on a controller fault is the control step's, in the flight and in the replay:
+    with ``on_estimator_fault: land`` too (the flight built a fresh eq. (47) with e_I = 0 there,
+    while the replay carried the I&I's e_I over: the replay was not bit-identical)."""
     text = (CONFIGS / "controllers" / "paper-section5.yaml").read_text()
     narrow = tmp_path / "narrow.yaml"
     narrow.write_text(text.replace("mb_bounds_ratio: [0.5, 3.0]", "mb_bounds_ratio: [0.8, 1.1]"))
+    ground = tmp_path / "ground.yaml"
+    shipped = (CONFIGS / "ground.yaml").read_text()
+    assert "on_estimator_fault: nominal" in shipped
+    ground.write_text(shipped.replace("on_estimator_fault: nominal", f"on_estimator_fault: {policy}"))
     log = tmp_path / "switch.mcap"
     out = _quadii("fly", "--sim", "--lockstep", "--duration", "10", "--controller-config", str(narrow),
-                  "--log", str(log), "--quiet")
+                  "--config", str(ground), "--log", str(log), "--quiet")
     assert out.returncode == 7, out.stderr          # a failsafe fired, landed and disarmed
+    from quadii.flightlog import read_log
+    kinds = [f["kind"] for f in read_log(log).payloads("/ground/failsafe")]
+    assert "controller" in kinds, kinds
     r = replay(log, check_internals=True)
-    assert r.mismatches == 0 and r.frames > 500
+    assert r.mismatches == 0 and r.frames > 500, (r.mismatches, r.first_mismatch_t)
 
 
 def test_replay_of_a_delayed_real_time_flight_with_the_predictor_is_bit_identical(tmp_path: Path) -> None:
