@@ -138,39 +138,57 @@ class IIAdaptivePositionController:
         v, a, j = reference.velocity, reference.acceleration, reference.jerk
         e_P = (mp[0] - rp[0], mp[1] - rp[1], mp[2] - rp[2])
         e_D = (mv[0] - v[0], mv[1] - v[1], mv[2] - v[2])
+        if dt > 0.0:
+            self._integrate(dt, e_P, e_D, v, a, j, adapt)
+        mb, r_out, beta_1, beta_2, theta_1_total = self._outputs(e_P, e_D, v, a, adapt)
+        self._held = (theta_1_total, list(mb))
+        if self._single:
+            mb[0] = mb[1] = mb[2]
+        u: Vec3 = (mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2])   # eq. (17)
+        # kept as they are; internals() builds the named view only when someone asks (the log)
+        self._last_step = (tuple(self.e_I), e_P, e_D, tuple(self.theta_hat_1), tuple(self.theta_hat_2),
+                           beta_1, beta_2, r_out, mb[2], u)
+        return PositionCommand(u=u, mb_estimate=mb[2])
+
+    def _integrate(self, dt: float, e_P: Vec3, e_D: Vec3, v: Vec3, a: Vec3, j: Vec3, adapt: bool) -> None:
+        """e_I (eq. 14, limited) and, when ``adapt``, the update laws (18) over ``dt`` s: semi-implicit
+        Euler with the current errors and the previous estimates."""
         e_I, theta_hat_1, theta_hat_2 = self.e_I, self.theta_hat_1, self.theta_hat_2
         axes = self._axes
+        e_I_new = [0.0, 0.0, 0.0]
+        for i in (0, 1, 2):
+            k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb = axes[i]
+            eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
+            # e_I_dot = e_P (eq. 14), limited (anti-windup)
+            e_I_new[i] = _clamp(eI + dt * eP, -e_I_max, e_I_max)
+            if not adapt:
+                continue
+            th1 = theta_hat_1[i]
+            phi_0 = -(eD + vi)
+            w = -k_P * eP - k_I * eI - k_D * eD
+            theta_1 = th1 + _beta_1(gamma_1, eD, vi)
+            th1_dot = (-gamma_1 * phi_0 * w + gamma_1 * eD * ai
+                       - gamma_1 * sigma_1 * theta_1)                              # eq. (18)
+            if adapt_mb:
+                r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * phi_0 + G + ai
+                beta_2_i = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
+                dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
+                dbeta2_dv = gamma_2 * (-th1 * eD + gamma_1 * (0.5 * eD**3 + vi * eD * eD))
+                dbeta2_da = -gamma_2 * eD
+                th2_dot = (-gamma_2 * k_I * eD * eP - gamma_2 * k_P * eD * eD
+                           + gamma_2 * r * w
+                           - dbeta2_dth1 * th1_dot - dbeta2_dv * ai - dbeta2_da * j[i]
+                           - gamma_2 * sigma_2 * (theta_hat_2[i] + beta_2_i))      # eq. (18)
+                theta_hat_2[i] += dt * th2_dot
+            theta_hat_1[i] = th1 + dt * th1_dot
+        self.e_I = e_I_new
 
-        if dt > 0.0:
-            e_I_new = [0.0, 0.0, 0.0]
-            for i in (0, 1, 2):
-                k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb = axes[i]
-                eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
-                # e_I_dot = e_P (eq. 14), limited (anti-windup)
-                e_I_new[i] = _clamp(eI + dt * eP, -e_I_max, e_I_max)
-                if not adapt:
-                    continue
-                th1 = theta_hat_1[i]
-                phi_0 = -(eD + vi)
-                w = -k_P * eP - k_I * eI - k_D * eD
-                theta_1 = th1 + _beta_1(gamma_1, eD, vi)
-                th1_dot = (-gamma_1 * phi_0 * w + gamma_1 * eD * ai
-                           - gamma_1 * sigma_1 * theta_1)                              # eq. (18)
-                if adapt_mb:
-                    r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * phi_0 + G + ai
-                    beta_2_i = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
-                    dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
-                    dbeta2_dv = gamma_2 * (-th1 * eD + gamma_1 * (0.5 * eD**3 + vi * eD * eD))
-                    dbeta2_da = -gamma_2 * eD
-                    th2_dot = (-gamma_2 * k_I * eD * eP - gamma_2 * k_P * eD * eD
-                               + gamma_2 * r * w
-                               - dbeta2_dth1 * th1_dot - dbeta2_dv * ai - dbeta2_da * j[i]
-                               - gamma_2 * sigma_2 * (theta_hat_2[i] + beta_2_i))      # eq. (18)
-                    theta_hat_2[i] += dt * th2_dot
-                theta_hat_1[i] = th1 + dt * th1_dot
-            self.e_I = e_I = e_I_new
-
-        # outputs with the updated states; estimates projected into their bounds
+    def _outputs(self, e_P: Vec3, e_D: Vec3, v: Vec3, a: Vec3,
+                 adapt: bool) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+        """m/b per axis, r, beta_1, beta_2 and theta_1 totals with the updated states (eqs. 17, 19);
+        the estimates projected into their bounds (frozen at their last values unless ``adapt``)."""
+        e_I, theta_hat_1, theta_hat_2 = self.e_I, self.theta_hat_1, self.theta_hat_2
+        axes = self._axes
         beta_1 = [0.0, 0.0, 0.0]
         beta_2 = [0.0, 0.0, 0.0]
         r_out = [0.0, 0.0, 0.0]
@@ -206,14 +224,7 @@ class IIAdaptivePositionController:
                     theta_hat_2[i] = total - b2
                 mb[i] = total
             theta_1_total[i] = theta_1
-        self._held = (theta_1_total, list(mb))
-        if self._single:
-            mb[0] = mb[1] = mb[2]
-        u: Vec3 = (mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2])   # eq. (17)
-        # kept as they are; internals() builds the named view only when someone asks (the log)
-        self._last_step = (tuple(e_I), e_P, e_D, tuple(theta_hat_1), tuple(theta_hat_2),
-                           beta_1, beta_2, r_out, mb[2], u)
-        return PositionCommand(u=u, mb_estimate=mb[2])
+        return mb, r_out, beta_1, beta_2, theta_1_total
 
     def internals(self) -> dict[str, Signal]:
         """e_I, e_P, e_D, theta_hat_1, theta_hat_2, beta_1, beta_2, r, mb_estimate, u (last update)."""

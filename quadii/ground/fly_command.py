@@ -45,7 +45,8 @@ from link.transport import Transport, UdpIn, open_transport
 from quadii import jsonout
 from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
-from quadii.errors import ConfigError, LinkError
+from quadii.errors import ConfigError, LinkError, QuadiiError
+from quadii.exitcodes import RUN_FAILED
 from quadii.fault_config import parse_fault_overrides
 from quadii.flightlog import LogError
 from quadii.ground.check_report import CheckReport
@@ -57,7 +58,7 @@ from quadii.ground.live import start_live
 from quadii.ground.runner import GroundRunner
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
-from quadii.sim.scenario import CONFIG_DIR, load_scenario
+from quadii.sim.scenario import CONFIG_DIR, Scenario, load_scenario
 from quadii.simvehicle import READY_BANNER
 from quadii.trajectory import (
     NAMED_TRAJECTORIES,
@@ -75,6 +76,8 @@ DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
 SIM_START_TIMEOUT_S = 180.0
 #: after this long, say why the start takes time (once), wall s
 SIM_START_NOTICE_S = 2.0
+
+log = logging.getLogger(__name__)
 
 
 def add_fly_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -330,24 +333,7 @@ def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, Contro
 def run_fly(args: argparse.Namespace) -> int:
     signing = signing_config_from_args(args.signing_key, args.signing_passphrase)
     config, nominal, controller, trajectory = _load(args)
-    if not args.sim and not args.connect:
-        raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
-    if args.sim:
-        args.sim_scenario = str(find_config(args.sim_scenario, "scenarios", "--sim-scenario"))
-    sim_scenario = load_scenario(args.sim_scenario) if args.sim else None
-    if sim_scenario is not None:
-        # the child vehicle would refuse them too, but only after the ground gave up on its
-        # HEARTBEAT: check its scenario and faults here, with their names in the error
-        parse_fault_overrides(args.sim_fault, sim_scenario.link_faults, source="--sim-fault")
-    elif args.sim_fault:
-        raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
-    elif args.sim_autopilot or args.sim_attitude_law:
-        raise ConfigError("--sim-autopilot, --sim-attitude-law: only with --sim (they describe the simulated vehicle)")
-    if args.sim:
-        # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
-        config = replace(config, allow_set_guid_options=True)
-    if args.live and args.no_log:
-        raise ConfigError("--live streams the flight log's topics: not with --no-log")
+    config, sim_scenario = _check_fly_args(args, config)
     # the log first: a flight that cannot be recorded does not start (nothing connected yet)
     log_path, default_log, reserved = _prepare_log(args, config, nominal)
     with contextlib.ExitStack() as stack:
@@ -388,6 +374,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
         view = StatusView(live=live, quiet=args.quiet, link_stats=link_stats,
                           log_size=recorder.size_bytes if recorder is not None else None)
+
         def on_event(ev: FlightEvent) -> None:
             report.event(ev)
             view.event(ev)
@@ -400,45 +387,10 @@ def run_fly(args: argparse.Namespace) -> int:
             enable_signing(runner.codec, signing, GROUND_UNSIGNED_OK)
         if recorder is not None:
             recorder.link_counters = lambda: _link_rejections(runner)
-
-        def on_signal(signum: int, frame: FrameType | None) -> None:
-            runner.interrupt()
-
-        # everything imported and built so far lives for the whole flight: keep it out of the
-        # collector's reach, so a full collection mid-flight costs ~1 ms instead of ~10-80 ms
-        gc.collect()
-        gc.freeze()
-        old_int = signal.signal(signal.SIGINT, on_signal)
-        old_term = signal.signal(signal.SIGTERM, on_signal)
-        # the status view shows every flight event once; the director's own log records of them
-        # would print each a second time (unless -v asks for everything)
-        director_log = logging.getLogger("quadii.ground.flight")
-        old_level = director_log.level
-        if not getattr(args, "verbose", False):
-            director_log.setLevel(logging.CRITICAL)
-        try:
-            outcome = runner.run(max_wall_s=args.max_time)
-        finally:
-            director_log.setLevel(old_level)
-            signal.signal(signal.SIGINT, old_int)
-            signal.signal(signal.SIGTERM, old_term)
-            view.close(director)
-        summary = director.summary()
-        if recorder is not None:
-            recorder.close()        # final counts (idempotent: the exit stack closes it again)
-            summary.update(recorder.summary())
-        else:
-            summary["log_path"] = None
-        summary["link_error"] = runner.link_error
-        summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
-        summary["foreign_frames"] = director.stats.foreign_frames
-        summary["link_reopens"] = runner.reopens
-        summary["battery_v"] = director.battery_v    # the last SYS_STATUS voltage, V
-        summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
-        summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
-        summary["trajectory_steps"] = director.record.trajectory_steps
-        if args.check:
-            summary["check"] = report.as_dict(director)
+        outcome = _run_guarded(runner, director, view, args)
+        if outcome is None:
+            return RUN_FAILED
+        summary = _fly_summary(args, director, runner, recorder, nominal, signing, report)
         if args.json:
             print(jsonout.dumps(summary))
         elif args.check:
@@ -451,6 +403,88 @@ def run_fly(args: argparse.Namespace) -> int:
         if runner.link_error and outcome is Outcome.FAILED:
             return 3
         return int(outcome)
+
+
+def _check_fly_args(args: argparse.Namespace, config: GroundConfig) -> tuple[GroundConfig, Scenario | None]:
+    """The options that go together (one-line ConfigErrors), the --sim scenario loaded and checked."""
+    if not args.sim and not args.connect:
+        raise ConfigError("quadii fly: say where the vehicle is: --connect CONN, or --sim for the simulator")
+    if args.sim:
+        args.sim_scenario = str(find_config(args.sim_scenario, "scenarios", "--sim-scenario"))
+    sim_scenario = load_scenario(args.sim_scenario) if args.sim else None
+    if sim_scenario is not None:
+        # the child vehicle would refuse them too, but only after the ground gave up on its
+        # HEARTBEAT: check its scenario and faults here, with their names in the error
+        parse_fault_overrides(args.sim_fault, sim_scenario.link_faults, source="--sim-fault")
+        # quadii's own simulated vehicle: its ArduPilot may be told to read thrust as thrust
+        config = replace(config, allow_set_guid_options=True)
+    elif args.sim_fault:
+        raise ConfigError("--sim-fault: only with --sim (it sets the simulated vehicle's link faults)")
+    elif args.sim_autopilot or args.sim_attitude_law:
+        raise ConfigError("--sim-autopilot, --sim-attitude-law: only with --sim (they describe the simulated vehicle)")
+    if args.live and args.no_log:
+        raise ConfigError("--live streams the flight log's topics: not with --no-log")
+    return config, sim_scenario
+
+
+def _run_guarded(runner: GroundRunner, director: FlightDirector, view: StatusView,
+                 args: argparse.Namespace) -> Outcome | None:
+    """The flight, with the operator's signals; None (after one line saying so) if quadii itself failed."""
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        runner.interrupt()
+
+    # everything imported and built so far lives for the whole flight: keep it out of the
+    # collector's reach (a full collection mid-flight would cost tens of ms)
+    gc.collect()
+    gc.freeze()
+    old_int = signal.signal(signal.SIGINT, on_signal)
+    old_term = signal.signal(signal.SIGTERM, on_signal)
+    # the status view shows every flight event once; the director's own log records of them
+    # would print each a second time (unless -v asks for everything)
+    director_log = logging.getLogger("quadii.ground.flight")
+    old_level = director_log.level
+    if not getattr(args, "verbose", False):
+        director_log.setLevel(logging.CRITICAL)
+    try:
+        return runner.run(max_wall_s=args.max_time)
+    except (QuadiiError, ArithmeticError, ValueError, TypeError, KeyError, AttributeError, AssertionError) as err:
+        # a bug in quadii: the flight cannot go on. Nothing more is sent, so the vehicle's own
+        # offboard-loss failsafe takes over; the operator must know its state in one line
+        log.debug("quadii fly failed", exc_info=True)
+        armed = director.armed
+        state = "is ARMED" if armed else ("may be armed" if armed is None else "is disarmed")
+        print(f"quadii fly: internal error in phase {director.phase.value}: {type(err).__name__}: {err}; "
+              f"nothing more is sent: the vehicle {state} and its own offboard-loss failsafe must land it"
+              + ("; disarm it by RC or its kill switch" if armed is not False else ""), file=sys.stderr)
+        return None
+    finally:
+        director_log.setLevel(old_level)
+        signal.signal(signal.SIGINT, old_int)
+        signal.signal(signal.SIGTERM, old_term)
+        view.close(director)
+
+
+def _fly_summary(args: argparse.Namespace, director: FlightDirector, runner: GroundRunner,
+                 recorder: FlightRecorder | None, nominal: VehicleParams, signing: SigningConfig | None,
+                 report: CheckReport) -> dict[str, object]:
+    """What --json prints: the director's summary, the log's, the link's and the signing's counts."""
+    summary = director.summary()
+    if recorder is not None:
+        recorder.close()        # final counts (idempotent: the exit stack closes it again)
+        summary.update(recorder.summary())
+    else:
+        summary["log_path"] = None
+    summary["link_error"] = runner.link_error
+    summary["signing"] = {"enabled": signing is not None, "rejected": rejection_counts(runner.codec.counters)}
+    summary["foreign_frames"] = director.stats.foreign_frames
+    summary["link_reopens"] = runner.reopens
+    summary["battery_v"] = director.battery_v    # the last SYS_STATUS voltage, V
+    summary["mb_nominal"] = nominal.mass_over_thrust                # m_N / b_N, what the law was told
+    summary["scored_samples"] = director.record.score.count   # how many samples the RMS above is of
+    summary["trajectory_steps"] = director.record.trajectory_steps
+    if args.check:
+        summary["check"] = report.as_dict(director)
+    return summary
 
 
 def budget_baud(conn: str, explicit_baud: int | None, transport: object) -> int | None:
