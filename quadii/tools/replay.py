@@ -38,7 +38,7 @@ from typing import Any
 import yaml
 
 from quadii.configio import ConfigNode
-from quadii.control.gains import controller_config_from_config
+from quadii.control.gains import ControllerConfig, controller_config_from_config
 from quadii.errors import ConfigError, ControlError, QuadiiError
 from quadii.flightlog import FlightLogWriter, read_log
 from quadii.flightlog import payloads as pl
@@ -249,8 +249,21 @@ def replay(path: str | Path, *, overrides: Sequence[str] = (), config_file: str 
         return _replay(Path(path), overrides, config_file, keep_outputs, check_internals)
 
 
-def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, keep_outputs: bool,
-            check_internals: bool) -> ReplayResult:
+@dataclass
+class _LoggedSteps:
+    """What a replay reads from the log, keyed by the sample's vehicle time (the last one of a t wins)."""
+
+    meta: dict[str, dict[str, str]]
+    positions: dict[float, Any]
+    setpoints: dict[float, Any]
+    references: list[tuple[int, Any]]
+    takeoffs: list[float]
+    logged_u: dict[float, Any]
+    round_positions: bool
+    read_s: float
+
+
+def _read_steps(p: Path, check_internals: bool) -> _LoggedSteps:
     t_read = time.perf_counter()
     meta: dict[str, dict[str, str]] = {}
     wanted = ["/vehicle/local_position", "/ground/reference", "/ground/setpoint", "/ground/phase"] + (
@@ -263,16 +276,21 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
     position_f32 = float32.get("/vehicle/local_position", ())
     if position_f32 and position_f32 != _POSITION_FLOAT32:  # another layout: the reader's general rule
         restore_float32((m for _, m in topics.get("/vehicle/local_position", ())), position_f32)
-    round_positions = position_f32 == _POSITION_FLOAT32
-    # keyed by the sample's vehicle time, as the director logged them (the last one of a t wins)
-    positions = {m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())}
-    setpoints = {m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())}
-    logged_refs = topics.get("/ground/reference", [])
-    takeoffs = [m["t_s"] for _, m in topics.get("/ground/phase", ())
-                if m.get("phase") == "takeoff" and m.get("t_s") is not None]
-    logged_u: dict[float, Any] = {m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())}
-    del topics
-    read_s = time.perf_counter() - t_read
+    return _LoggedSteps(
+        meta=meta,
+        positions={m["t_s"]: m for _, m in topics.get("/vehicle/local_position", ())},
+        setpoints={m["t_s"]: m for _, m in topics.get("/ground/setpoint", ())},
+        references=topics.get("/ground/reference", []),
+        takeoffs=sorted(m["t_s"] for _, m in topics.get("/ground/phase", ())
+                        if m.get("phase") == "takeoff" and m.get("t_s") is not None),
+        logged_u={m["t_s"]: m.get("u") for _, m in topics.get("/ground/controller", ())},
+        round_positions=position_f32 == _POSITION_FLOAT32, read_s=time.perf_counter() - t_read)
+
+
+def _replay_config(p: Path, meta: dict[str, dict[str, str]], overrides: Sequence[str],
+                   config_file: str | Path | None) -> tuple[VehicleParams, ControllerConfig, bool, bool]:
+    """(nominal vehicle, controller config, what-if, legacy): the logged configuration, a file's or
+    the overrides'; a log of a version without delay compensation replays with it off (legacy)."""
     nominal, raw = logged_config(meta, p)
     what_if = bool(overrides) or config_file is not None
     if config_file is not None:
@@ -284,18 +302,24 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
                "position": {**(raw.get("position") or {}), "delay_scaling": 0.0}}
     raw = apply_sets(raw, overrides)
     config = controller_config_from_config(ConfigNode(raw, f"{p} [controller]" if not what_if else "what-if"))
-    if not logged_refs:
-        raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
+    return nominal, config, what_if, legacy
 
+
+def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, keep_outputs: bool,
+            check_internals: bool) -> ReplayResult:
+    logged = _read_steps(p, check_internals)
+    nominal, config, what_if, legacy = _replay_config(p, logged.meta, overrides, config_file)
+    if not logged.references:
+        raise ReplayError(f"{p}: no control steps in the log (the flight never left the ground?)")
     step = ControlStep(nominal, config, freeze_on_saturation=not legacy)
-    result = ReplayResult(read_s=read_s, what_if=what_if)
-    reset_at = sorted(takeoffs)
+    result = ReplayResult(read_s=logged.read_s, what_if=what_if)
+    reset_at = list(logged.takeoffs)
     keep = keep_outputs or check_internals
     # the loop runs 100 times per flight second: the bound method and counters in locals
-    update = step.update
+    update, positions, setpoints = step.update, logged.positions, logged.setpoints
     frames = compared = 0
     t0 = time.perf_counter()
-    for log_ns, ref_payload in logged_refs:
+    for log_ns, ref_payload in logged.references:
         t = ref_payload["t_s"]                          # the step's time (the sample's without prediction)
         t_sample = ref_payload.get("t_sample_s", t)
         while reset_at and t_sample >= reset_at[0]:
@@ -304,38 +328,41 @@ def _replay(p: Path, overrides: Sequence[str], config_file: str | Path | None, k
         pos = positions.get(t_sample)
         if pos is None:
             continue
-        state, ref = _state(pos, round_positions), _reference(ref_payload)
+        state, ref = _state(pos, logged.round_positions), _reference(ref_payload)
         try:
             # the same step as the flight's: the law switch to eq. (47) is redone where the law faults
             out = update(t, state, ref, adapt=ref_payload.get("adapt", True),
                          airborne=ref_payload.get("airborne", True))
         except ControlError as err:
             raise ReplayError(f"{p}: the controller rejected the logged input at t = {t} s ({err})") from err
-        sp, law = out.setpoint, out.law
-        controller = step.controller
         frames += 1
         if keep:
-            result.outputs.append((t, law, controller.internals(), sp))
+            result.outputs.append((t, out.law, step.controller.internals(), out.setpoint))
             result.log_times_ns.append(log_ns)
-        logged = setpoints.get(t)
-        if logged is None or not logged.get("collective_rad2ps2"):
+        logged_sp = setpoints.get(t)
+        if logged_sp is None or not logged_sp.get("collective_rad2ps2"):
             continue                                       # no setpoint, or an idle one (not the law's)
         compared += 1
-        if sp.thrust == logged["thrust"] and list(sp.attitude) == logged["q_wxyz"] and \
-                list(sp.body_rates) == logged["body_rates_radps"]:
-            continue                                       # bit for bit (the common case)
-        d = max(_diff(sp.attitude, logged["q_wxyz"]), _diff(sp.body_rates, logged["body_rates_radps"]),
-                _diff((sp.thrust,), (logged["thrust"],)))
-        if d != 0.0:
-            result.mismatches += 1
-            if result.first_mismatch_t is None:
-                result.first_mismatch_t = t
-            result.max_abs_diff = max(result.max_abs_diff, d)
+        _compare_setpoint(result, t, out.setpoint, logged_sp)
     result.frames, result.compared = frames, compared
     result.wall_s = time.perf_counter() - t0
     if check_internals:
-        _compare_u(result, logged_u)
+        _compare_u(result, logged.logged_u)
     return result
+
+
+def _compare_setpoint(result: ReplayResult, t: float, sp: AttitudeThrustSetpoint, logged: Mapping[str, Any]) -> None:
+    """One replayed setpoint against the logged one: a mismatch counted with its largest difference."""
+    if sp.thrust == logged["thrust"] and list(sp.attitude) == logged["q_wxyz"] and \
+            list(sp.body_rates) == logged["body_rates_radps"]:
+        return                                             # bit for bit (the common case)
+    d = max(_diff(sp.attitude, logged["q_wxyz"]), _diff(sp.body_rates, logged["body_rates_radps"]),
+            _diff((sp.thrust,), (logged["thrust"],)))
+    if d != 0.0:
+        result.mismatches += 1
+        if result.first_mismatch_t is None:
+            result.first_mismatch_t = t
+        result.max_abs_diff = max(result.max_abs_diff, d)
 
 
 def _compare_u(result: ReplayResult, logged: Mapping[float, Any]) -> None:
