@@ -49,7 +49,8 @@ def test_readme_is_short_and_links_every_page() -> None:
     assert len(text.splitlines()) <= 200, "the README is for users: at most 200 lines (details go in docs/)"
     for page in PAGES:
         assert (DOCS / f"{page}.md").is_file(), f"docs/{page}.md is missing"
-        assert f"docs/{page}.md" in text, f"the README does not link docs/{page}.md"
+    for path in sorted(DOCS.glob("*.md")):            # no page is left unlinked
+        assert f"docs/{path.name}" in text, f"the README does not link docs/{path.name}"
 
 
 def test_docs_cite_nothing_outside_the_repository() -> None:
