@@ -16,7 +16,7 @@ from typing import IO
 import pytest
 
 from quadii.errors import LinkError
-from quadii.ground.fly_command import wait_until_listening
+from quadii.ground.sim_child import wait_until_listening
 from quadii.simvehicle import READY_BANNER
 
 pytestmark = pytest.mark.integration

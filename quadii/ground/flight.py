@@ -214,8 +214,9 @@ class FlightDirector(FlightView):
             self._rate_window.append(now)       # only the preflight rate check reads it
         if self.state.stale:
             self._telemetry_back(now)
-        if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM, Phase.DONE):
-            self._send_idle(state)
+        if self.phase in (Phase.STREAM, Phase.ARM, Phase.OFFBOARD, Phase.DISARM) or \
+                (self.phase is Phase.DONE and self.state.streamed_since is not None):
+            self._send_idle(state)      # zero thrust, level; after the end only to go on with a stream
         elif self.phase in FLYING and not self.state.stale:
             self._control(state, now, self.link.delays.on_sample(m.t, now))
         else:

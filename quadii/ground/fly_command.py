@@ -18,12 +18,8 @@ import logging
 import math
 import os
 import signal
-import socket
-import subprocess
 import sys
-import tempfile
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from types import FrameType
@@ -45,7 +41,7 @@ from link.transport import Transport, UdpIn, open_transport
 from quadii import jsonout
 from quadii.configio import find_config
 from quadii.control.gains import ControllerConfig, load_controller_config
-from quadii.errors import ConfigError, LinkError, QuadiiError
+from quadii.errors import ConfigError, QuadiiError
 from quadii.exitcodes import RUN_FAILED
 from quadii.fault_config import parse_fault_overrides
 from quadii.flightlog import LogError
@@ -56,10 +52,10 @@ from quadii.ground.flight import FlightDirector, FlightEvent, Outcome
 from quadii.ground.flight_recorder import LOG_CONTENTS, FlightRecorder, check_log_path, resolve_log_path
 from quadii.ground.live import start_live
 from quadii.ground.runner import GroundRunner
+from quadii.ground.sim_child import simulated_vehicle
 from quadii.ground.status import StatusView
 from quadii.model.params import VehicleParams, load_vehicle
 from quadii.sim.scenario import CONFIG_DIR, Scenario, load_scenario
-from quadii.simvehicle import READY_BANNER
 from quadii.trajectory import (
     NAMED_TRAJECTORIES,
     GoTo,
@@ -71,11 +67,6 @@ from quadii.trajectory import (
 
 CONTROLLER_PAIRS = {"ii": "ii", "nominal": "nominal"}
 DEFAULT_SIM_SCENARIO = CONFIG_DIR / "scenarios" / "paper-case1-realistic.yaml"
-#: longest wait for the simulated vehicle to open its endpoint, wall s: the first run after an
-#: install builds its compiled loop (quadii.sim.kernel), 10-20 s on a 2-core machine
-SIM_START_TIMEOUT_S = 180.0
-#: after this long, say why the start takes time (once), wall s
-SIM_START_NOTICE_S = 2.0
 
 log = logging.getLogger(__name__)
 
@@ -188,123 +179,6 @@ def check_feasible(args: argparse.Namespace, config: GroundConfig, nominal: Vehi
     check_trajectory(plan, max(duration, plan.blend_s), env,
                      f"--trajectory {args.trajectory} (kind {type(trajectory).__name__}, vehicle {args.vehicle})",
                      kind_hint(trajectory))
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
-@contextlib.contextmanager
-def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = None,
-                      faults: list[str] | None = None, signing_key: bytes | None = None,
-                      system_id: int = 0, autopilot: str | None = None) -> Iterator[str]:
-    """Start ``quadii sim`` as a child process; yields the ground's connection string.
-
-    ``system_id``: the child's MAVLink system id (0: its default, 1).
-
-    ``signing_key``: the child signs with it too; it gets it in a temporary file (mode 0600,
-    as hex, deleted when the child is gone), never on its command line.
-    """
-    port = _free_udp_port()
-    cmd = [sys.executable, "-m", "quadii.cli", "sim", "--connect", f"udpin:127.0.0.1:{port}",
-           "--scenario", scenario, "--stop-with-parent", str(os.getpid())]
-    key_dir = tempfile.TemporaryDirectory(prefix="quadii-key-") if signing_key is not None else None
-    if key_dir is not None and signing_key is not None:
-        key_path = Path(key_dir.name) / "signing.key"
-        fd = os.open(key_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(signing_key.hex() + "\n")
-        cmd += ["--signing-key", str(key_path)]
-    if attitude_law:
-        cmd += ["--attitude-law", attitude_law]
-    if autopilot:
-        cmd += ["--autopilot", autopilot]
-    if system_id:
-        cmd += ["--system-id", str(system_id)]
-    for fault in faults or []:
-        cmd += ["--fault", fault]
-    if lockstep:
-        cmd.append("--lockstep")
-    err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
-    out = tempfile.TemporaryFile()  # noqa: SIM115 (its banner says it listens; closed below)
-    # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
-    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True,
-                             preexec_fn=_die_with_parent(os.getpid()))   # before any thread of ours starts
-    try:
-        wait_until_listening(child, out, err)
-        yield f"udpout:127.0.0.1:{port}"
-    finally:
-        code = child.poll()
-        if code is not None and code != 0:
-            # it died on its own: say why (its stderr), or the flight's own error is all one sees
-            err.seek(0)
-            text = printable(err.read()[-4096:].decode(errors="replace").strip())   # its last words, one line
-            print(f"quadii fly: the simulated vehicle exited with code {code}" + (f": {text}" if text else ""),
-                  file=sys.stderr)
-        if code is None:
-            child.send_signal(signal.SIGINT)
-            try:
-                child.wait(timeout=3)
-            except subprocess.TimeoutExpired:
-                child.kill()
-                child.wait()
-        err.close()
-        out.close()
-        if key_dir is not None:
-            key_dir.cleanup()
-
-
-def _die_with_parent(parent: int) -> Callable[[], None] | None:
-    """Linux: a ``preexec_fn`` that has the kernel send the child SIGTERM when we die, SIGKILL
-    included (PR_SET_PDEATHSIG), and ends it at once if we are already gone. Elsewhere None: the
-    child's own ``--stop-with-parent`` watch is the fallback (within 0.5 s)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    import ctypes
-
-    prctl = ctypes.CDLL(None, use_errno=True).prctl      # looked up before the fork
-    pr_set_pdeathsig = 1
-
-    def preexec() -> None:
-        prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
-        if os.getppid() != parent:        # we died between the fork and the prctl
-            os._exit(1)
-
-    return preexec
-
-
-def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO[bytes],
-                         timeout_s: float = SIM_START_TIMEOUT_S,
-                         notice_s: float = SIM_START_NOTICE_S) -> None:
-    """Return once the child ``quadii sim`` printed its banner (its endpoint is open) to ``out``.
-
-    The ground's wait for the first HEARTBEAT (``heartbeat_timeout_s``, 10 s) starts after this:
-    on the first run after an install the vehicle builds its compiled loop first, which takes
-    longer than that. Raises LinkError (with the child's stderr) if it exits, or after
-    ``timeout_s`` wall seconds (the child is then killed).
-    """
-    t0 = time.monotonic()
-    told = False
-    while True:
-        out.seek(0)
-        if READY_BANNER.encode() in out.read():
-            return
-        if child.poll() is not None:
-            err.seek(0)
-            raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
-        waited = time.monotonic() - t0
-        if waited > timeout_s:
-            child.kill()
-            child.wait()
-            raise LinkError(f"the simulated vehicle did not open its endpoint within {timeout_s:g} s")
-        if not told and waited > notice_s:
-            told = True
-            print("quadii fly: starting the simulated vehicle (the first run after an install builds its "
-                  "compiled loop: 10-20 s)", file=sys.stderr, flush=True)
-        time.sleep(0.05)
 
 
 def _load(args: argparse.Namespace) -> tuple[GroundConfig, VehicleParams, ControllerConfig, Trajectory]:
