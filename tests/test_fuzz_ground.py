@@ -161,8 +161,10 @@ class Injector:
                     assert delta == (0, 1, 0, 0) and d.last_state is last, (m, last)
                 elif why == {"position and velocity disagree": 1}:
                     assert delta == (0, 0, 1, 0) and d.last_state is last, (m, last)
-                elif not d.telemetry_trusted and delta == (0, 0, 0, 0):
-                    assert d.last_state is last         # the stream is untrusted: the ground flies blind
+                elif not d.telemetry_trusted:
+                    # the stream is untrusted: the ground flies blind, on no new sample (the gate
+                    # still judges them: one may be older than the gate's own latest)
+                    assert delta in ((0, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0)) and d.last_state is last, delta
                 else:
                     # the glitch filter: a sample far from where the last one predicts is held back
                     # (while setpoints stream: the last one is repeated meanwhile)

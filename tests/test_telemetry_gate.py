@@ -93,3 +93,29 @@ def test_too_many_rejections_make_the_stream_untrusted() -> None:
         if k % 2:      # every other sample a duplicate of the last one (a second stream's)
             untrusted = gate.judge(t, p, v, t, predicting=True).untrusted or untrusted
     assert untrusted and gate.untrusted
+
+
+def test_a_second_stream_interleaved_with_the_vehicles_makes_it_untrusted() -> None:
+    """A spoofer stamping its samples just after the vehicle's: every sample is newer than the last
+    and close to it, but twice as many arrive per vehicle second as the vehicle sends."""
+    gate = PositionGate(GateLimits(), VehicleClock())
+    p, v = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    for k in range(100):                         # the vehicle alone, 100 Hz
+        assert not gate.judge(0.01 * k, p, v, 0.01 * k, predicting=True).untrusted
+    verdicts = []
+    for k in range(100, 140):                    # and a second stream 2 ms behind each of its samples
+        t = 0.01 * k
+        verdicts.append(gate.judge(t, p, v, t, predicting=True))
+        verdicts.append(gate.judge(t + 0.002, p, v, t + 0.002, predicting=True))
+    flagged = [i for i, r in enumerate(verdicts) if r.untrusted]
+    assert flagged and flagged[0] < 40, flagged[:3]          # within 0.2 s of the second stream
+    assert "second position stream" in verdicts[flagged[0]].message
+
+
+def test_lost_samples_do_not_look_like_a_second_stream() -> None:
+    gate = PositionGate(GateLimits(), VehicleClock())
+    p, v = (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
+    t = 0.0
+    for k in range(400):
+        t += 0.01 * (3 if k % 4 == 0 else 1)     # a lossy link: gaps, never closer than the vehicle sends
+        assert not gate.judge(t, p, v, t, predicting=True).untrusted

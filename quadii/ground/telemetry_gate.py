@@ -18,8 +18,10 @@ state only if it passes, in order:
    another velocity, e.g. a spoofer, is rejected).
 
 The gate also keeps the **integrity** of the stream: when more than ``max_rejected_fraction``
-of the last samples were rejected (for any of 2-5), the stream is untrusted and the director
-stops flying on it (see :class:`GateVerdict`). No I/O; ``now`` is the ground's wall clock, s.
+of the last samples were rejected (for any of 2-5), or the accepted samples come much closer
+together in vehicle time than the vehicle's own rhythm (a second stream interleaved with the
+vehicle's), the stream is untrusted and the director stops flying on it (see
+:class:`GateVerdict`). No I/O; ``now`` is the ground's wall clock, s.
 """
 
 from __future__ import annotations
@@ -47,6 +49,12 @@ _REAL_TIME_SPAN_S = 1.75
 _DRIFT = 0.05
 #: samples kept for the position/velocity consistency check, vehicle s
 _CONSISTENCY_WINDOW_S = 0.5
+#: the vehicle's sample spacing is the median of its first this many accepted samples; the
+#: stream is crowded when the mean of the latest ones (at least _SPACING_RECENT) falls below
+#: _CROWDED_RATIO of it (lost samples only widen the spacing; duplicates are not accepted)
+_SPACING_BASE = 50
+_SPACING_RECENT = 20
+_CROWDED_RATIO = 0.6
 #: verdicts kept for the integrity check, and how many before it judges
 _INTEGRITY_WINDOW = 100
 _INTEGRITY_MIN = 50
@@ -194,6 +202,10 @@ class PositionGate:
         self.counts: dict[Rejection, int] = dict.fromkeys(Rejection, 0)
         #: jumps accepted as real after ``glitch_accept_after`` rejections (estimator resets)
         self.resets = 0
+        #: vehicle-time spacing of accepted samples: the latest ones, and the first ones' median
+        self._first_spacings: list[float] = []
+        self._recent_spacings: deque[float] = deque(maxlen=_SPACING_RECENT)
+        self._spacing_base: float | None = None
 
     @property
     def last_time(self) -> float | None:
@@ -218,6 +230,10 @@ class PositionGate:
             self.counts[why] += 1
         elif self._last is None or t > self._last.t:
             self._accept(_Accepted(t, position, velocity, now))
+        crowded = self._crowded()
+        if crowded and not self.untrusted:
+            self.untrusted = True
+            return GateVerdict(why, crowded, True)
         bad = self._verdicts.count(False)
         if not self.untrusted and len(self._verdicts) >= _INTEGRITY_MIN and \
                 bad > self.limits.max_rejected_fraction * len(self._verdicts):
@@ -295,7 +311,27 @@ class PositionGate:
         d = math.dist(p, tuple(hist[0].position[i] + integral[i] for i in range(3)))
         return d > self.limits.max_inconsistency_m
 
+    def _crowded(self) -> str:
+        """Why the accepted samples come far closer together in vehicle time than the vehicle
+        sends them (a second stream interleaved with its own: a spoofer's), '' when they do not."""
+        base, recent = self._spacing_base, self._recent_spacings
+        if base is None or len(recent) < _SPACING_RECENT:
+            return ""
+        now = sum(recent) / len(recent)      # the mean: two interleaved streams halve it, gaps raise it
+        if now >= _CROWDED_RATIO * base:
+            return ""
+        return (f"position samples every {1000 * now:.1f} ms of vehicle time, the vehicle sends one every "
+                f"{1000 * base:.1f} ms: a second position stream is on the link; the position stream is not trusted")
+
     def _accept(self, s: _Accepted) -> None:
+        if self._last is not None:
+            dt = s.t - self._last.t
+            self._recent_spacings.append(dt)
+            if self._spacing_base is None:
+                self._first_spacings.append(dt)
+                if len(self._first_spacings) == _SPACING_BASE:
+                    # the vehicle's own rhythm, from its first samples (before anything flies)
+                    self._spacing_base = sorted(self._first_spacings)[_SPACING_BASE // 2]
         self._last = s
         hist = self._history
         hist.append(s)
