@@ -83,10 +83,10 @@ def _spoofer(port: int, mode: str, start_s: float, offset_s: float,
 
 def _spoofed_flight(mode: str) -> tuple[Outcome, FlightDirector, list[str], list[tuple[float, float, float]],
                                         object]:
-    """A real-time case-1 flight; the spoofer starts 8 s into it (in the trajectory)."""
+    """A real-time case-1 flight; the spoofer starts 1 s into its trajectory phase."""
     vehicle, ground_t = _udp_pair()
     port = ground_t.local_address[1]  # type: ignore[attr-defined]
-    config = replace(FAST, trajectory_duration_s=20.0)
+    config = replace(FAST, trajectory_duration_s=10.0)
     nominal, controller = default_parts()
     director = FlightDirector(config, nominal, controller, named_trajectory("paper-case1"))
     events: list[str] = []
