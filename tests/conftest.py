@@ -108,3 +108,13 @@ def nominal() -> VehicleParams:
     return load_vehicle(CONFIGS / "vehicles" / "paper-table1.yaml")
 
 
+@pytest.fixture
+def no_link(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Starting a vehicle or opening a link fails the test: the inputs must be checked before both."""
+    from quadii.ground import fly_command
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a link was opened (or a vehicle started) before the inputs were checked")
+
+    monkeypatch.setattr(fly_command, "open_transport", refuse)
+    monkeypatch.setattr(fly_command, "simulated_vehicle", refuse)

@@ -22,16 +22,6 @@ VEHICLE = load_vehicle(CONFIGS / "vehicles" / "paper-table1.yaml")
 CONTROLLER = load_controller_config(CONFIGS / "controllers" / "paper-section5.yaml")
 
 
-@pytest.fixture
-def no_link(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Any attempt to start a vehicle or open a link fails the test: the check must come first."""
-    def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("a link was opened (or a vehicle started) before the inputs were checked")
-
-    monkeypatch.setattr(fly_command, "open_transport", refuse)
-    monkeypatch.setattr(fly_command, "simulated_vehicle", refuse)
-
-
 def _one_line(capsys: pytest.CaptureFixture[str]) -> str:
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0, err

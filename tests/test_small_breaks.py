@@ -35,16 +35,6 @@ SAMPLE = ROOT / "logs" / "samples" / "paper-case1-sim.mcap"
 MAGIC = b"\x89MCAP0\r\n"
 
 
-@pytest.fixture
-def no_link(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Starting a vehicle or opening a link fails the test: these errors come before both."""
-    def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("a link was opened (or a vehicle started) before the inputs were checked")
-
-    monkeypatch.setattr(fly_command, "open_transport", refuse)
-    monkeypatch.setattr(fly_command, "simulated_vehicle", refuse)
-
-
 def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     err = capsys.readouterr().err.strip()
     assert err and err.count("\n") == 0 and "Traceback" not in err, err
