@@ -52,6 +52,15 @@ def _mavproxy(tmp_path: Path) -> tuple[int, list[str], dict[str, str]]:
     return port, argv, env
 
 
+def _with_output(err: Exception, mp_out: object, sim_out: object) -> AssertionError:
+    """The failure with the tail of what MAVProxy and the simulated vehicle printed."""
+    details = ""
+    for name, out in (("mavproxy", mp_out), ("quadii sim", sim_out)):
+        if out is not None:
+            details += f"\n--- {name}:\n" + out.text[-3000:]  # type: ignore[attr-defined]
+    return AssertionError(f"{err}{details}")
+
+
 def test_mavproxy_shows_the_sims_mode_and_arm_state(tmp_path: Path) -> None:
     port, argv, env = _mavproxy(tmp_path)
     mp_out: OutputWatcher | None = None
@@ -83,12 +92,7 @@ def test_mavproxy_shows_the_sims_mode_and_arm_state(tmp_path: Path) -> None:
             mp.stdin.close()                                                 # EOF: MAVProxy exits by itself
             mp.wait(10.0)
     except Exception as err:
-        details = ""
-        if mp_out is not None:
-            details += "\n--- mavproxy:\n" + mp_out.text[-3000:]
-        if sim_out is not None:
-            details += "\n--- quadii sim:\n" + sim_out.text[-3000:]
-        raise AssertionError(f"{err}{details}") from err
+        raise _with_output(err, mp_out, sim_out) from err
     assert sim_out is not None
     assert "Armed by external command" in sim_out.text
     assert "Disarmed by external command" in sim_out.text
@@ -125,10 +129,5 @@ def test_mavproxy_shows_ardupilot_mode_names(tmp_path: Path) -> None:
             mp.stdin.close()
             mp.wait(10.0)
     except Exception as err:
-        details = ""
-        if mp_out is not None:
-            details += "\n--- mavproxy:\n" + mp_out.text[-3000:]
-        if sim_out is not None:
-            details += "\n--- quadii sim:\n" + sim_out.text[-3000:]
-        raise AssertionError(f"{err}{details}") from err
+        raise _with_output(err, mp_out, sim_out) from err
     assert sim_out is not None and "autopilot ardupilot" in sim_out.text
