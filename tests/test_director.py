@@ -192,3 +192,12 @@ def test_a_check_only_flight_runs_the_preflight_and_never_arms() -> None:
     fly_scripted(director, vehicle, max_s=30.0)
     assert director.outcome is Outcome.PREFLIGHT_FAILED
     assert any("battery 4.00 V below 4.20 V" in t for t in _texts(director))
+
+
+def test_finding_the_vehicle_is_said_once() -> None:
+    """#13: 'vehicle found' and 'vehicle 1/1 found, profile px4' printed the same news twice."""
+    director, vehicle = _director(), ScriptedPx4()
+    director.check_only = True
+    fly_scripted(director, vehicle, max_s=30.0)
+    found = [t for t in _texts(director) if "found" in t]
+    assert found == ["info: vehicle 1/1 found, profile px4"], found

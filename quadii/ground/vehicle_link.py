@@ -187,8 +187,8 @@ class VehicleLink:
             out += self.params.poll(now)
         if self.vehicle is not None:
             out += self.timesync.poll(now)
-        notes = [("warning" if ev.kind.value != "found" else "info", f"vehicle {ev.kind.value}")
-                 for ev in self.heartbeats.events()]
+        # "found" is not repeated here: the director says it once, with the system and the profile
+        notes = [("warning", f"vehicle {ev.kind.value}") for ev in self.heartbeats.events() if ev.kind.value != "found"]
         notes += [("warning", f"command {r.command}: {r.status.value}") for r in self.commands.results()
                   if r.status not in (CommandStatus.ACCEPTED, CommandStatus.IN_PROGRESS)]
         return out, notes
