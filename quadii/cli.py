@@ -26,9 +26,12 @@ from quadii.errors import ConfigError, LinkError, QuadiiError
 from quadii.flightlog.errors import LogError
 
 if TYPE_CHECKING:
+    from link.transport import Transport
     from quadii.sim.scenario import Scenario
     from quadii.sim.world import SimulatedWorld
+    from quadii.simvehicle.autopilot import SimAutopilot
     from quadii.simvehicle.live import SimLivePublisher
+    from quadii.simvehicle.runner import SimVehicleRunner
 
 log = logging.getLogger("quadii")
 
@@ -126,7 +129,6 @@ def _sim(args: argparse.Namespace) -> int:
     from link.signing import (
         VEHICLE_UNSIGNED_OK,
         SignedPeerCheck,
-        describe_rejections,
         enable_signing,
         rejection_counts,
         signing_config_from_args,
@@ -148,7 +150,7 @@ def _sim(args: argparse.Namespace) -> int:
     scenario = load_scenario(find_config(args.scenario, "scenarios", "--scenario"), seed=args.seed)
     # -- link faults (link/faults.py): the scenario's link_faults:, then --fault KEY=VALUE on top --
     from link.faults import fault_rngs
-    from link.transport import FaultyTransport, Transport
+    from link.transport import FaultyTransport
     from quadii.fault_config import parse_fault_overrides
     faults = parse_fault_overrides(args.fault or [], scenario.link_faults)
     if args.lockstep and faults.delays_packets:
@@ -193,16 +195,25 @@ def _sim(args: argparse.Namespace) -> int:
             transport.close()
         if live is not None:
             live.stop()
+    _print_sim_stats(world.t, autopilot, runner, transport, signed=signing is not None)
+    return code
+
+
+def _print_sim_stats(t: float, autopilot: SimAutopilot, runner: SimVehicleRunner, transport: Transport,
+                     *, signed: bool) -> None:
+    """The simulated vehicle's last words: its setpoints and failsafes, signing, the link's faults."""
+    from link.signing import describe_rejections, rejection_counts
+    from link.transport import FaultyTransport
+
     c = autopilot.counters
-    print(f"quadii sim: stopped at t = {world.t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
+    print(f"quadii sim: stopped at t = {t:.1f} s; setpoints accepted {c.setpoints_accepted}, "
           f"rejected {c.setpoints_rejected_total} {c.setpoints_rejected or ''}, failsafes {c.failsafes}")
-    if signing is not None:
+    if signed:
         print(f"quadii sim: signing: frames rejected {describe_rejections(rejection_counts(runner.codec.counters))}, "
               f"commands ignored {c.frames_ignored}")
     if isinstance(transport, FaultyTransport):  # link faults: what each fault did
         fs = transport.fault_stats
         print(f"quadii sim: link faults: to the ground {fs.tx.describe()}; from the ground {fs.rx.describe()}")
-    return code
 
 
 def _fmt_cm(values: object) -> str:

@@ -158,6 +158,31 @@ def _referenced(node: ConfigNode, key: str, ref: str, load: Callable[[], T]) -> 
         raise
 
 
+def _rates_from_config(rates_node: ConfigNode) -> LoopRates:
+    """The loop rates (``rates:``), each a divisor of the physics rate."""
+    rates = LoopRates(
+        physics_hz=rates_node.number("physics_hz", 1000.0, minimum=10.0, maximum=100000.0, unit="Hz"),
+        attitude_hz=rates_node.number("attitude_hz", 1000.0, minimum=10.0, unit="Hz"),
+        position_hz=rates_node.number("position_hz", 100.0, minimum=1.0, unit="Hz"),
+    )
+    for key, hz in (("attitude_hz", rates.attitude_hz), ("position_hz", rates.position_hz)):
+        ratio = rates.physics_hz / hz
+        if hz > rates.physics_hz or abs(ratio - round(ratio)) > 1e-9:
+            raise rates_node.error(key, hz, f"a rate that divides physics_hz = {rates.physics_hz:g} Hz")
+    rates_node.finish()
+    return rates
+
+
+def _latency_from_config(lat_node: ConfigNode) -> LatencyParams:
+    """The in-process uplink delay and jitter (``latency:``), s."""
+    latency = LatencyParams(
+        uplink_s=lat_node.number("uplink_s", 0.0, minimum=0.0, maximum=1.0, unit="s"),
+        jitter_s=lat_node.number("jitter_s", 0.0, minimum=0.0, maximum=0.2, unit="s"),
+    )
+    lat_node.finish()
+    return latency
+
+
 def load_scenario(path: str | Path, *, seed: int | None = None,
                   duration_s: float | None = None) -> Scenario:
     """Load and validate a scenario file; ``seed``/``duration_s`` override the file's values."""
@@ -204,17 +229,7 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
     disturbance = disturbance_from_config(node.child("disturbance", default_empty=True), rng)
     sensing = sensing_from_config(node.child("sensing", default_empty=True))
 
-    rates_node = node.child("rates", default_empty=True)
-    rates = LoopRates(
-        physics_hz=rates_node.number("physics_hz", 1000.0, minimum=10.0, maximum=100000.0, unit="Hz"),
-        attitude_hz=rates_node.number("attitude_hz", 1000.0, minimum=10.0, unit="Hz"),
-        position_hz=rates_node.number("position_hz", 100.0, minimum=1.0, unit="Hz"),
-    )
-    for key, hz in (("attitude_hz", rates.attitude_hz), ("position_hz", rates.position_hz)):
-        ratio = rates.physics_hz / hz
-        if hz > rates.physics_hz or abs(ratio - round(ratio)) > 1e-9:
-            raise rates_node.error(key, hz, f"a rate that divides physics_hz = {rates.physics_hz:g} Hz")
-    rates_node.finish()
+    rates = _rates_from_config(node.child("rates", default_empty=True))
 
     duration = node.number("duration_s", 30.0, minimum=0.0, exclusive_min=True, unit="s")
     if duration_s is not None:
@@ -222,12 +237,7 @@ def load_scenario(path: str | Path, *, seed: int | None = None,
             raise ConfigError(f"--duration {duration_s!r}: expected a number of seconds > 0")
         duration = duration_s
     score_after = node.number("score_after_s", 10.0, minimum=0.0, unit="s")
-    lat_node = node.child("latency", default_empty=True)
-    latency = LatencyParams(
-        uplink_s=lat_node.number("uplink_s", 0.0, minimum=0.0, maximum=1.0, unit="s"),
-        jitter_s=lat_node.number("jitter_s", 0.0, minimum=0.0, maximum=0.2, unit="s"),
-    )
-    lat_node.finish()
+    latency = _latency_from_config(node.child("latency", default_empty=True))
     link_faults = faults_from_config(node.child("link_faults", default_empty=True))  # keys: link.faults.FAULT_KEYS
     autopilot = node.string("autopilot", "px4", choices=("px4", "ardupilot"))
     gnss = node.boolean("gnss", True)
