@@ -163,6 +163,13 @@ def test_a_vehicle_clock_not_in_real_time_turns_prediction_off() -> None:
             est.on_timesync(0.003, 0.0)
         e = est.on_sample(0.01 * k, now)               # vehicle time: 10 ms per sample
     assert not est.realtime and e.horizon_s == 0.0 and e.sample_age_s is None
+    # the same lockstep clock slowed to about the ground's rate (a flood on the link): it stays off
+    for k in range(600, 1200):
+        now = 1.2 + 0.01 * (k - 600)
+        if k % 100 == 0:
+            est.on_timesync(0.003, 0.0)
+        e = est.on_sample(0.01 * k, now)
+    assert not est.realtime and e.horizon_s == 0.0
     link = Link(down=0.03, up=0.03, jitter=0.01, seed=3)   # a real link: stays on, pauses included
     est = DelayEstimator()
     _fly(link, est, 300, late={150: 0.3})

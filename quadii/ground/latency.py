@@ -242,5 +242,8 @@ class DelayEstimator:
                 ov, on = steps.popleft()
                 self._sum_v -= ov
                 self._sum_n -= on
-        if self._sum_n > 0.5:
+        if self._sum_n > 0.5 and self.realtime:
+            # latched off: a lockstep simulation's clock can come near the ground's rate for a while
+            # (an exchange slowed by a flood on the link), and its ages would then turn the
+            # prediction on with nonsense horizons; a real vehicle's clock never leaves the rate
             self.realtime = abs(self._sum_v / self._sum_n - 1.0) <= self.rate_tolerance
