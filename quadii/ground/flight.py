@@ -48,7 +48,14 @@ from quadii.ground.failsafes import (
     VehicleLost,
     first_fired,
 )
-from quadii.ground.flight_plan import landing_plan, level_descent_setpoint, reference_at, takeoff_plan, touchdown
+from quadii.ground.flight_plan import (
+    landing_plan,
+    level_descent_setpoint,
+    level_setpoint,
+    reference_at,
+    takeoff_plan,
+    touchdown,
+)
 from quadii.ground.flight_state import FlightRecord, FlightState, FlightStats, TrackingScore
 from quadii.ground.flight_view import FlightView
 from quadii.ground.latency import LatencyEstimate
@@ -57,7 +64,7 @@ from quadii.ground.telemetry_gate import GateLimits, PositionGate, Rejection
 from quadii.ground.thrust_check import CheckState, ThrustModeCheck
 from quadii.ground.vehicle_link import VehicleLink
 from quadii.model.params import VehicleParams
-from quadii.rotation import euler_from_quat, quat_from_euler
+from quadii.rotation import euler_from_quat
 from quadii.trajectory import Trajectory
 from quadii.types import AttitudeThrustSetpoint, ReferenceSample, VehicleState
 
@@ -114,8 +121,7 @@ class FlightDirector(FlightView):
         self.last_setpoint: AttitudeThrustSetpoint | None = None
         self.last_command: PositionCommand | None = None
         self.last_reference: ReferenceSample | None = None
-        #: the last control step's delay facts for the log (/ground/reference): the sample's time
-        #: (the reference's own is the step's), the flags given to the law, the estimator's delays
+        #: the last step's delay facts for /ground/reference: sample time, the law's flags, the delays
         self.last_step_log: dict[str, object] = {}
         self._out: list[Message] = []
         #: when set (``--duration``), the trajectory phase lasts this long whatever the trajectory
@@ -233,9 +239,7 @@ class FlightDirector(FlightView):
             self._begin_land(now, why=st.stale_why)
 
     def _send_idle(self, state: VehicleState) -> None:
-        yaw = euler_from_quat(state.attitude)[2]
-        self._send_setpoint(AttitudeThrustSetpoint(t=state.t, attitude=quat_from_euler(0.0, 0.0, yaw),
-                                                   body_rates=(0.0, 0.0, 0.0), thrust=0.0, collective=0.0))
+        self._send_setpoint(level_setpoint(state, state.t, 0.0, 0.0))     # zero thrust, level
 
     def _streamed_for(self) -> float:
         """Vehicle seconds of setpoint streaming so far (PX4 counts in its own time)."""
@@ -333,8 +337,8 @@ class FlightDirector(FlightView):
                 self._begin_land(now, why="the vehicle left offboard")
 
     def _touched_down(self, state: VehicleState) -> bool:
-        done, self.state.touchdown_since = touchdown(state, self.link.landed_state, self.state.touchdown_since,
-                                                     self.config)
+        st = self.state
+        done, st.touchdown_since = touchdown(state, self.link.landed_state, st.touchdown_since, self.config)
         return done
 
     def _hold_point(self, state: VehicleState, now: float) -> tuple[float, float] | None:
@@ -654,14 +658,11 @@ class FlightDirector(FlightView):
         self._disarm.kill(self.link.modes, now)
         self._go(Trigger.DISARM, now, "kill switch")
 
-    # ================================================================== the link (from the runner)
+    # ================================================================== the link, from the runner
     def link_lost(self, now: float, reason: str, reopen_for_s: float) -> None:
-        """The transport died (``reason`` names the device; the runner tries to reopen it for
-        ``reopen_for_s`` wall s, 0: not). In flight: a ``link`` failsafe and a blind descent, and
-        the first sample after the link is back lands from where the vehicle is (never resumes).
-        Before arming: the flight ends (LINK_LOST, nothing armed). Armed on the ground: abort
-        (disarm when the link is back).
-        """
+        """The transport died (``reason``; reopened for ``reopen_for_s`` wall s, 0: not). In flight: a
+        blind descent, landing from where the vehicle is once the link is back; before arming: the
+        end (LINK_LOST); armed on the ground: abort (disarm once the link is back)."""
         if self.finished:
             return
         self.stats.link_losses += 1

@@ -109,10 +109,15 @@ def level_descent_setpoint(state: VehicleState, silence_s: float, mb_estimate: f
     mb = mb_estimate if math.isfinite(mb_estimate) and mb_estimate > 0.0 else nominal.mass_over_thrust
     hover = mb * nominal.gravity_mps2 / nominal.max_collective
     thrust = min(max(thrust_ratio * hover, limits.thrust_min), limits.thrust_max)
+    return level_setpoint(state, min(state.t + silence_s, MAX_TIME_BOOT_S), thrust,
+                          nominal.normalized_to_collective(thrust))
+
+
+def level_setpoint(state: VehicleState, t: float, thrust: float, collective: float) -> AttitudeThrustSetpoint:
+    """Level attitude at the vehicle's own yaw, no body rates: the idle and the blind setpoints."""
     yaw = euler_from_quat(state.attitude)[2]
-    return AttitudeThrustSetpoint(t=min(state.t + silence_s, MAX_TIME_BOOT_S), attitude=quat_from_euler(0.0, 0.0, yaw),
-                                  body_rates=(0.0, 0.0, 0.0), thrust=thrust,
-                                  collective=nominal.normalized_to_collective(thrust))
+    return AttitudeThrustSetpoint(t=t, attitude=quat_from_euler(0.0, 0.0, yaw), body_rates=(0.0, 0.0, 0.0),
+                                  thrust=thrust, collective=collective)
 
 
 def reference_at(ref: ReferenceSample, t: float, hold: tuple[float, float] | None) -> ReferenceSample:

@@ -11,17 +11,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from link.budget import LinkBudget, link_budget
+from link.catalogue import MsgId
 from quadii.ground.config import GroundConfig
 from quadii.trajectory import Trajectory
 from quadii.types import Vec3
 
-MSG_HEARTBEAT = 0
-MSG_SYS_STATUS = 1
-MSG_ATTITUDE_QUATERNION = 31
-MSG_LOCAL_POSITION_NED = 32
-MSG_SET_ATTITUDE_TARGET = 82
-MSG_TIMESYNC = 111
-MSG_EXTENDED_SYS_STATE = 245
+MSG_HEARTBEAT = int(MsgId.HEARTBEAT)
+MSG_SYS_STATUS = int(MsgId.SYS_STATUS)
+MSG_ATTITUDE_QUATERNION = int(MsgId.ATTITUDE_QUATERNION)
+MSG_LOCAL_POSITION_NED = int(MsgId.LOCAL_POSITION_NED)
+MSG_SET_ATTITUDE_TARGET = int(MsgId.SET_ATTITUDE_TARGET)
+MSG_TIMESYNC = int(MsgId.TIMESYNC)
+MSG_EXTENDED_SYS_STATE = int(MsgId.EXTENDED_SYS_STATE)
 
 
 def fmt_vec(v: Sequence[float]) -> str:
