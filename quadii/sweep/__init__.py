@@ -1,0 +1,1 @@
+"""Monte-Carlo campaigns (``quadii sweep``): specs, batched runs, tables, summaries and plots."""
