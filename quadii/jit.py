@@ -41,6 +41,8 @@ SOURCES = (
     "rotation.py", "model/dynamics.py", "model/mixer.py", "model/disturbances.py",
     "model/sensing.py", "control/attitude_law.py", "control/do_attitude.py",
     "control/nominal_attitude.py", "control/px4_attitude.py", "onboard.py",
+    "control/ii_position.py", "control/nominal_position.py", "control/setpoint.py",
+    "control/predictor.py", "sim/batch.py",
     "sim/kernel.py",
 )
 
@@ -95,10 +97,7 @@ def jit(fn: F) -> F:
     """The vehicle-loop function ``fn`` compiled (see the module docstring), or ``fn`` itself."""
     if _NUMBA is None:
         return fn
-    path = Path(fn.__code__.co_filename).resolve()
-    if not any(path == (_PACKAGE / rel).resolve() for rel in SOURCES):
-        raise RuntimeError(f"quadii.jit: {fn.__qualname__} is in {path}: expected a module "
-                           f"listed in quadii.jit.SOURCES (the cache key)")
+    _check_source(fn)
     config = _NUMBA.config
     saved = config.CACHE_DIR
     config.CACHE_DIR = _CACHE_DIR       # numba picks the cache directory when it wraps fn
@@ -107,6 +106,26 @@ def jit(fn: F) -> F:
     finally:
         config.CACHE_DIR = saved
     return out
+
+
+def jitable(fn: F) -> F:
+    """``fn`` itself for Python callers, and callable from compiled vehicle-loop functions too
+    (numba's ``register_jitable``): one function for the interpreted flight path and the
+    compiled batched sweep. ``fn`` must be in a module of :data:`SOURCES`."""
+    if _NUMBA is None:
+        return fn
+    _check_source(fn)
+    from numba.extending import register_jitable
+
+    out: F = register_jitable(fn)
+    return out
+
+
+def _check_source(fn: Callable[..., Any]) -> None:
+    path = Path(fn.__code__.co_filename).resolve()
+    if not any(path == (_PACKAGE / rel).resolve() for rel in SOURCES):
+        raise RuntimeError(f"quadii.jit: {fn.__qualname__} is in {path}: expected a module "
+                           f"listed in quadii.jit.SOURCES (the cache key)")
 
 
 _WARNED = False

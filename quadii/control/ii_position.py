@@ -50,30 +50,114 @@ the derivatives use the current errors and the previous estimates.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from quadii.control.base import Clock, PositionCommand, Signal, require_finite
 from quadii.control.gains import PositionGains
+from quadii.jit import jitable
 from quadii.model.params import VehicleParams
 from quadii.types import ReferenceSample, Vec3, VehicleState
 
 
+@jitable
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
+@jitable
 def _beta_1(gamma_1: float, e_D: float, v: float) -> float:
     """beta_1 of eq. (19), closed form, one axis."""
     return -gamma_1 * (0.5 * e_D * e_D + v * e_D)
 
 
+@jitable
 def _beta_2(k_P: float, k_I: float, k_D: float, gamma_1: float, gamma_2: float, G: float,
             e_I: float, e_P: float, e_D: float, v: float, a: float, theta_hat_1: float) -> float:
-    """beta_2 of eq. (19), closed form, one axis."""
-    integral = (-theta_hat_1 * (0.5 * e_D * e_D + v * e_D)
-                + gamma_1 * (e_D**4 / 8.0 + 0.5 * v * e_D**3 + 0.5 * v * v * e_D * e_D))
-    return gamma_2 * (k_P * e_P * e_D + k_I * e_I * e_D + 0.5 * k_D * e_D * e_D
+    """beta_2 of eq. (19), closed form, one axis (powers as products: the compiled and the
+    interpreted forms then round alike)."""
+    e_D2 = e_D * e_D
+    integral = (-theta_hat_1 * (0.5 * e_D2 + v * e_D)
+                + gamma_1 * (e_D2 * e_D2 / 8.0 + 0.5 * v * e_D2 * e_D + 0.5 * v * v * e_D2))
+    return gamma_2 * (k_P * e_P * e_D + k_I * e_I * e_D + 0.5 * k_D * e_D2
                       - G * e_D - a * e_D + integral)
+
+
+@jitable
+def integrate_axis(k_P: float, k_I: float, k_D: float, gamma_1: float, gamma_2: float, sigma_1: float,
+                   sigma_2: float, G: float, e_I_max: float, adapt_mb: bool, dt: float, eI: float, eP: float,
+                   eD: float, vi: float, ai: float, ji: float, th1: float, th2: float,
+                   adapt: bool) -> tuple[float, float, float]:
+    """One axis of the integration step: (e_I, theta_hat_1, theta_hat_2) after ``dt`` s.
+
+    e_I by eq. (14), limited to +-e_I_max; when ``adapt``, theta_hat_1 and (``adapt_mb``)
+    theta_hat_2 by the update laws (18), semi-implicit Euler: the derivatives use the current
+    errors and the previous estimates. Shared by the class (interpreted) and the batched sweep
+    (:mod:`quadii.sim.batch`).
+    """
+    e_I_new = _clamp(eI + dt * eP, -e_I_max, e_I_max)       # e_I_dot = e_P (eq. 14), anti-windup
+    if not adapt:
+        return e_I_new, th1, th2
+    phi_0 = -(eD + vi)
+    w = -k_P * eP - k_I * eI - k_D * eD
+    theta_1 = th1 + _beta_1(gamma_1, eD, vi)
+    th1_dot = (-gamma_1 * phi_0 * w + gamma_1 * eD * ai
+               - gamma_1 * sigma_1 * theta_1)                                       # eq. (18)
+    if adapt_mb:
+        r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * phi_0 + G + ai
+        beta_2_i = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
+        dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
+        dbeta2_dv = gamma_2 * (-th1 * eD + gamma_1 * (0.5 * eD * eD * eD + vi * eD * eD))
+        dbeta2_da = -gamma_2 * eD
+        th2_dot = (-gamma_2 * k_I * eD * eP - gamma_2 * k_P * eD * eD
+                   + gamma_2 * r * w
+                   - dbeta2_dth1 * th1_dot - dbeta2_dv * ai - dbeta2_da * ji
+                   - gamma_2 * sigma_2 * (th2 + beta_2_i))                          # eq. (18)
+        th2 = th2 + dt * th2_dot
+    return e_I_new, th1 + dt * th1_dot, th2
+
+
+@jitable
+def output_axis(k_P: float, k_I: float, k_D: float, gamma_1: float, gamma_2: float, G: float,
+                adapt_mb: bool, lo1: float, hi1: float, mb_lo: float, mb_hi: float, eI: float, eP: float,
+                eD: float, vi: float, ai: float, th1: float, th2: float, held: bool, held_1: float,
+                held_2: float) -> tuple[float, float, float, float, float, float, float, float]:
+    """One axis of the outputs (eqs. 17, 19) with the updated states, the totals projected.
+
+    Returns (theta_hat_1, theta_hat_2, r, beta_1, beta_2, theta_1 total, m/b total, the m/b
+    total before projection; NaN when this axis adapts no m/b). ``held``: frozen, the totals
+    are ``held_1``/``held_2`` (theta_hat re-based under the moving beta). theta_hat_1 +
+    beta_1 is kept in [lo1, hi1] and theta_hat_2 + beta_2 in [mb_lo, mb_hi] by moving theta_hat.
+    """
+    b1 = _beta_1(gamma_1, eD, vi)
+    theta_1 = th1 + b1
+    if held:
+        theta_1 = held_1
+        th1 = theta_1 - b1
+    if theta_1 < lo1 or theta_1 > hi1:
+        theta_1 = _clamp(theta_1, lo1, hi1)
+        th1 = theta_1 - b1
+    r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * -(eD + vi) + G + ai
+    b2 = 0.0
+    mb = 0.0
+    raw = math.nan
+    if adapt_mb:
+        b2 = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
+        total = th2 + b2
+        if held:
+            total = held_2
+            th2 = total - b2
+        raw = total
+        if total < mb_lo or total > mb_hi:
+            total = _clamp(total, mb_lo, mb_hi)
+            th2 = total - b2
+        mb = total
+    return th1, th2, r, b1, b2, theta_1, mb, raw
+
+
+def projection_message(total: float, mb_lo: float, mb_hi: float) -> str:
+    """The fault reason when the m/b estimate had to be projected into its bounds."""
+    return f"m/b estimate {total:.4g} outside [{mb_lo:.4g}, {mb_hi:.4g}]"
 
 
 class IIAdaptivePositionController:
@@ -151,36 +235,14 @@ class IIAdaptivePositionController:
         return PositionCommand(u=u, mb_estimate=mb[2])
 
     def _integrate(self, dt: float, e_P: Vec3, e_D: Vec3, v: Vec3, a: Vec3, j: Vec3, adapt: bool) -> None:
-        """e_I (eq. 14, limited) and, when ``adapt``, the update laws (18) over ``dt`` s: semi-implicit
-        Euler with the current errors and the previous estimates."""
+        """e_I (eq. 14, limited) and, when ``adapt``, the update laws (18) over ``dt`` s (:func:`integrate_axis`)."""
         e_I, theta_hat_1, theta_hat_2 = self.e_I, self.theta_hat_1, self.theta_hat_2
-        axes = self._axes
         e_I_new = [0.0, 0.0, 0.0]
         for i in (0, 1, 2):
-            k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb = axes[i]
-            eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
-            # e_I_dot = e_P (eq. 14), limited (anti-windup)
-            e_I_new[i] = _clamp(eI + dt * eP, -e_I_max, e_I_max)
-            if not adapt:
-                continue
-            th1 = theta_hat_1[i]
-            phi_0 = -(eD + vi)
-            w = -k_P * eP - k_I * eI - k_D * eD
-            theta_1 = th1 + _beta_1(gamma_1, eD, vi)
-            th1_dot = (-gamma_1 * phi_0 * w + gamma_1 * eD * ai
-                       - gamma_1 * sigma_1 * theta_1)                              # eq. (18)
-            if adapt_mb:
-                r = -k_P * eP - k_I * eI - k_D * eD - theta_1 * phi_0 + G + ai
-                beta_2_i = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai, th1)
-                dbeta2_dth1 = -gamma_2 * (0.5 * eD * eD + vi * eD)
-                dbeta2_dv = gamma_2 * (-th1 * eD + gamma_1 * (0.5 * eD**3 + vi * eD * eD))
-                dbeta2_da = -gamma_2 * eD
-                th2_dot = (-gamma_2 * k_I * eD * eP - gamma_2 * k_P * eD * eD
-                           + gamma_2 * r * w
-                           - dbeta2_dth1 * th1_dot - dbeta2_dv * ai - dbeta2_da * j[i]
-                           - gamma_2 * sigma_2 * (theta_hat_2[i] + beta_2_i))      # eq. (18)
-                theta_hat_2[i] += dt * th2_dot
-            theta_hat_1[i] = th1 + dt * th1_dot
+            k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb = self._axes[i]
+            e_I_new[i], theta_hat_1[i], theta_hat_2[i] = integrate_axis(
+                k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, e_I_max, adapt_mb, dt,
+                e_I[i], e_P[i], e_D[i], v[i], a[i], j[i], theta_hat_1[i], theta_hat_2[i], adapt)
         self.e_I = e_I_new
 
     def _outputs(self, e_P: Vec3, e_D: Vec3, v: Vec3, a: Vec3,
@@ -188,42 +250,23 @@ class IIAdaptivePositionController:
         """m/b per axis, r, beta_1, beta_2 and theta_1 totals with the updated states (eqs. 17, 19);
         the estimates projected into their bounds (frozen at their last values unless ``adapt``)."""
         e_I, theta_hat_1, theta_hat_2 = self.e_I, self.theta_hat_1, self.theta_hat_2
-        axes = self._axes
         beta_1 = [0.0, 0.0, 0.0]
         beta_2 = [0.0, 0.0, 0.0]
         r_out = [0.0, 0.0, 0.0]
         mb = [0.0, 0.0, 0.0]
+        theta_1_total = [0.0, 0.0, 0.0]
         lo1, hi1 = self.gains.damping_bounds_per_s
         mb_lo, mb_hi = self._mb_lo, self._mb_hi
         self.projection_active = ""
-        held = None if adapt else self._held
-        theta_1_total = [0.0, 0.0, 0.0]
+        held = self._held if not adapt else None
         for i in (0, 1, 2):
-            k_P, k_I, k_D, gamma_1, gamma_2, _, _, G, _, adapt_mb = axes[i]
-            eI, eP, eD, vi, ai = e_I[i], e_P[i], e_D[i], v[i], a[i]
-            b1 = beta_1[i] = _beta_1(gamma_1, eD, vi)
-            theta_1 = theta_hat_1[i] + b1
-            if held is not None:
-                theta_1 = held[0][i]
-                theta_hat_1[i] = theta_1 - b1
-            if theta_1 < lo1 or theta_1 > hi1:
-                theta_1 = _clamp(theta_1, lo1, hi1)
-                theta_hat_1[i] = theta_1 - b1
-            r_out[i] = -k_P * eP - k_I * eI - k_D * eD - theta_1 * -(eD + vi) + G + ai    # r
-            if adapt_mb:
-                b2 = beta_2[i] = _beta_2(k_P, k_I, k_D, gamma_1, gamma_2, G, eI, eP, eD, vi, ai,
-                                         theta_hat_1[i])
-                total = theta_hat_2[i] + b2
-                if held is not None:
-                    total = held[1][i]
-                    theta_hat_2[i] = total - b2
-                if total < mb_lo or total > mb_hi:
-                    self.projection_active = (f"m/b estimate {total:.4g} outside "
-                                              f"[{mb_lo:.4g}, {mb_hi:.4g}]")
-                    total = _clamp(total, mb_lo, mb_hi)
-                    theta_hat_2[i] = total - b2
-                mb[i] = total
-            theta_1_total[i] = theta_1
+            k_P, k_I, k_D, gamma_1, gamma_2, _, _, G, _, adapt_mb = self._axes[i]
+            (theta_hat_1[i], theta_hat_2[i], r_out[i], beta_1[i], beta_2[i], theta_1_total[i], mb[i],
+             raw) = output_axis(k_P, k_I, k_D, gamma_1, gamma_2, G, adapt_mb, lo1, hi1, mb_lo, mb_hi,
+                                e_I[i], e_P[i], e_D[i], v[i], a[i], theta_hat_1[i], theta_hat_2[i],
+                                held is not None, held[0][i] if held else 0.0, held[1][i] if held else 0.0)
+            if adapt_mb and (raw < mb_lo or raw > mb_hi):
+                self.projection_active = projection_message(raw, mb_lo, mb_hi)
         return mb, r_out, beta_1, beta_2, theta_1_total
 
     def internals(self) -> dict[str, Signal]:

@@ -10,8 +10,20 @@ from __future__ import annotations
 
 from quadii.control.base import Clock, PositionCommand, Signal, require_finite
 from quadii.control.gains import PositionGains
+from quadii.jit import jitable
 from quadii.model.params import VehicleParams
 from quadii.types import ReferenceSample, Vec3, VehicleState
+
+
+@jitable
+def nominal_axis(k_P: float, k_I: float, k_D: float, G: float, e_I_max: float, dt: float, eI: float,
+                 eP: float, eD: float, ai: float) -> tuple[float, float]:
+    """One axis of eq. (47): (e_I after ``dt`` s, limited to +-e_I_max; r = -k_P e_P - k_I e_I
+    - k_D e_D + G + xi_ddot_d). Shared by the class and the batched sweep (:mod:`quadii.sim.batch`)."""
+    if dt > 0.0:
+        eI = min(max(eI + dt * eP, -e_I_max), e_I_max)
+    return eI, -k_P * eP - k_I * eI - k_D * eD + G + ai
+
 
 
 class NominalPositionController:
@@ -43,11 +55,10 @@ class NominalPositionController:
         g = self.gains
         e_P = [measurement.position[i] - reference.position[i] for i in range(3)]
         e_D = [measurement.velocity[i] - reference.velocity[i] for i in range(3)]
-        if dt > 0.0:
-            lim = g.integral_limit_m_s
-            self.e_I = [min(max(self.e_I[i] + dt * e_P[i], -lim[i]), lim[i]) for i in range(3)]
-        r = [-g.k_P[i] * e_P[i] - g.k_I[i] * self.e_I[i] - g.k_D[i] * e_D[i] + self._G[i]
-             + reference.acceleration[i] for i in range(3)]
+        r = [0.0, 0.0, 0.0]
+        for i in range(3):
+            self.e_I[i], r[i] = nominal_axis(g.k_P[i], g.k_I[i], g.k_D[i], self._G[i], g.integral_limit_m_s[i], dt,
+                                             self.e_I[i], e_P[i], e_D[i], reference.acceleration[i])
         u: Vec3 = (self._mb * r[0], self._mb * r[1], self._mb * r[2])
         self._last = {"e_I": tuple(self.e_I), "e_P": tuple(e_P), "e_D": tuple(e_D),
                       "r": tuple(r), "mb_estimate": self._mb, "u": u}

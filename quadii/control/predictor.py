@@ -41,16 +41,24 @@ at rest on the ground). Frames: world ENU; times: vehicle seconds.
 
 from __future__ import annotations
 
-import bisect
 import math
-from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
 
 from quadii.control.base import require_finite
+from quadii.jit import jit, jitable
 from quadii.types import Vec3, VehicleState
+
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
 
 #: samples kept for the bias baseline (at most; the baseline is bias_window_s long)
 HISTORY_LENGTH = 150
+#: setpoints kept beyond the window every prediction and baseline needs, before the old ones go
+PRUNE_AFTER = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +90,56 @@ class PredictorConfig:
     bias_max_mps2: float = 10.0
 
 
+class PredictorConstants(NamedTuple):
+    """The predictor's numbers as the compiled functions take them (see :class:`PredictorConfig`)."""
+
+    g: float
+    lag: float
+    max_horizon: float
+    bias_filter: float
+    bias_window: float
+    bias_max: float
+    keep: float                 # setpoints older than this (s) before the newest are not needed
+
+
+class PredictorArrays(NamedTuple):
+    """The predictor's state: the setpoint history (times ``ht``, commands ``hu``, lag states
+    ``hf``, count ``hn[0]``) and the bias baseline's ring of samples (time ``st``, velocity ``sv``,
+    the lagged u's integral since the previous sample ``si`` and that interval ``sd``; head
+    and length in ``sh``), and the bias estimate (m/s^2, world ENU)."""
+
+    ht: F64
+    hu: F64
+    hf: F64
+    hn: I64
+    st: F64
+    sv: F64
+    si: F64
+    sd: F64
+    sh: I64
+    bias: F64
+
+
+def new_arrays(capacity: int) -> PredictorArrays:
+    """Empty history for ``capacity`` setpoints."""
+    return PredictorArrays(np.zeros(capacity), np.zeros((capacity, 3)), np.zeros((capacity, 3)),
+                           np.zeros(1, dtype=np.int64), np.zeros(HISTORY_LENGTH), np.zeros((HISTORY_LENGTH, 3)),
+                           np.zeros((HISTORY_LENGTH, 3)), np.zeros(HISTORY_LENGTH), np.zeros(2, dtype=np.int64),
+                           np.zeros(3))
+
+
+def constants_of(gravity_mps2: float, c: PredictorConfig) -> PredictorConstants:
+    return PredictorConstants(gravity_mps2, c.lag_s, c.max_horizon_s, c.bias_filter_s, c.bias_window_s,
+                              c.bias_max_mps2, c.bias_window_s + c.max_horizon_s + 1.0)
+
+
+def capacity_for(config: PredictorConfig, setpoints_per_s: float) -> int:
+    """History capacity for setpoints at ``setpoints_per_s`` (what is kept, plus the pruning slack)."""
+    keep = config.bias_window_s + config.max_horizon_s + 1.0
+    return math.ceil(keep * setpoints_per_s) + 2 * PRUNE_AFTER + 8
+
+
+@jitable
 def _segment(p: float, v: float, uf: float, c: float, dt: float, inv_mb: float, g: float,
              lag: float) -> tuple[float, float, float]:
     """One axis over dt under command c (u units), lag state uf: (p, v, uf) at the end.
@@ -100,31 +158,257 @@ def _segment(p: float, v: float, uf: float, c: float, dt: float, inv_mb: float, 
     return p_new, v_new, c + d * e
 
 
+@jitable
+def _bisect_right(times: F64, n: int, x: float) -> int:
+    """The index of the first of times[:n] (ascending) greater than x."""
+    lo, hi = 0, n
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < times[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@jitable
+def _lagged(k: PredictorConstants, a: PredictorArrays, i: int, t: float) -> tuple[float, float, float]:
+    """The lag state at t >= setpoint i's time, with setpoint i's command in effect."""
+    c = a.hu[i]
+    if k.lag <= 0.0:
+        return c[0], c[1], c[2]
+    e = math.exp(-(t - a.ht[i]) / k.lag)
+    uf = a.hf[i]
+    return c[0] + (uf[0] - c[0]) * e, c[1] + (uf[1] - c[1]) * e, c[2] + (uf[2] - c[2]) * e
+
+
+@jitable
+def record_setpoint(k: PredictorConstants, a: PredictorArrays, t_effect: float, ux: float, uy: float,
+                    uz: float) -> bool:
+    """The setpoint u acts from vehicle time t_effect (see :meth:`StatePredictor.record`).
+    False: the history is full (nothing recorded; the caller grows it)."""
+    n = a.hn[0]
+    while n > 0 and a.ht[n - 1] >= t_effect:
+        n -= 1
+    if n >= a.ht.shape[0]:
+        a.hn[0] = n
+        return False
+    if n == 0:
+        fx, fy, fz = ux, uy, uz
+    else:
+        fx, fy, fz = _lagged(k, a, n - 1, t_effect)
+    a.ht[n] = t_effect
+    a.hu[n, 0], a.hu[n, 1], a.hu[n, 2] = ux, uy, uz
+    a.hf[n, 0], a.hf[n, 1], a.hf[n, 2] = fx, fy, fz
+    n += 1
+    # older setpoints are not needed: every prediction and baseline starts after this
+    cut = _bisect_right(a.ht, n, t_effect - k.keep) - 1
+    if cut > PRUNE_AFTER:
+        for i in range(n - cut):
+            a.ht[i] = a.ht[i + cut]
+            for j in range(3):
+                a.hu[i, j] = a.hu[i + cut, j]
+                a.hf[i, j] = a.hf[i + cut, j]
+        n -= cut
+    a.hn[0] = n
+    return True
+
+
+@jitable
+def _integral(k: PredictorConstants, a: PredictorArrays, t_a: float,
+              t_b: float) -> tuple[bool, float, float, float]:
+    """(known, the integral of the executed (lagged) u over [t_a, t_b], rad^2/s): not known
+    before the first setpoint."""
+    n = a.hn[0]
+    times = a.ht
+    i = _bisect_right(times, n, t_a) - 1
+    if i < 0:
+        return False, 0.0, 0.0, 0.0
+    lag = k.lag
+    c = a.hu[i]
+    f0, f1, f2 = _lagged(k, a, i, t_a)
+    o0 = o1 = o2 = 0.0
+    t = t_a
+    j = i + 1
+    while True:
+        t_end = times[j] if j < n and times[j] < t_b else t_b
+        dt = t_end - t
+        if dt > 0.0:
+            if lag > 0.0:
+                e = math.exp(-dt / lag)
+                w = lag * (1.0 - e)
+                o0 += c[0] * dt + (f0 - c[0]) * w
+                o1 += c[1] * dt + (f1 - c[1]) * w
+                o2 += c[2] * dt + (f2 - c[2]) * w
+                f0, f1, f2 = c[0] + (f0 - c[0]) * e, c[1] + (f1 - c[1]) * e, c[2] + (f2 - c[2]) * e
+            else:
+                o0 += c[0] * dt
+                o1 += c[1] * dt
+                o2 += c[2] * dt
+        if t_end >= t_b:
+            return True, o0, o1, o2
+        t, c = t_end, a.hu[j]
+        j += 1
+
+
+@jitable
+def _push_sample(a: PredictorArrays, t: float, v: tuple[float, float, float],
+                 integral: tuple[float, float, float], dt: float) -> None:
+    """Append to the baseline ring (the oldest is dropped when it is full)."""
+    cap = a.st.shape[0]
+    head, length = a.sh[0], a.sh[1]
+    if length == cap:
+        head = (head + 1) % cap
+        length -= 1
+    r = (head + length) % cap
+    a.st[r] = t
+    a.sd[r] = dt
+    for i in range(3):
+        a.sv[r, i] = v[i]
+        a.si[r, i] = integral[i]
+    a.sh[0], a.sh[1] = head, length + 1
+
+
+@jitable
+def _learn_bias(k: PredictorConstants, a: PredictorArrays, t_s: float, v_s: tuple[float, float, float],
+                inv_mb: float) -> None:
+    """Measured minus modelled velocity change over the baseline, filtered into ``bias``."""
+    cap = a.st.shape[0]
+    head, length = a.sh[0], a.sh[1]
+    if length > 0 and t_s <= a.st[(head + length - 1) % cap]:
+        return                      # not a newer sample: nothing to learn
+    t_prev = a.st[(head + length - 1) % cap] if length > 0 else t_s
+    known = False
+    i0 = i1 = i2 = 0.0
+    if length > 0:
+        known, i0, i1, i2 = _integral(k, a, t_prev, t_s)
+    if not known or t_s - t_prev > k.bias_window:
+        # a gap (or the vehicle's clock stepped), or no setpoint known: a new baseline
+        a.sh[0], a.sh[1] = 0, 0
+        _push_sample(a, t_s, v_s, (0.0, 0.0, 0.0), 0.0)
+        return
+    _push_sample(a, t_s, v_s, (i0, i1, i2), t_s - t_prev)
+    head, length = a.sh[0], a.sh[1]
+    while length > 2 and a.st[(head + 1) % cap] <= t_s - k.bias_window:
+        head = (head + 1) % cap
+        length -= 1
+    a.sh[0], a.sh[1] = head, length
+    t_0 = a.st[head]
+    span = t_s - t_0
+    if span < 0.5 * k.bias_window:
+        return                      # too short a baseline
+    ix = iy = iz = 0.0
+    for m in range(1, length):
+        r = (head + m) % cap
+        ix += a.si[r, 0]
+        iy += a.si[r, 1]
+        iz += a.si[r, 2]
+    dv = (ix * inv_mb, iy * inv_mb, iz * inv_mb - k.g * span)
+    dt = t_s - t_prev
+    alpha = dt / (k.bias_filter + dt)
+    lim = k.bias_max
+    for i in range(3):
+        raw = (v_s[i] - a.sv[head, i] - dv[i]) / span
+        b = a.bias[i] + alpha * (raw - a.bias[i])
+        a.bias[i] = lim if b > lim else (-lim if b < -lim else b)
+
+
+@jitable
+def _propagate(k: PredictorConstants, a: PredictorArrays, p0: tuple[float, float, float],
+               v0: tuple[float, float, float], t_a: float, t_b: float,
+               inv_mb: float) -> tuple[float, float, float, float, float, float]:
+    """(p, v) at t_b from (p0, v0) at t_a under the recorded setpoints, model + bias."""
+    lag = k.lag
+    o0, o1, o2 = -a.bias[0], -a.bias[1], k.g - a.bias[2]     # the constant part of -a per axis
+    p = [p0[0], p0[1], p0[2]]
+    v = [v0[0], v0[1], v0[2]]
+    uf = [0.0, 0.0, 0.0]
+    n = a.hn[0]
+    times = a.ht
+    i = _bisect_right(times, n, t_a) - 1
+    ci = i                          # the setpoint in effect (-1: nothing sent yet: a = 0)
+    if i >= 0:
+        uf[0], uf[1], uf[2] = _lagged(k, a, i, t_a)
+    t = t_a
+    j = i + 1
+    while True:
+        t1 = times[j] if j < n and times[j] < t_b else t_b
+        dt = t1 - t
+        if dt > 0.0:
+            if ci < 0:              # a vehicle at rest, zero acceleration
+                for m in range(3):
+                    p[m] += v[m] * dt
+            else:
+                c = a.hu[ci]
+                p[0], v[0], uf[0] = _segment(p[0], v[0], uf[0], c[0], dt, inv_mb, o0, lag)
+                p[1], v[1], uf[1] = _segment(p[1], v[1], uf[1], c[1], dt, inv_mb, o1, lag)
+                p[2], v[2], uf[2] = _segment(p[2], v[2], uf[2], c[2], dt, inv_mb, o2, lag)
+            t = t1
+        if t1 >= t_b:
+            return p[0], p[1], p[2], v[0], v[1], v[2]
+        ci = j
+        j += 1
+
+
+@jitable
+def predict_state(k: PredictorConstants, a: PredictorArrays, t_s: float, p: tuple[float, float, float],
+                  v: tuple[float, float, float], t_f: float, inv_mb: float,
+                  airborne: bool) -> tuple[bool, float, float, float, float, float, float, float]:
+    """(moved, t, p, v): the sample (t_s, p, v) at t_f (see :meth:`StatePredictor.predict`);
+    ``moved`` False: the horizon is not positive and the sample stands as it is."""
+    if airborne and k.bias_filter > 0.0:
+        _learn_bias(k, a, t_s, v, inv_mb)
+    horizon = min(t_f - t_s, k.max_horizon)
+    if not horizon > 0.0:
+        return False, t_s, p[0], p[1], p[2], v[0], v[1], v[2]
+    if not airborne:
+        return True, t_s + horizon, p[0], p[1], p[2], v[0], v[1], v[2]
+    px, py, pz, vx, vy, vz = _propagate(k, a, p, v, t_s, t_s + horizon, inv_mb)
+    return True, t_s + horizon, px, py, pz, vx, vy, vz
+
+
+@jit
+def _record_entry(k: PredictorConstants, a: PredictorArrays, t_effect: float, ux: float, uy: float,
+                  uz: float) -> bool:
+    return record_setpoint(k, a, t_effect, ux, uy, uz)
+
+
+@jit
+def _predict_entry(k: PredictorConstants, a: PredictorArrays, t_s: float, p: tuple[float, float, float],
+                   v: tuple[float, float, float], t_f: float, inv_mb: float,
+                   airborne: bool) -> tuple[bool, float, float, float, float, float, float, float]:
+    return predict_state(k, a, t_s, p, v, t_f, inv_mb, airborne)
+
+
 class StatePredictor:
     """Rolls a telemetry sample forward with the setpoints in effect since it was taken.
+
+    Its state is :class:`PredictorArrays` and its work the functions above, compiled (the
+    batched sweep calls the same functions inside its own compiled loop).
 
     Args:
         gravity_mps2: g of the model, m/s^2.
         config: PredictorConfig.
+        setpoints_per_s: the expected setpoint rate, Hz (sizes the history; it grows if needed).
     """
 
-    def __init__(self, gravity_mps2: float, config: PredictorConfig) -> None:
+    def __init__(self, gravity_mps2: float, config: PredictorConfig, setpoints_per_s: float = 100.0) -> None:
         self.g = gravity_mps2
         self.config = config
-        #: setpoints: (t_k, u_k, the lag state at t_k), and their times (for bisection)
-        self._history: list[tuple[float, Vec3, Vec3]] = []
-        self._times: list[float] = []
-        #: bias baseline: (t_s, v_s, integral of the lagged u since the previous sample, its dt)
-        self._samples: deque[tuple[float, Vec3, Vec3, float]] = deque(maxlen=HISTORY_LENGTH)
-        self.bias: list[float] = [0.0, 0.0, 0.0]
-        self._keep_s = config.bias_window_s + config.max_horizon_s + 1.0
+        self.constants = constants_of(gravity_mps2, config)
+        self.arrays = new_arrays(capacity_for(config, setpoints_per_s))
+
+    @property
+    def bias(self) -> list[float]:
+        """The model-error (acceleration bias) estimate, m/s^2, world ENU."""
+        return [float(b) for b in self.arrays.bias]
 
     def reset(self) -> None:
         """Forget the setpoints, samples and bias (take-off: nothing sent before acts any more)."""
-        self._history.clear()
-        self._times.clear()
-        self._samples.clear()
-        self.bias = [0.0, 0.0, 0.0]
+        a = self.arrays
+        a.hn[0] = 0
+        a.sh[:] = 0
+        a.bias[:] = 0.0
 
     def record(self, t_effect: float, u: Vec3) -> None:
         """The setpoint u (world ENU, rad^2/s^2) acts on the vehicle from vehicle time t_effect, s.
@@ -133,27 +417,17 @@ class StatePredictor:
         on (the later ones were never executed as predicted).
         """
         require_finite("predictor setpoint", u, (t_effect,))
-        h, times = self._history, self._times
-        while times and times[-1] >= t_effect:
-            h.pop()
-            times.pop()
-        uf = u if not h else self._lagged(h[-1], t_effect)
-        h.append((t_effect, u, uf))
-        times.append(t_effect)
-        # older setpoints are not needed: every prediction and baseline starts after this
-        cut = bisect.bisect_right(times, t_effect - self._keep_s) - 1
-        if cut > 64:
-            del h[:cut]
-            del times[:cut]
+        while not _record_entry(self.constants, self.arrays, float(t_effect), float(u[0]), float(u[1]),
+                                float(u[2])):
+            self._grow()
 
-    def _lagged(self, entry: tuple[float, Vec3, Vec3], t: float) -> Vec3:
-        """The lag state at t >= the entry's time, with the entry's command in effect."""
-        t_k, c, uf = entry
-        lag = self.config.lag_s
-        if lag <= 0.0:
-            return c
-        e = math.exp(-(t - t_k) / lag)
-        return (c[0] + (uf[0] - c[0]) * e, c[1] + (uf[1] - c[1]) * e, c[2] + (uf[2] - c[2]) * e)
+    def _grow(self) -> None:
+        a = self.arrays
+        n = int(a.hn[0])
+        cap = 2 * a.ht.shape[0]
+        ht, hu, hf = np.zeros(cap), np.zeros((cap, 3)), np.zeros((cap, 3))
+        ht[:n], hu[:n], hf[:n] = a.ht[:n], a.hu[:n], a.hf[:n]
+        self.arrays = a._replace(ht=ht, hu=hu, hf=hf)
 
     def horizon(self, sample_age_s: float, uplink_s: float) -> float:
         """How far ahead of the sample its setpoint acts, s: fixed, or age + uplink + hold."""
@@ -172,120 +446,11 @@ class StatePredictor:
         """
         if not (mb > 0.0 and math.isfinite(mb)):
             raise ValueError(f"predictor m/b = {mb!r}: expected a finite value > 0")
-        inv_mb = 1.0 / mb
-        t_s = state.t
-        if airborne and self.config.bias_filter_s > 0.0:
-            self._learn_bias(t_s, state.velocity, inv_mb)
-        horizon = min(t_f - t_s, self.config.max_horizon_s)
-        if not horizon > 0.0:
+        p, v = state.position, state.velocity
+        moved, t, px, py, pz, vx, vy, vz = _predict_entry(
+            self.constants, self.arrays, float(state.t), (float(p[0]), float(p[1]), float(p[2])),
+            (float(v[0]), float(v[1]), float(v[2])), float(t_f), 1.0 / mb, bool(airborne))
+        if not moved:
             return state
-        if not airborne:
-            return VehicleState(t=t_s + horizon, position=state.position, velocity=state.velocity,
-                                attitude=state.attitude, body_rates=state.body_rates)
-        p, v = self._propagate(state.position, state.velocity, t_s, t_s + horizon, inv_mb, self.bias)
-        return VehicleState(t=t_s + horizon, position=p, velocity=v, attitude=state.attitude,
+        return VehicleState(t=t, position=(px, py, pz), velocity=(vx, vy, vz), attitude=state.attitude,
                             body_rates=state.body_rates)
-
-    def _learn_bias(self, t_s: float, v_s: Vec3, inv_mb: float) -> None:
-        """Measured minus modelled velocity change over the baseline, filtered into ``bias``."""
-        c = self.config
-        samples = self._samples
-        if samples and t_s <= samples[-1][0]:
-            return                      # not a newer sample: nothing to learn
-        t_prev = samples[-1][0] if samples else t_s
-        integral = self._integral(t_prev, t_s) if samples else None
-        if integral is None or t_s - t_prev > c.bias_window_s:
-            # a gap (or the vehicle's clock stepped), or no setpoint known: a new baseline
-            samples.clear()
-            samples.append((t_s, v_s, (0.0, 0.0, 0.0), 0.0))
-            return
-        samples.append((t_s, v_s, integral, t_s - t_prev))
-        while len(samples) > 2 and samples[1][0] <= t_s - c.bias_window_s:
-            samples.popleft()
-        t_0, v_0 = samples[0][0], samples[0][1]
-        span = t_s - t_0
-        if span < 0.5 * c.bias_window_s:
-            return                      # too short a baseline
-        ix = iy = iz = 0.0
-        for k in range(1, len(samples)):
-            i_k = samples[k][2]
-            ix += i_k[0]
-            iy += i_k[1]
-            iz += i_k[2]
-        dv = (ix * inv_mb, iy * inv_mb, iz * inv_mb - self.g * span)
-        dt = t_s - t_prev
-        alpha = dt / (c.bias_filter_s + dt)
-        lim = c.bias_max_mps2
-        for i in range(3):
-            raw = (v_s[i] - v_0[i] - dv[i]) / span
-            b = self.bias[i] + alpha * (raw - self.bias[i])
-            self.bias[i] = lim if b > lim else (-lim if b < -lim else b)
-
-    def _integral(self, t_a: float, t_b: float) -> Vec3 | None:
-        """The integral of the executed (lagged) u over [t_a, t_b], rad^2/s; None where no
-        setpoint is known."""
-        times, h = self._times, self._history
-        i = bisect.bisect_right(times, t_a) - 1
-        if i < 0:
-            return None
-        lag = self.config.lag_s
-        c, uf = h[i][1], self._lagged(h[i], t_a)
-        out = [0.0, 0.0, 0.0]
-        t = t_a
-        j = i + 1
-        while True:
-            t_end = times[j] if j < len(times) and times[j] < t_b else t_b
-            dt = t_end - t
-            if dt > 0.0:
-                if lag > 0.0:
-                    e = math.exp(-dt / lag)
-                    w = lag * (1.0 - e)
-                    for k in range(3):
-                        d = uf[k] - c[k]
-                        out[k] += c[k] * dt + d * w
-                    uf = (c[0] + (uf[0] - c[0]) * e, c[1] + (uf[1] - c[1]) * e, c[2] + (uf[2] - c[2]) * e)
-                else:
-                    out[0] += c[0] * dt
-                    out[1] += c[1] * dt
-                    out[2] += c[2] * dt
-            if t_end >= t_b:
-                return (out[0], out[1], out[2])
-            t, c = t_end, h[j][1]
-            j += 1
-
-    def _propagate(self, p0: Vec3, v0: Vec3, t_a: float, t_b: float, inv_mb: float,
-                   bias: Vec3 | list[float]) -> tuple[Vec3, Vec3]:
-        """(p, v) at t_b from (p0, v0) at t_a under the recorded setpoints, model + bias."""
-        lag = self.config.lag_s
-        offs = (-bias[0], -bias[1], self.g - bias[2])      # the constant part of -a per axis
-        p, v = list(p0), list(v0)
-        times, h = self._times, self._history
-        i = bisect.bisect_right(times, t_a) - 1
-        c: Vec3 | None = None       # the command in effect (None: nothing sent yet: a = 0)
-        uf: list[float] = [0.0, 0.0, 0.0]
-        if i >= 0:
-            c = h[i][1]
-            uf = list(self._lagged(h[i], t_a))
-        t = t_a
-        j = i + 1
-        while j < len(times) and times[j] < t_b:
-            t = self._advance(p, v, uf, c, t, times[j], inv_mb, offs, lag)
-            c = h[j][1]
-            j += 1
-        self._advance(p, v, uf, c, t, t_b, inv_mb, offs, lag)
-        return (p[0], p[1], p[2]), (v[0], v[1], v[2])
-
-    @staticmethod
-    def _advance(p: list[float], v: list[float], uf: list[float], c: Vec3 | None, t0: float,
-                 t1: float, inv_mb: float, offs: Vec3, lag: float) -> float:
-        """p, v, uf from t0 to t1 under command c (in place); returns t1."""
-        dt = t1 - t0
-        if dt <= 0.0:
-            return t0
-        if c is None:                # nothing sent yet: a vehicle at rest, zero acceleration
-            for i in range(3):
-                p[i] += v[i] * dt
-            return t1
-        for i in range(3):
-            p[i], v[i], uf[i] = _segment(p[i], v[i], uf[i], c[i], dt, inv_mb, offs[i], lag)
-        return t1

@@ -30,9 +30,46 @@ import math
 
 from quadii.control.base import Clock, require_finite
 from quadii.control.gains import SetpointLimits
+from quadii.jit import jitable
 from quadii.model.params import VehicleParams
 from quadii.rotation import body_rates_from_euler_rates, quat_from_euler, wrap_pi
 from quadii.types import AttitudeThrustSetpoint, Vec3
+
+
+@jitable
+def map_u(uz_min: float, tan_tilt: float, f_min: float, f_max: float, tau: float, ux: float, uy: float,
+          uz: float, yaw: float, dt: float, has_prev: bool, prev_phi: float, prev_theta: float,
+          rate_phi: float, rate_theta: float) -> tuple[float, float, float, float, float, bool, bool]:
+    """Eq. (13) with the limits and the Theta_dot_d filter, for u (world ENU, rad^2/s^2) and psi_d.
+
+    Returns (phi_d, theta_d, the limited collective f_bar, the filtered phi_dot_d and theta_dot_d
+    (rad/s), tilt limited, thrust limited). ``has_prev``: (prev_phi, prev_theta) are the previous
+    setpoint's angles, ``dt`` s before. Shared by the mapper (interpreted) and the batched sweep
+    (:mod:`quadii.sim.batch`); sqrt rather than hypot, which CPython and numba compute differently.
+    """
+    # keep the thrust pointing up with at least the minimum collective
+    uz_eff = uz if uz >= uz_min else uz_min
+    horizontal = math.sqrt(ux * ux + uy * uy)
+    h_max = uz_eff * tan_tilt
+    tilt_limited = horizontal > h_max or uz_eff != uz
+    if horizontal > h_max:
+        scale = h_max / horizontal
+        ux, uy = ux * scale, uy * scale
+    f_bar = math.sqrt(ux * ux + uy * uy + uz_eff * uz_eff)
+    zx, zy, zz = ux / f_bar, uy / f_bar, uz_eff / f_bar    # desired body z axis R_d e3
+    f_limited = f_min if f_bar < f_min else (f_max if f_bar > f_max else f_bar)
+    thrust_limited = f_limited != f_bar
+    sp, cp = math.sin(yaw), math.cos(yaw)
+    s_phi = zx * sp - zy * cp
+    phi_d = math.asin(-1.0 if s_phi < -1.0 else (1.0 if s_phi > 1.0 else s_phi))   # eq. (13)
+    theta_d = math.atan2(zx * cp + zy * sp, zz)                   # eq. (13), atan2 form
+    # Theta_dot_d: the filtered finite difference (erratum 8)
+    if tau > 0.0 and has_prev and dt > 0.0:
+        alpha = dt / (tau + dt)
+        rate_phi += alpha * ((phi_d - prev_phi) / dt - rate_phi)
+        rate_theta += alpha * ((theta_d - prev_theta) / dt - rate_theta)
+    return phi_d, theta_d, f_limited, rate_phi, rate_theta, tilt_limited, thrust_limited
+
 
 
 class ThrustAttitudeMapper:
@@ -64,35 +101,14 @@ class ThrustAttitudeMapper:
         """The setpoint for vehicle time t (s)."""
         require_finite("position-law output u", u, (yaw, yaw_rate))
         dt = self._clock.advance(t)
-        lim = self.limits
-        ux, uy, uz = u
-        # keep the thrust pointing up with at least the minimum collective
-        uz_min = self._uz_min
-        uz_eff = uz if uz >= uz_min else uz_min
-        horizontal = math.hypot(ux, uy)
-        h_max = uz_eff * self._tan_tilt
-        self.tilt_limited = horizontal > h_max or uz_eff != uz
-        if horizontal > h_max:
-            scale = h_max / horizontal
-            ux, uy = ux * scale, uy * scale
-        f_bar = math.sqrt(ux * ux + uy * uy + uz_eff * uz_eff)
-        zx, zy, zz = ux / f_bar, uy / f_bar, uz_eff / f_bar    # desired body z axis R_d e3
-        f_min, f_max = self._f_min, self._f_max
-        f_limited = f_min if f_bar < f_min else (f_max if f_bar > f_max else f_bar)
-        self.thrust_limited = f_limited != f_bar
-        sp, cp = math.sin(yaw), math.cos(yaw)
-        s_phi = zx * sp - zy * cp
-        phi_d = math.asin(-1.0 if s_phi < -1.0 else (1.0 if s_phi > 1.0 else s_phi))   # eq. (13)
-        theta_d = math.atan2(zx * cp + zy * sp, zz)                   # eq. (13), atan2 form
+        tau = self.limits.rate_feedforward_filter_s
+        prev = self._prev_euler
+        phi_d, theta_d, f_limited, self._rates[0], self._rates[1], self.tilt_limited, self.thrust_limited = map_u(
+            self._uz_min, self._tan_tilt, self._f_min, self._f_max, tau, u[0], u[1], u[2], yaw, dt,
+            prev is not None, prev[0] if prev else 0.0, prev[1] if prev else 0.0, self._rates[0], self._rates[1])
         psi_d = wrap_pi(yaw)
-
-        # Omega_d = T(Theta_d)^-1 Theta_dot_d (erratum 8)
-        tau = lim.rate_feedforward_filter_s
-        if tau > 0.0 and self._prev_euler is not None and dt > 0.0:
-            alpha = dt / (tau + dt)
-            self._rates[0] += alpha * ((phi_d - self._prev_euler[0]) / dt - self._rates[0])
-            self._rates[1] += alpha * ((theta_d - self._prev_euler[1]) / dt - self._rates[1])
         self._prev_euler = (phi_d, theta_d)
+        # Omega_d = T(Theta_d)^-1 Theta_dot_d (erratum 8)
         if tau > 0.0:
             omega_d = body_rates_from_euler_rates(phi_d, theta_d,
                                                   (self._rates[0], self._rates[1], yaw_rate))

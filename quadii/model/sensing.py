@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from quadii.configio import ConfigNode
-from quadii.jit import jit
+from quadii.jit import jit, jitable
 from quadii.model.dynamics import RigidBodyState
 from quadii.types import Quat, Vec3, VehicleState
 
@@ -96,6 +96,15 @@ class GaussianNoise:
         self.array = self._rng.normal(0.0, self.sigma, (self.BLOCK, 3))
         self.cursor[0] = 0
 
+    def refill_in_place(self) -> None:
+        """A new block into the current array (the same draws as :meth:`refill`; for a compiled
+        caller that holds the array). The first block is allocated here."""
+        if self.array.shape[0] != self.BLOCK:
+            self.refill()
+            return
+        self.array[:] = self._rng.normal(0.0, self.sigma, (self.BLOCK, 3))
+        self.cursor[0] = 0
+
     def draw(self) -> tuple[float, float, float]:
         i = int(self.cursor[0])
         if i >= len(self.array):
@@ -167,13 +176,7 @@ class TelemetrySensor:
         """The measurement available at time t: the newest state at or before t - delay_s."""
         target = t - self.params.delay_s + 1e-9
         ring = self.ring
-        cap = len(ring)
-        count = int(self.count[0])
-        row = -1
-        for j in range(count - 1, max(count - cap, 0) - 1, -1):   # the wanted one is near the newest
-            if ring.item(j % cap, 0) <= target:
-                row = j % cap
-                break
+        row = newest_row(ring, int(self.count[0]), target)
         if row < 0:
             return None
         ts, px, py, pz, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz = ring[row].tolist()
@@ -181,6 +184,17 @@ class TelemetrySensor:
                             velocity=_add((vx, vy, vz), self._vel_noise),
                             attitude=noisy_attitude((qw, qx, qy, qz), self._att_noise),
                             body_rates=_add((ox, oy, oz), self._rate_noise))
+
+
+@jitable
+def newest_row(ring: F64, count: int, target: float) -> int:
+    """The ring row of the newest recorded state at or before ``target`` (s), or -1."""
+    cap = ring.shape[0]
+    lowest = count - cap if count > cap else 0
+    for j in range(count - 1, lowest - 1, -1):      # the wanted one is near the newest
+        if ring[j % cap, 0] <= target:
+            return int(j % cap)
+    return -1
 
 
 def _add(v: tuple[float, float, float], noise: GaussianNoise) -> tuple[float, float, float]:

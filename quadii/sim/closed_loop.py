@@ -108,12 +108,16 @@ class SimResult:
 
 
 class ClosedLoopSim:
-    """One scenario's closed loop. ``run()`` returns a :class:`SimResult`."""
+    """One scenario's closed loop. ``run()`` returns a :class:`SimResult`.
 
-    def __init__(self, scenario: Scenario) -> None:
+    ``ready=False``: the world's compiled stepper is resolved at its first advance, not now
+    (for worlds the batched sweep advances itself: :mod:`quadii.sweep.engine`).
+    """
+
+    def __init__(self, scenario: Scenario, *, ready: bool = True) -> None:
         self.scenario = scenario
         c = scenario.controller
-        self.world = SimulatedWorld(scenario)
+        self.world = SimulatedWorld(scenario, ready=ready)
         self.world.motors_enabled = True    # in-process: the vehicle is armed from t = 0
         self.onboard = self.world.onboard
         # the law itself is studied here: a fault is not switched away (the score shows it)
@@ -255,15 +259,14 @@ class ClosedLoopSim:
     def _divergence(self, state: RigidBodyState, ref_now: ReferenceSample) -> str:
         t = ref_now.t
         if not state.is_finite():
-            return f"non-finite state at t = {t:.3f} s"
+            return divergence_message("non-finite", t)
         err = math.dist(state.position, ref_now.position)
         if err > DIVERGED_POSITION_ERROR_M:
-            return f"position error {err:.2f} m > {DIVERGED_POSITION_ERROR_M} m at t = {t:.3f} s"
+            return divergence_message("position", t, err)
         _, x, y, _ = state.attitude
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)          # R33: the body z axis against vertical
         if cos_tilt < _COS_DIVERGED_TILT:
-            tilt = math.degrees(math.acos(max(-1.0, cos_tilt)))
-            return f"tilt {tilt:.0f} deg > 80 deg at t = {t:.3f} s"
+            return divergence_message("tilt", t, math.degrees(math.acos(max(-1.0, cos_tilt))))
         return ""
 
     def _score(self, trace: Trace, sim_seconds: float, wall: float, diverged: bool,
@@ -286,6 +289,16 @@ class ClosedLoopSim:
             mb_estimate=mb_final, mb_true=mb_true, sim_seconds=sim_seconds,
             wall_seconds=wall, diverged=diverged, diverged_reason=reason, trace=arrays,
         )
+
+
+def divergence_message(kind: str, t: float, value: float = math.nan) -> str:
+    """Why a run counts as diverged at time t (s): "non-finite", "position" (the error, m) or
+    "tilt" (deg)."""
+    if kind == "non-finite":
+        return f"non-finite state at t = {t:.3f} s"
+    if kind == "position":
+        return f"position error {value:.2f} m > {DIVERGED_POSITION_ERROR_M} m at t = {t:.3f} s"
+    return f"tilt {value:.0f} deg > 80 deg at t = {t:.3f} s"
 
 
 def simulate(scenario: Scenario) -> SimResult:

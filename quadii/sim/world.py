@@ -64,7 +64,7 @@ class SimulatedWorld:
         drive: the rotor command and disturbances of the step (quadii.model.dynamics.DRIVE).
     """
 
-    def __init__(self, scenario: Scenario, attitude_law: str | None = None) -> None:
+    def __init__(self, scenario: Scenario, attitude_law: str | None = None, *, ready: bool = True) -> None:
         self.scenario = scenario
         c = scenario.controller
         self.dynamics = DynamicsConstants.of(scenario.true)
@@ -85,8 +85,10 @@ class SimulatedWorld:
         self._disturbance = scenario.disturbance.table()
         self.motors_enabled = not start.on_ground   # a vehicle that starts in the air is flying
         self.sensor.record(0.0, start)
-        self._stepper_for: object = self.onboard.controller.constants    # what the stepper is for
-        self._stepper = kn.stepper(self.records())         # (compiled or loaded now, not at step 1)
+        # the stepper compiled or loaded now, not at step 1 (``ready=False``: at the first advance,
+        # for a world another loop advances: quadii.sim.batch)
+        self._stepper_for: object = self.onboard.controller.constants if ready else None
+        self._stepper: kn.Stepper = kn.stepper(self.records()) if ready else kn.kernel()
 
     @property
     def t(self) -> float:
