@@ -8,6 +8,7 @@ around a run, and check that what it does not lay out falls back to ClosedLoopSi
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -23,11 +24,19 @@ DURATION_S = 11.0
 
 def _scenario(name: str, law: str = "ii", seed: int | None = None, duration_s: float = DURATION_S) -> Scenario:
     sc = load_scenario(find_config(name, "scenarios", "scenario"), duration_s=duration_s, seed=seed)
-    return sc.with_laws(law, "do" if law == "ii" else "nominal")
+    # scored from 1 s: every run below has finite scores to compare
+    return dataclasses.replace(sc.with_laws(law, "do" if law == "ii" else "nominal"), score_after_s=1.0)
 
 
 def _same(a: engine.RunScore, b: engine.RunScore) -> bool:
-    return dataclasses.replace(a, wall_seconds=0.0) == dataclasses.replace(b, wall_seconds=0.0)
+    """Equal in every number but the machine's (wall time, clock stamps); NaN equals NaN."""
+    def numbers(s: engine.RunScore) -> tuple[object, ...]:
+        return (*s.rms_error_m, *s.max_error_m, s.mb_estimate, s.mb_true, s.sim_seconds, s.vehicle_steps,
+                s.diverged, s.diverged_reason)
+
+    x, y = numbers(a), numbers(b)
+    assert not any(isinstance(v, float) and math.isnan(v) for v in x[:6]), f"NaN scores compare nothing: {a}"
+    return all(p == q or (p != p and q != q) for p, q in zip(x, y, strict=True))
 
 
 def _simulate(sc: Scenario) -> engine.RunScore:
@@ -35,6 +44,13 @@ def _simulate(sc: Scenario) -> engine.RunScore:
     r = ClosedLoopSim(sc).run()
     return engine.RunScore(r.rms_error_m, r.max_error_m, r.mb_estimate, r.mb_true, r.sim_seconds,
                            round(r.sim_seconds * sc.rates.physics_hz), r.diverged, r.diverged_reason, 0.0)
+
+
+def test_nan_scores_do_not_pass_as_equal() -> None:
+    nan3 = (math.nan, math.nan, math.nan)
+    a = engine.RunScore(nan3, nan3, 1.0, 1.0, 1.0, 1, False, "", 0.0)
+    with pytest.raises(AssertionError, match="NaN scores"):
+        _same(a, a)
 
 
 CASES = [
@@ -52,7 +68,7 @@ def test_every_case_is_laid_out_and_equals_simulate_bit_for_bit() -> None:
         assert got is not None
         want = _simulate(sc)
         assert _same(got, want), f"{name} {law}: batched {got} != simulate {want}"
-        assert not got.diverged and got.rms_error_m[0] < 0.05
+        assert not got.diverged and got.rms_error_m[0] < 0.2      # flying (the take-off is scored too)
 
 
 def test_the_px4_attitude_law_and_a_fixed_horizon_are_laid_out_too() -> None:

@@ -18,6 +18,7 @@ its reason.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 import time
@@ -59,8 +60,11 @@ class RunScore:
         diverged: the run left the envelope (quadii.sim.closed_loop: 5 m, 80 deg, non-finite),
             or its law or physics raised.
         diverged_reason: why, with the time ('' when it did not).
-        wall_seconds: wall time attributed to the run, s (its batch's time shared out: the only
-            number that depends on the machine).
+        wall_seconds: wall time attributed to the run, s (its batch's time shared out).
+        started_s, ended_s: the machine's monotonic clock (time.monotonic, s) when the batch
+            that ran it started and ended: the sweep's compute span on one machine.
+
+    The last three depend on the machine; everything else only on the scenario.
     """
 
     rms_error_m: Vec3
@@ -72,6 +76,8 @@ class RunScore:
     diverged: bool
     diverged_reason: str
     wall_seconds: float
+    started_s: float = math.nan
+    ended_s: float = math.nan
 
     @property
     def rms_xy_m(self) -> float:
@@ -86,6 +92,7 @@ class RunScore:
 
 def run_batch(scenarios: Sequence[Scenario]) -> list[RunScore]:
     """Score every scenario's closed loop (``quadii simulate``'s semantics), in order."""
+    started = time.monotonic()
     out: list[RunScore | None] = [None] * len(scenarios)
     wall0 = time.perf_counter()
     laid_out = [i for i, sc in enumerate(scenarios) if batchable(sc)]
@@ -95,8 +102,21 @@ def run_batch(scenarios: Sequence[Scenario]) -> list[RunScore]:
     shared = (time.perf_counter() - wall0) / max(1, len(laid_out))
     for i, sc in enumerate(scenarios):
         score = out[i]
-        out[i] = run_one(sc) if score is None else _with_wall(score, shared)
-    return [s for s in out if s is not None]
+        out[i] = run_one(sc) if score is None else dataclasses.replace(score, wall_seconds=shared)
+    ended = time.monotonic()
+    return [dataclasses.replace(s, started_s=started, ended_s=ended) for s in out if s is not None]
+
+
+def warm_up() -> None:
+    """Load (or compile, the first time on a machine) the compiled loop now: a worker calls this
+    before its first batch, so no batch's time includes it."""
+    if not jit_mod.ENABLED:
+        return
+    from quadii.configio import find_config
+    from quadii.sim.scenario import load_scenario
+
+    sc = load_scenario(find_config("paper-case1", "scenarios", "scenario"), duration_s=0.02)
+    _run_compiled([sc])
 
 
 def batchable(scenario: Scenario) -> bool:
@@ -120,14 +140,13 @@ def run_one(scenario: Scenario) -> RunScore:
                     round(r.sim_seconds * hz), r.diverged, r.diverged_reason, time.perf_counter() - wall0)
 
 
-def _with_wall(s: RunScore, wall: float) -> RunScore:
-    return RunScore(s.rms_error_m, s.max_error_m, s.mb_estimate, s.mb_true, s.sim_seconds, s.vehicle_steps,
-                    s.diverged, s.diverged_reason, wall)
-
-
 # -- laying a ClosedLoopSim out as records --------------------------------------------------
 
 _Cache = dict[tuple[Any, ...], np.ndarray]
+#: references sampled in this process, kept across batches (a sweep's runs mostly share one
+#: trajectory and few time grids); emptied when it holds more than _CACHE_MAX entries
+_REFERENCES: _Cache = {}
+_CACHE_MAX = 64
 
 
 class _Laid:
@@ -333,8 +352,9 @@ def _sampled(sc: Scenario, times: Sequence[float], *, full: bool) -> np.ndarray:
 
 def _run_compiled(scenarios: Sequence[Scenario]) -> list[RunScore | None]:
     """The scenarios advanced together in the compiled loop; None where it stopped short."""
-    cache: _Cache = {}
-    laid = [_Laid(sc, cache) for sc in scenarios]
+    if len(_REFERENCES) > _CACHE_MAX:
+        _REFERENCES.clear()
+    laid = [_Laid(sc, _REFERENCES) for sc in scenarios]
     groups: dict[Any, list[_Laid]] = {}
     for item in laid:
         groups.setdefault(_signature(item.world_record), []).append(item)
