@@ -141,15 +141,15 @@ def capacity_for(config: PredictorConfig, setpoints_per_s: float) -> int:
 
 @jitable
 def _segment(p: float, v: float, uf: float, c: float, dt: float, inv_mb: float, g: float,
-             lag: float) -> tuple[float, float, float]:
+             lag: float, e: float) -> tuple[float, float, float]:
     """One axis over dt under command c (u units), lag state uf: (p, v, uf) at the end.
 
-    g is this axis's constant acceleration offset (gravity on z, minus the bias estimate).
+    g is this axis's constant acceleration offset (gravity on z, minus the bias estimate);
+    e = exp(-dt / lag), the same for the three axes (computed once by the caller).
     """
     if lag <= 0.0:
         a = c * inv_mb - g
         return p + v * dt + 0.5 * a * dt * dt, v + a * dt, c
-    e = math.exp(-dt / lag)
     d = uf - c                            # u_f(t) = c + d e^{-t/lag}
     a_c = c * inv_mb - g
     one_minus = 1.0 - e
@@ -340,9 +340,10 @@ def _propagate(k: PredictorConstants, a: PredictorArrays, p0: tuple[float, float
                     p[m] += v[m] * dt
             else:
                 c = a.hu[ci]
-                p[0], v[0], uf[0] = _segment(p[0], v[0], uf[0], c[0], dt, inv_mb, o0, lag)
-                p[1], v[1], uf[1] = _segment(p[1], v[1], uf[1], c[1], dt, inv_mb, o1, lag)
-                p[2], v[2], uf[2] = _segment(p[2], v[2], uf[2], c[2], dt, inv_mb, o2, lag)
+                e = math.exp(-dt / lag) if lag > 0.0 else 0.0
+                p[0], v[0], uf[0] = _segment(p[0], v[0], uf[0], c[0], dt, inv_mb, o0, lag, e)
+                p[1], v[1], uf[1] = _segment(p[1], v[1], uf[1], c[1], dt, inv_mb, o1, lag, e)
+                p[2], v[2], uf[2] = _segment(p[2], v[2], uf[2], c[2], dt, inv_mb, o2, lag, e)
             t = t1
         if t1 >= t_b:
             return p[0], p[1], p[2], v[0], v[1], v[2]
