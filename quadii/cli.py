@@ -46,8 +46,12 @@ def _simulate(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
         raise ConfigError(f"--duration {args.duration}: expected a finite number of seconds > 0")
-    scenario = load_scenario(find_config(args.scenario, "scenarios", "scenario"), seed=args.seed,
-                             duration_s=args.duration)
+    path = find_config(args.scenario, "scenarios", "scenario")
+    if args.set:        # dotted scenario keys (quadii.sweep.runs), as a sweep run sets them
+        from quadii.sweep.runs import parse_set_options, scenario_with_values
+        scenario = scenario_with_values(path, parse_set_options(args.set), seed=args.seed, duration_s=args.duration)
+    else:
+        scenario = load_scenario(path, seed=args.seed, duration_s=args.duration)
     if args.controller:
         pos_law, att_law = CONTROLLER_PAIRS[args.controller]
         scenario = scenario.with_laws(pos_law, att_law)
@@ -261,6 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="ii: I&I position + DO attitude (the paper's); nominal: eq. (47) + eq. (32)")
     sim.add_argument("--duration", type=float, help="simulated seconds (overrides the scenario)")
     sim.add_argument("--seed", type=int, help="random seed (overrides the scenario)")
+    sim.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="set a dotted scenario key (repeatable), e.g. --set true_vehicle.mass_kg.scale=1.6")
     sim.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     sim.set_defaults(func=_simulate)
 
@@ -310,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_plot_parser(sub)
     from quadii.tools.log_command import add_log_parser
     add_log_parser(sub)
+    from quadii.sweep.command import add_sweep_parser
+    add_sweep_parser(sub)
     return parser
 
 

@@ -10,10 +10,10 @@ The format is documented in the README ("Scenario files").
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -186,7 +186,27 @@ def _latency_from_config(lat_node: ConfigNode) -> LatencyParams:
 def load_scenario(path: str | Path, *, seed: int | None = None,
                   duration_s: float | None = None) -> Scenario:
     """Load and validate a scenario file; ``seed``/``duration_s`` override the file's values."""
+    return _scenario_from_node(ConfigNode.load(path), seed, duration_s)
+
+
+def load_scenario_mapping(path: str | Path) -> dict[str, Any]:
+    """A scenario file's top-level mapping as parsed, unvalidated (to edit, then
+    :func:`scenario_from_mapping`); an unreadable or non-mapping file is a ConfigError."""
     node = ConfigNode.load(path)
+    return {key: node.raw(key, None) for key in node}
+
+
+def scenario_from_mapping(data: Mapping[str, Any], source: str | Path, *, seed: int | None = None,
+                          duration_s: float | None = None) -> Scenario:
+    """Validate a scenario mapping as :func:`load_scenario` does a file.
+
+    ``source`` is the file the mapping stands for: errors name it, and the files it refers to
+    (vehicle, controller, trajectory) are resolved relative to it.
+    """
+    return _scenario_from_node(ConfigNode(data, str(source)), seed, duration_s)
+
+
+def _scenario_from_node(node: ConfigNode, seed: int | None, duration_s: float | None) -> Scenario:
     base = node.path.parent
     name = node.string("name", node.path.stem)
 
