@@ -59,6 +59,8 @@ def run_sweep(args: argparse.Namespace) -> int:
 
     wall0 = time.perf_counter()
     _check_options(args)
+    workers = args.workers if args.workers is not None else default_workers()
+    backend = _backend(args, workers)            # a missing Ray: said before any work
     spec = load_spec(find_config(args.spec, "sweeps", "spec"))
     runs = expand_runs(spec)
     builder = ScenarioBuilder(spec)
@@ -69,7 +71,6 @@ def run_sweep(args: argparse.Namespace) -> int:
     table = RunTable(out / "runs.csv", header, [identity_cells(r) for r in runs])
     todo = [r for r in runs if r.index not in table.done]
     scenarios = list(builder.scenarios(todo))
-    workers = args.workers if args.workers is not None else default_workers()
     size = args.batch_size or _default_batch_size(len(todo), workers)
     starts = range(0, len(todo), size)
     batches = [scenarios[s:s + size] for s in starts]
@@ -84,7 +85,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             advance(len(scores))
 
         try:
-            _backend(args, workers)(batches, on_done)
+            backend(batches, on_done)
         finally:
             table.close()
     wall_s = time.perf_counter() - wall0
@@ -145,14 +146,23 @@ def _backend(args: argparse.Namespace, workers: int) -> Backend:
     try:
         ray_backend = importlib.import_module("quadii.sweep.ray_backend")
     except ModuleNotFoundError as err:
-        if err.name is not None and (err.name == "ray" or err.name.startswith(("ray.", "quadii.sweep.ray"))):
-            raise ConfigError("--backend ray needs Ray: pip install 'quadii[ray]'") from err
-        raise
+        raise _ray_missing(err) from err
 
     def run(batches: Sequence[Sequence[Any]], on_done: Callable[[int, list[Any]], None]) -> None:
-        ray_backend.run_batches(batches, address=args.ray_address, on_done=on_done)
+        try:            # the backend may import Ray only when it is called
+            ray_backend.run_batches(batches, address=args.ray_address, on_done=on_done)
+        except ModuleNotFoundError as err:
+            raise _ray_missing(err) from err
 
     return run
+
+
+def _ray_missing(err: ModuleNotFoundError) -> Exception:
+    """The one-line error for a missing Ray (or this tree's missing Ray backend), else ``err`` itself."""
+    name = err.name or ""
+    if name == "ray" or name.startswith(("ray.", "quadii.sweep.ray")):
+        return ConfigError("--backend ray needs Ray: pip install 'quadii[ray]'")
+    return err
 
 
 def _plots(records: list[dict[str, object]], varied: list[str], out: Path) -> None:
