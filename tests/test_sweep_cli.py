@@ -158,3 +158,43 @@ def test_bad_spec_exits_2_with_one_line(tmp_path: Path) -> None:
     done = _sweep(str(spec), "--out", str(tmp_path / "out"), check=False)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.count("\n") == 1 and "low > high" in done.stderr and str(spec) in done.stderr
+
+
+def _stderr_on_a_terminal(argv: list[str]) -> tuple[subprocess.CompletedProcess[str], str]:
+    """Run with stderr on a pseudo-terminal; (the process, what reached the terminal). The
+    terminal is read while the process runs, so a full terminal buffer cannot stall it."""
+    import pty
+    import threading
+
+    master, slave = pty.openpty()
+    chunks: list[bytes] = []
+
+    def read() -> None:
+        while True:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:         # EIO: the other end is closed and drained
+                return
+            if not chunk:
+                return
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        done = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True, timeout=300,
+                              check=True)
+    finally:
+        os.close(slave)
+        reader.join(timeout=10)
+        os.close(master)
+    return done, b"".join(chunks).decode(errors="replace")
+
+
+def test_progress_bar_on_a_terminal_not_with_json(swept: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:
+    spec, _, _ = swept
+    base = [sys.executable, "-m", "quadii.cli", "sweep", str(spec), "--workers", "1"]
+    done, terminal = _stderr_on_a_terminal([*base, "--out", str(tmp_path / "a")])
+    assert "8/8" in terminal and "ETA" in terminal and "worst ii" in done.stdout
+    done, terminal = _stderr_on_a_terminal([*base, "--out", str(tmp_path / "b"), "--json"])
+    assert "ETA" not in terminal and set(json.loads(done.stdout)) == JSON_KEYS

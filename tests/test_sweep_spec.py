@@ -269,3 +269,25 @@ def test_summary_percentiles_divergence_and_worst_run(tmp_path: Path) -> None:
     assert nominal["rms_xy_m"]["p50"] == pytest.approx(0.06)         # over the two that held
     assert nominal["worst"]["run"] == 6 and nominal["worst"]["diverged"] is True
     assert s["completed"] == 8 and s["diverged"] == 2
+
+
+def test_parquet_holds_the_csv_values(tmp_path: Path) -> None:
+    """runs.parquet (where pyarrow is installed): the same values, numbers as float64."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    from quadii.sweep.table import write_parquet
+
+    spec, runs, header = _table(tmp_path, _spec(tmp_path, vary={"sensing.delay_s": [0, 0.03],
+                                                                 "trajectory.kind": ["goto"]}))
+    out = tmp_path / "out"
+    prepare_out(out, spec.path)
+    table = RunTable(out / "runs.csv", header, [identity_cells(r) for r in runs])
+    table.append([row_cells(r, _score(0.01 * r.index, diverged=r.index == 3)) for r in runs])
+    table.close()
+    records = table.records()
+    assert write_parquet(records, header, out / "runs.parquet")
+    back = pq.read_table(out / "runs.parquet").to_pylist()
+    assert list(back[0]) == header
+    assert [r["sensing.delay_s"] for r in back] == [0.0] * 4 + [0.03] * 4      # 0 and 0.03: one float column
+    assert [r["trajectory.kind"] for r in back] == ["goto"] * 8
+    assert [r["rms_x_m"] for r in back] == [r["rms_x_m"] for r in records]
+    assert [r["diverged"] for r in back] == [i == 3 for i in range(8)] and back[5]["run"] == 5
