@@ -141,6 +141,20 @@ def test_bad_sample_range_end_is_checked(tmp_path: Path) -> None:
         ScenarioBuilder(load_spec(path)).check_values()
 
 
+def test_the_scenario_key_changes_with_a_file_the_scenario_names(tmp_path: Path) -> None:
+    scenario = yaml.safe_load((SCENARIOS / "paper-case2-realistic.yaml").read_text())
+    vehicle = yaml.safe_load((SCENARIOS.parent / "vehicles" / "paper-table1.yaml").read_text())
+    scenario.update(vehicle="v.yaml", controller="paper-section5.yaml")
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(scenario))
+    (tmp_path / "v.yaml").write_text(yaml.safe_dump(vehicle))
+    spec = load_spec(_spec(tmp_path, scenario="s.yaml"))
+    key = ScenarioBuilder(spec).scenario_key
+    assert ScenarioBuilder(spec).scenario_key == key
+    vehicle["arm_length_m"] *= 1.01
+    (tmp_path / "v.yaml").write_text(yaml.safe_dump(vehicle))
+    assert ScenarioBuilder(spec).scenario_key != key
+
+
 def test_a_run_that_ends_before_scoring_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="ends before scoring starts"):
         ScenarioBuilder(load_spec(_spec(tmp_path, duration_s=5.0)))
@@ -240,6 +254,8 @@ def test_table_resume_keeps_rows_drops_a_cut_line_and_refuses_another_sweep(tmp_
     assert records[0]["run"] == 2 and records[0]["rms_x_m"] == 0.02 and records[0]["diverged"] is False
     assert records[0]["sensing.delay_s"] == 0.0 and records[1]["sensing.delay_s"] == 0.03
     prepare_out(out, spec_path)                      # the same spec: fine
+    with pytest.raises(ConfigError, match="another version of the base scenario"):
+        prepare_out(out, spec_path, "an edited scenario's key")
     other = _spec(tmp_path, "other.yaml", seeds=3, vary={"sensing.delay_s": [0.0, 0.03]})
     with pytest.raises(ConfigError, match="holds the results of another spec"):
         prepare_out(out, other)

@@ -6,6 +6,9 @@ Re-running with the same OUT runs only the runs missing from its table. ``--json
 object on stdout and nothing else; otherwise a short table. A progress bar with an ETA goes to
 stderr when it is a terminal. Diverged runs are results, not failures: the exit code is 0 once
 every run is in the table, 2 for a bad spec or option (one line on stderr).
+
+``wall_s`` is this invocation's, from reading the spec to the last batch; ``vehicle_steps_per_s``
+is the physics steps it simulated over that time (null when a resume found nothing to run).
 """
 
 from __future__ import annotations
@@ -66,7 +69,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     builder = ScenarioBuilder(spec)
     builder.check_values()
     out: Path = args.out if args.out is not None else Path("logs") / "sweeps" / spec.path.stem
-    prepare_out(out, spec.path)
+    prepare_out(out, spec.path, builder.scenario_key)
     header = columns(spec.varied_keys)
     table = RunTable(out / "runs.csv", header, [identity_cells(r) for r in runs])
     todo = [r for r in runs if r.index not in table.done]
@@ -173,6 +176,7 @@ def _plots(records: list[dict[str, object]], varied: list[str], out: Path) -> No
         if err.name == "quadii.sweep.plots":
             return
         raise
+    out.mkdir(exist_ok=True)
     plots.write_plots(records, varied, out)
 
 

@@ -15,11 +15,12 @@ back by :func:`parse_value`, for the table, the reproduce command and ``--set``.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import pickle
 import shlex
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,9 @@ class ScenarioBuilder:
         self._feasible: set[bytes] = set()
         base = self._build((), seed=None, what="scenario", law=spec.controllers[0])
         self.duration_s = base.duration_s
+        #: the base scenario as loaded, vehicle, gains and trajectory included (not where it was
+        #: read from): what a resume must find unchanged
+        self.scenario_key = hashlib.sha256(repr(replace(base, source="")).encode()).hexdigest()
 
     def check_values(self) -> None:
         """Each varied value on its own over the base scenario (sample ranges: both ends), so

@@ -51,16 +51,22 @@ def row_cells(run: Run, score: RunScore) -> list[str]:
             repr(float(score.wall_seconds))]
 
 
-def prepare_out(out: Path, spec_path: Path) -> None:
+def prepare_out(out: Path, spec_path: Path, scenario_key: str = "") -> None:
     """Make OUT; keep a copy of the spec as OUT/spec.yaml, or check the copy there is the same
-    spec (compared as parsed YAML: comments and layout may differ)."""
-    out.mkdir(parents=True, exist_ok=True)
+    spec (compared as parsed YAML: comments and layout may differ). ``scenario_key`` (kept as
+    OUT/scenario.key) stands for the base scenario as loaded: a resume over an edited scenario,
+    or an edited file it names, is refused too."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(f"--out {out}: cannot make the directory: {err}") from err
     copy = out / "spec.yaml"
     if not copy.exists():
         if (out / "runs.csv").exists():
             raise ConfigError(f"{out}: holds runs.csv but no spec.yaml: expected the --out of a sweep "
                               "(or a new directory)")
         shutil.copyfile(spec_path, copy)
+        (out / "scenario.key").write_text(scenario_key + "\n")
         return
     try:
         same = yaml.safe_load(copy.read_text()) == yaml.safe_load(spec_path.read_text())
@@ -69,6 +75,10 @@ def prepare_out(out: Path, spec_path: Path) -> None:
     if not same:
         raise ConfigError(f"{out}: holds the results of another spec ({copy} differs from {spec_path}): "
                           "expected the same spec to resume, or another --out")
+    key_file = out / "scenario.key"
+    if key_file.exists() and key_file.read_text().strip() != scenario_key:
+        raise ConfigError(f"{out}: its rows were run over another version of the base scenario (it, or a file it "
+                          "names, changed since): expected the same scenario to resume, or another --out")
 
 
 class RunTable:
