@@ -110,7 +110,7 @@ def test_resume_runs_only_the_missing_runs(swept: tuple[Path, Path, dict[str, An
 
 def test_resume_after_a_kill(tmp_path: Path) -> None:
     """SIGKILL while it runs (one run per batch, one worker): the rerun runs what is missing."""
-    spec = _write_spec(tmp_path, "killed.yaml", 15.0)
+    spec = _write_spec(tmp_path, "killed.yaml", 8.0)
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "sweep", str(spec), "--workers", "1",
                              "--batch-size", "1", "--out", str(out)], cwd=ROOT, stdout=subprocess.DEVNULL,
@@ -132,6 +132,50 @@ def test_resume_after_a_kill(tmp_path: Path) -> None:
     _sweep(str(spec), "--out", str(out), "--json")
     assert json.loads((out / "summary.json").read_text())["ran"] == 8 - kept
     assert [r["run"] for r in _rows(out / "runs.csv")] == [str(i) for i in range(8)]
+
+
+def _alive_in_group(pgid: int) -> list[int]:
+    """The processes of group ``pgid`` that are not zombies (Linux /proc)."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(int(stat.parent.name))
+    return alive
+
+
+def test_ctrl_c_stops_the_workers_and_keeps_the_table(tmp_path: Path) -> None:
+    """SIGINT to the sweep's process group (a terminal's Ctrl-C): exit 130 with one line, soon,
+    no worker left behind, the finished rows kept."""
+    spec = _write_spec(tmp_path, "interrupted.yaml", 8.0)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "sweep", str(spec), "--workers", "2",
+                             "--batch-size", "1", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / "runs.csv").exists() and (out / "runs.csv").read_text().count("\n") >= 2:
+                break
+            time.sleep(0.005)
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130 and err == "quadii: interrupted\n"
+    deadline = time.monotonic() + 10.0                # multiprocessing's resource tracker takes a moment
+    while _alive_in_group(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _alive_in_group(proc.pid) == []
+    rows = _rows(out / "runs.csv")
+    assert 1 <= len(rows) < 8 and [r["run"] for r in rows] == sorted((r["run"] for r in rows), key=int)
 
 
 def test_worst_runs_command_reproduces_its_row(swept: tuple[Path, Path, dict[str, Any]]) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
@@ -41,7 +42,8 @@ def run_batches(batches: Sequence[Sequence[Scenario]], *, on_done: OnDone, worke
     # spawn, not fork: the parent may run threads (the progress bar's refresher), and a forked
     # child of a threaded process can inherit a held lock
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(n, len(batches)), mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=min(n, len(batches)), mp_context=context,
+                             initializer=_ignore_interrupts) as pool:
         pending: dict[Future[list[RunScore]], int] = {pool.submit(run_batch, b): i for i, b in enumerate(batches)}
         try:
             while pending:
@@ -49,6 +51,15 @@ def run_batches(batches: Sequence[Sequence[Scenario]], *, on_done: OnDone, worke
                 for future in done:
                     i = pending.pop(future)
                     on_done(i, future.result())
-        except BaseException:
+        except BaseException:       # Ctrl-C, or a batch's error: stop now, not after the queued batches
+            # the workers themselves (no public way before Python 3.14's terminate_workers; shutdown
+            # forgets them, so first)
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+
+
+def _ignore_interrupts() -> None:
+    """In a worker: Ctrl-C is the parent's to handle (it stops the workers), not a traceback each."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
