@@ -176,6 +176,7 @@ def test_backend_ray_without_ray_is_one_line(tmp_path: Path, monkeypatch: pytest
     monkeypatch.setitem(sys.modules, "ray", None)           # `import ray` fails as if not installed
     monkeypatch.delitem(sys.modules, "quadii.sweep.ray_backend", raising=False)
     assert main(["sweep", str(_spec(tmp_path)), "--backend", "ray", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()              # said before any work
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "pip install 'quadii[ray]'" in err
 

@@ -146,7 +146,8 @@ def _backend(args: argparse.Namespace, workers: int) -> Backend:
         from quadii.sweep.local_backend import run_batches
 
         return lambda batches, on_done: run_batches(batches, on_done=on_done, workers=workers)
-    try:
+    try:            # Ray itself first: a missing Ray is said before any work, whatever the backend does
+        importlib.import_module("ray")
         ray_backend = importlib.import_module("quadii.sweep.ray_backend")
     except ModuleNotFoundError as err:
         raise _ray_missing(err) from err
