@@ -260,6 +260,11 @@ def test_table_resume_keeps_rows_drops_a_cut_line_and_refuses_another_sweep(tmp_
     other = _spec(tmp_path, "other.yaml", seeds=3, vary={"sensing.delay_s": [0.0, 0.03]})
     with pytest.raises(ConfigError, match="holds the results of another spec"):
         prepare_out(out, other)
+    empty = tmp_path / "empty"                       # no rows yet (a spec refused mid-way): any spec may start
+    prepare_out(empty, spec_path)
+    RunTable(empty / "runs.csv", header, ids).close()
+    prepare_out(empty, other, "another key")
+    assert (empty / "spec.yaml").read_text() == other.read_text()
     shifted_spec = load_spec(_spec(tmp_path, "shifted.yaml", vary={"sensing.delay_s": [0.01, 0.03]}))
     shifted = [identity_cells(r) for r in expand_runs(shifted_spec)]
     with pytest.raises(ConfigError, match="is not this sweep's run 2"):

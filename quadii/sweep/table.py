@@ -60,9 +60,9 @@ def prepare_out(out: Path, spec_path: Path, scenario_key: str = "") -> None:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ConfigError(f"--out {out}: cannot make the directory: {err}") from err
-    copy = out / "spec.yaml"
-    if not copy.exists():
-        if (out / "runs.csv").exists():
+    copy, table = out / "spec.yaml", out / "runs.csv"
+    if not _has_rows(table):        # nothing to keep: this spec's directory from now on
+        if table.exists() and not copy.exists():
             raise ConfigError(f"{out}: holds runs.csv but no spec.yaml: expected the --out of a sweep "
                               "(or a new directory)")
         shutil.copyfile(spec_path, copy)
@@ -79,6 +79,14 @@ def prepare_out(out: Path, spec_path: Path, scenario_key: str = "") -> None:
     if key_file.exists() and key_file.read_text().strip() != scenario_key:
         raise ConfigError(f"{out}: its rows were run over another version of the base scenario (it, or a file it "
                           "names, changed since): expected the same scenario to resume, or another --out")
+
+
+def _has_rows(table: Path) -> bool:
+    """The table holds a complete row (beyond its header line)."""
+    if not table.exists():
+        return False
+    with table.open() as f:
+        return sum(1 for line in f if line.endswith("\n")) > 1
 
 
 class RunTable:
