@@ -26,9 +26,11 @@ pytestmark = pytest.mark.integration
 JSON_KEYS = {"runs", "completed", "diverged", "vehicle_steps_per_s", "wall_s", "median_rms_xy_m", "table", "summary"}
 
 
+SWEEP = [sys.executable, "-m", "quadii.cli", "sweep"]
+
+
 def _sweep(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "quadii.cli", "sweep", *args], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300, check=check)
+    return subprocess.run([*SWEEP, *args], cwd=ROOT, capture_output=True, text=True, timeout=300, check=check)
 
 
 def _write_spec(folder: Path, name: str, duration_s: float) -> Path:
@@ -50,6 +52,37 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def _without_wall(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def _stderr_on_a_terminal(argv: list[str]) -> tuple[subprocess.CompletedProcess[str], str]:
+    """Run with stderr on a pseudo-terminal; (the process, what reached the terminal). The
+    terminal is read while the process runs, so a full terminal buffer cannot stall it."""
+    import pty
+    import threading
+
+    master, slave = pty.openpty()
+    chunks: list[bytes] = []
+
+    def read() -> None:
+        while True:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:         # EIO: the other end is closed and drained
+                return
+            if not chunk:
+                return
+            chunks.append(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        done = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True, timeout=300,
+                              check=True)
+    finally:
+        os.close(slave)
+        reader.join(timeout=10)
+        os.close(master)
+    return done, b"".join(chunks).decode(errors="replace")
 
 
 @pytest.fixture(scope="module")
@@ -78,10 +111,11 @@ def test_json_is_one_object_and_the_table_is_complete(swept: tuple[Path, Path, d
 
 
 def test_one_worker_gives_the_same_table(swept: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:
+    """(With stderr on a terminal: the progress bar is there.)"""
     spec, out2, _ = swept
     out1 = tmp_path / "out1"
-    done = _sweep(str(spec), "--workers", "1", "--out", str(out1))
-    assert "worst ii" in done.stdout
+    done, terminal = _stderr_on_a_terminal([*SWEEP, str(spec), "--workers", "1", "--out", str(out1)])
+    assert "worst ii" in done.stdout and "8/8" in terminal and "ETA" in terminal
     one, two = _rows(out1 / "runs.csv"), _rows(out2 / "runs.csv")
     assert _without_wall(one) == _without_wall(two)
     assert len({r["rms_xy_m"] for r in one}) == 8          # the runs differ from each other
@@ -95,7 +129,9 @@ def test_resume_runs_only_the_missing_runs(swept: tuple[Path, Path, dict[str, An
     # rows 2 and 5 lost, row 7 cut short mid-line (a kill while writing it)
     kept = [line for line in lines if line.split(",")[0] not in ("2", "5", "7")]
     (out / "runs.csv").write_text("".join(kept) + lines[8][:25])
-    data = json.loads(_sweep(str(spec), "--out", str(out), "--json").stdout)
+    done, terminal = _stderr_on_a_terminal([*SWEEP, str(spec), "--out", str(out), "--json"])
+    assert "ETA" not in terminal                         # no progress bar with --json
+    data = json.loads(done.stdout)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ran"] == 3 and data["completed"] == 8
     assert summary["vehicle_steps"] == 3 * 3000
@@ -202,43 +238,3 @@ def test_bad_spec_exits_2_with_one_line(tmp_path: Path) -> None:
     done = _sweep(str(spec), "--out", str(tmp_path / "out"), check=False)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.count("\n") == 1 and "low > high" in done.stderr and str(spec) in done.stderr
-
-
-def _stderr_on_a_terminal(argv: list[str]) -> tuple[subprocess.CompletedProcess[str], str]:
-    """Run with stderr on a pseudo-terminal; (the process, what reached the terminal). The
-    terminal is read while the process runs, so a full terminal buffer cannot stall it."""
-    import pty
-    import threading
-
-    master, slave = pty.openpty()
-    chunks: list[bytes] = []
-
-    def read() -> None:
-        while True:
-            try:
-                chunk = os.read(master, 65536)
-            except OSError:         # EIO: the other end is closed and drained
-                return
-            if not chunk:
-                return
-            chunks.append(chunk)
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    try:
-        done = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, text=True, timeout=300,
-                              check=True)
-    finally:
-        os.close(slave)
-        reader.join(timeout=10)
-        os.close(master)
-    return done, b"".join(chunks).decode(errors="replace")
-
-
-def test_progress_bar_on_a_terminal_not_with_json(swept: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:
-    spec, _, _ = swept
-    base = [sys.executable, "-m", "quadii.cli", "sweep", str(spec), "--workers", "1"]
-    done, terminal = _stderr_on_a_terminal([*base, "--out", str(tmp_path / "a")])
-    assert "8/8" in terminal and "ETA" in terminal and "worst ii" in done.stdout
-    done, terminal = _stderr_on_a_terminal([*base, "--out", str(tmp_path / "b"), "--json"])
-    assert "ETA" not in terminal and set(json.loads(done.stdout)) == JSON_KEYS
