@@ -37,13 +37,13 @@ Backend = Callable[[Sequence[Sequence[Any]], Callable[[int, list[Any]], None]], 
 def add_sweep_parser(sub: Any) -> None:
     """The ``sweep`` subcommand, on the ``quadii`` parser's subparsers."""
     p = sub.add_parser("sweep", help="run a Monte-Carlo campaign (a sweep spec): a table, a summary and plots")
-    p.add_argument("spec", help="sweep spec YAML (docs/sweeps.md), or a name in configs/sweeps/")
-    p.add_argument("--workers", type=int, help="local backend: worker processes (default: every core)")
+    p.add_argument("spec", metavar="SPEC.yaml", help="sweep spec YAML (docs/sweeps.md), or a name in configs/sweeps/")
+    p.add_argument("--workers", type=int, metavar="N", help="local backend: worker processes (default: every core)")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="local: processes on this machine; ray: Ray tasks (pip install 'quadii[ray]')")
     p.add_argument("--ray-address", metavar="ADDR",
                    help="with --backend ray: the cluster (default: a local Ray started on demand)")
-    p.add_argument("--out", type=Path, help="output directory (default logs/sweeps/<spec stem>); "
+    p.add_argument("--out", type=Path, metavar="DIR", help="output directory (default logs/sweeps/<spec stem>); "
                                             "the same --out again resumes")
     p.add_argument("--batch-size", type=int, metavar="N",
                    help=f"runs per batch (default: runs / ({BATCHES_PER_WORKER} x workers), at most "
