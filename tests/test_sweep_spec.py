@@ -89,6 +89,8 @@ def test_sample_draws_are_seeded_in_range_and_nested_in_the_grid(tmp_path: Path)
     ({"seeds": True}, "seeds = True"),
     ({"scenario": "no-such-scenario"}, "'no-such-scenario': file not found"),
     ({"scenario": None}, "missing key scenario"),
+    ({"scenario": "a\0b"}, "file not found"),
+    ({"scenario": 3}, "scenario = 3"),
     ({"duration_s": -1}, "duration_s = -1"),
     ({"vary": {"sensing.delay_s": []}}, "vary: sensing.delay_s = []: expected a list of at least one value"),
     ({"vary": {"sensing.delay_s": 0.03}}, "expected a list of at least one value"),
