@@ -15,6 +15,7 @@ Usage::
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -97,6 +98,28 @@ def _describe(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+#: parsed YAML by file text (a sweep builds thousands of scenarios from the same few files);
+#: callers get a copy, so none can change another's data
+_PARSED: dict[str, Any] = {}
+_PARSED_MAX = 64
+
+
+def _parse(text: str, path: Path) -> Any:
+    """The YAML document ``text`` (of ``path``, for errors): {} when empty."""
+    if text in _PARSED:
+        return copy.deepcopy(_PARSED[text])
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    if data is None:
+        data = {}
+    if len(_PARSED) >= _PARSED_MAX:
+        _PARSED.clear()
+    _PARSED[text] = copy.deepcopy(data)
+    return data
+
+
 class ConfigNode:
     """A mapping from a config file, with its location, read key by key.
 
@@ -130,13 +153,7 @@ class ConfigNode:
             raise ConfigError(f"{p}: file not found") from err
         except (OSError, UnicodeDecodeError, ValueError) as err:   # ValueError: a NUL in the path
             raise ConfigError(f"{p!r}: cannot read: {err}") from err
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise ConfigError(f"{p}: not valid YAML: {err}") from err
-        if data is None:
-            data = {}
-        return cls(data, str(p))
+        return cls(_parse(text, p), str(p))
 
     @property
     def path(self) -> Path:

@@ -23,7 +23,8 @@ from .conftest import ROOT, SCENARIOS
 
 pytestmark = pytest.mark.integration
 
-JSON_KEYS = {"runs", "completed", "diverged", "vehicle_steps_per_s", "wall_s", "median_rms_xy_m", "table", "summary"}
+JSON_KEYS = {"runs", "completed", "diverged", "vehicle_steps_per_s", "wall_s", "compute_s", "median_rms_xy_m", "table",
+             "summary"}
 
 
 SWEEP = [sys.executable, "-m", "quadii.cli", "sweep"]

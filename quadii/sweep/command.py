@@ -7,8 +7,13 @@ object on stdout and nothing else; otherwise a short table. A progress bar with 
 stderr when it is a terminal. Diverged runs are results, not failures: the exit code is 0 once
 every run is in the table, 2 for a bad spec or option (one line on stderr).
 
-``wall_s`` is this invocation's, from reading the spec to the last batch; ``vehicle_steps_per_s``
-is the physics steps it simulated over that time (null when a resume found nothing to run).
+``wall_s`` is this invocation's, from reading the spec to the last batch (start-up, scenario
+building, workers starting and loading the compiled loop included). ``compute_s`` is the span
+in which the runs were computed: from the first batch's start to the last one's end on this
+machine's monotonic clock (the local backend, or a local Ray), else the backend's whole time
+(a Ray cluster's clocks are not this machine's). ``vehicle_steps_per_s`` is the physics steps
+simulated over ``compute_s``: the figure ``quadii simulate``'s own ``wall_seconds`` (its closed
+loop, no start-up) compares with. Null when a resume found nothing to run.
 """
 
 from __future__ import annotations
@@ -79,44 +84,56 @@ def run_sweep(args: argparse.Namespace) -> int:
     batches = [scenarios[s:s + size] for s in starts]
     batch_runs = [todo[s:s + size] for s in starts]
     steps = 0
+    span = [math.inf, -math.inf]        # the batches' first start and last end (monotonic clock, s)
 
     with _progress(len(todo), enabled=not args.json and sys.stderr.isatty()) as advance:
         def on_done(i: int, scores: list[Any]) -> None:
             nonlocal steps
             table.append([row_cells(run, score) for run, score in zip(batch_runs[i], scores, strict=True)])
             steps += sum(score.vehicle_steps for score in scores)
+            span[0] = min([span[0], *(score.started_s for score in scores)])
+            span[1] = max([span[1], *(score.ended_s for score in scores)])
             advance(len(scores))
 
+        backend0 = time.perf_counter()
         try:
             backend(batches, on_done)
         finally:
             table.close()
+        backend_s = time.perf_counter() - backend0
     wall_s = time.perf_counter() - wall0
-    return _finish(args, spec, runs, table, out, header, builder.duration_s, len(todo), steps, wall_s)
+    one_clock = args.backend == "local" or args.ray_address is None
+    compute_s = span[1] - span[0] if one_clock and span[1] > span[0] else backend_s
+    return _finish(args, spec, runs, table, out, header, builder.duration_s, len(todo), steps,
+                   (wall_s, compute_s))
 
 
 def _finish(args: argparse.Namespace, spec: Any, runs: Sequence[Any], table: Any, out: Path, header: list[str],
-            duration_s: float, ran: int, steps: int, wall_s: float) -> int:
-    """Summary, Parquet, plots and the report, once every batch is in the table."""
+            duration_s: float, ran: int, steps: int, times: tuple[float, float]) -> int:
+    """Summary, Parquet, plots and the report, once every batch is in the table.
+    ``times``: (wall_s, compute_s), see the module docstring."""
     from quadii.sweep.summary import console_table, median_rms_xy, summarize, write_summary
     from quadii.sweep.table import write_parquet
 
+    wall_s, compute_s = times
     records = table.records()
     summary = summarize(spec, runs, records, duration_s)
     summary["wall_s"] = wall_s
+    summary["compute_s"] = compute_s
     summary["ran"] = ran                       # by this invocation (not the rows kept from an earlier one)
     summary["vehicle_steps"] = steps
-    summary["vehicle_steps_per_s"] = steps / wall_s if steps else math.nan
+    summary["vehicle_steps_per_s"] = steps / compute_s if steps and compute_s > 0.0 else math.nan
     summary_json, _ = write_summary(summary, out)
     write_parquet(records, header, out / "runs.parquet")
     _plots(records, spec.varied_keys, out / "plots")
     if args.json:
         print(jsonout.dumps({
             "runs": summary["runs"], "completed": summary["completed"], "diverged": summary["diverged"],
-            "vehicle_steps_per_s": summary["vehicle_steps_per_s"], "wall_s": wall_s,
+            "vehicle_steps_per_s": summary["vehicle_steps_per_s"], "wall_s": wall_s, "compute_s": compute_s,
             "median_rms_xy_m": median_rms_xy(summary), "table": str(table.path), "summary": str(summary_json)}))
     else:
-        rate = f"{steps / wall_s:.0f} vehicle-steps/s" if steps else "nothing left to run"
+        rate = (f"{summary['vehicle_steps_per_s']:.0f} vehicle-steps/s over {compute_s:.1f} s of compute"
+                if steps else "nothing left to run")
         print(f"sweep {spec.path}: {len(runs)} runs ({ran} run now, {len(records) - ran} kept from {out}), "
               f"{summary['diverged']} diverged; {wall_s:.1f} s wall, {rate}")
         print(console_table(summary))

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
 from quadii.sim.scenario import Scenario
-from quadii.sweep.engine import RunScore, run_batch
+from quadii.sweep.engine import RunScore, run_batch, warm_up
 
 OnDone = Callable[[int, list[RunScore]], None]
 
@@ -36,6 +36,7 @@ def run_batches(batches: Sequence[Sequence[Scenario]], *, on_done: OnDone, worke
     if n < 1:
         raise ValueError(f"workers = {n}: expected >= 1")
     if n == 1 or len(batches) <= 1:
+        warm_up()
         for i, batch in enumerate(batches):
             on_done(i, run_batch(batch))
         return
@@ -43,7 +44,7 @@ def run_batches(batches: Sequence[Sequence[Scenario]], *, on_done: OnDone, worke
     # child of a threaded process can inherit a held lock
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(n, len(batches)), mp_context=context,
-                             initializer=_ignore_interrupts) as pool:
+                             initializer=_start_worker) as pool:
         pending: dict[Future[list[RunScore]], int] = {pool.submit(run_batch, b): i for i, b in enumerate(batches)}
         try:
             while pending:
@@ -60,6 +61,8 @@ def run_batches(batches: Sequence[Sequence[Scenario]], *, on_done: OnDone, worke
             raise
 
 
-def _ignore_interrupts() -> None:
-    """In a worker: Ctrl-C is the parent's to handle (it stops the workers), not a traceback each."""
+def _start_worker() -> None:
+    """In a worker: Ctrl-C is the parent's to handle (it stops the workers), not a traceback each;
+    the compiled loop loaded before the first batch (no batch's time includes it)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm_up()
