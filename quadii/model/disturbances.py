@@ -9,6 +9,12 @@
 Phases can be drawn at random (``random_phases: true``) from the injected,
 seeded generator, so a scenario is reproducible from its seed.
 
+Gains scale a disturbance without retyping it (a sweep's ``vary:`` keys): ``gust_torque.gain``
+and ``force.gain`` (default 1, >= 0) multiply that sum's bias and every amplitude;
+``fan_gain`` (default 1, >= 0) multiplies every fan's torque and force (0: the fans push
+nothing). The gains are applied when the config is read: the model and its table hold the
+scaled values, and random phases are drawn whatever the gain (same seed, same phases).
+
 :meth:`DisturbanceModel.table` is the model as the named arrays of a
 :class:`DisturbanceTable`, which :func:`disturbance_at` evaluates inside the compiled
 vehicle loop (:mod:`quadii.jit`); :meth:`DisturbanceModel.evaluate` is the same function.
@@ -143,7 +149,9 @@ def disturbance_into(d: DisturbanceTable, t: float, drive: Any) -> None:
 
 
 def _sum_of_sinusoids(node: ConfigNode, unit: str, rng: np.random.Generator) -> SumOfSinusoids:
+    """Bias and components of eq. (8), each multiplied by the mapping's ``gain`` (>= 0)."""
     bias = node.vector(f"bias_{unit}", 3, (0.0, 0.0, 0.0), unit=_UNIT_NAMES[unit])
+    gain = node.number("gain", 1.0, minimum=0.0)
     random_phases = node.boolean("random_phases", False)
     terms = []
     for item in node.children("components"):
@@ -156,9 +164,9 @@ def _sum_of_sinusoids(node: ConfigNode, unit: str, rng: np.random.Generator) -> 
         else:
             phase = item.number("phase_rad", 0.0, unit="rad")
         item.finish()
-        terms.append(Sinusoid(axis, amplitude, omega, phase))
+        terms.append(Sinusoid(axis, amplitude * gain, omega, phase))
     node.finish()
-    v = (bias[0], bias[1], bias[2])
+    v = (bias[0] * gain, bias[1] * gain, bias[2] * gain)
     return SumOfSinusoids(v, tuple(terms))
 
 
@@ -166,9 +174,10 @@ _UNIT_NAMES = {"nm": "N m", "n": "N"}
 
 
 def disturbance_from_config(node: ConfigNode, rng: np.random.Generator) -> DisturbanceModel:
-    """Validate a scenario's ``disturbance:`` mapping (keys gust_torque, force, fans)."""
+    """Validate a scenario's ``disturbance:`` mapping (keys gust_torque, force, fans, fan_gain)."""
     gust = _sum_of_sinusoids(node.child("gust_torque", default_empty=True), "nm", rng)
     force = _sum_of_sinusoids(node.child("force", default_empty=True), "n", rng)
+    fan_gain = node.number("fan_gain", 1.0, minimum=0.0)
     fans = []
     for fan in node.children("fans"):
         t_on = fan.number("t_on_s", minimum=0.0, unit="s", required=True)
@@ -178,6 +187,7 @@ def disturbance_from_config(node: ConfigNode, rng: np.random.Generator) -> Distu
         torque = fan.vector("torque_nm", 3, (0.0, 0.0, 0.0), unit="N m")
         f = fan.vector("force_n", 3, (0.0, 0.0, 0.0), unit="N")
         fan.finish()
-        fans.append(Fan(t_on, t_off, (torque[0], torque[1], torque[2]), (f[0], f[1], f[2])))
+        fans.append(Fan(t_on, t_off, (torque[0] * fan_gain, torque[1] * fan_gain, torque[2] * fan_gain),
+                        (f[0] * fan_gain, f[1] * fan_gain, f[2] * fan_gain)))
     node.finish()
     return DisturbanceModel(gust, force, tuple(fans))
