@@ -1,0 +1,102 @@
+"""The Ray backend: the same scores as run_batch in-process, and one line without Ray.
+
+The integration test starts one local Ray (2 CPUs) for the module: Ray's start-up is most of
+its time. Its workers must import this checkout's quadii (not another install): the backend's
+runtime_env and code fingerprint see to that, and the equality of the scores checks it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from quadii.cli import CONTROLLER_PAIRS
+from quadii.errors import ConfigError
+from quadii.sim.scenario import Scenario, load_scenario
+from quadii.sweep import ray_backend
+from quadii.sweep.engine import RunScore, run_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "configs" / "scenarios" / "paper-case2-realistic.yaml"
+
+
+def _runs() -> list[Scenario]:
+    """2 laws x 2 mass scales x 2 seeds of 3 s: a small sweep, built as the spec's nesting does."""
+    out = []
+    for mass_scale in (1.0, 1.5):
+        for law in ("ii", "nominal"):
+            for seed in (0, 1):
+                sc = load_scenario(SCENARIO, seed=seed, duration_s=3.0).with_laws(*CONTROLLER_PAIRS[law])
+                true = dataclasses.replace(sc.true, mass_kg=sc.nominal.mass_kg * mass_scale)
+                out.append(dataclasses.replace(sc, true=true))
+    return out
+
+
+def _comparable(s: RunScore) -> tuple[Any, ...]:
+    """Every field but the wall time, as exact values (NaN compared by its repr)."""
+    return tuple(repr(getattr(s, f.name)) for f in dataclasses.fields(s) if f.name != "wall_seconds")
+
+
+def test_without_ray_the_backend_is_one_line_saying_how_to_install_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)         # import ray -> ImportError
+    with pytest.raises(ConfigError) as err:
+        ray_backend.run_batches([_runs()[:1]], None, lambda i, s: None)
+    assert str(err.value) == "--backend ray needs Ray: pip install 'quadii[ray]'"
+
+
+def test_a_worker_with_other_code_fails_in_one_line() -> None:
+    with pytest.raises(ConfigError) as err:
+        ray_backend.run_checked(_runs()[:1], "0" * 16)
+    text = str(err.value)
+    assert "\n" not in text and "other quadii code" in text and ray_backend.code_fingerprint() in text
+
+
+def test_the_fingerprint_is_stable_and_covers_the_source() -> None:
+    fp = ray_backend.code_fingerprint()
+    assert len(fp) == 16 and fp == ray_backend.code_fingerprint.__wrapped__()
+
+
+@pytest.fixture(scope="module")
+def local_ray(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """One local Ray for the module, started away from the checkout.
+
+    Ray's workers start in the driver's folder of ``ray.init``: from the checkout they would
+    import its quadii whatever the backend does, so the fixture starts Ray in an empty folder
+    (where a worker left alone imports whichever quadii is installed).
+    """
+    import ray  # a test dependency (the test extra): missing, the test fails rather than skips
+
+    here = Path.cwd()
+    os.chdir(tmp_path_factory.mktemp("ray_cwd"))
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+        yield ray
+    finally:
+        ray.shutdown()
+        os.chdir(here)
+
+
+@pytest.mark.integration
+def test_ray_scores_equal_run_batch_in_process(local_ray: Any) -> None:
+    runs = _runs()
+    batches = [runs[0:3], runs[3:4], runs[4:8]]            # uneven batches: the grouping must not matter
+    got: dict[int, list[RunScore]] = {}
+
+    def on_done(i: int, scores: list[RunScore]) -> None:
+        assert i not in got, f"batch {i} reported twice"
+        got[i] = scores
+
+    ray_backend.run_batches(batches, None, on_done)
+    assert sorted(got) == [0, 1, 2]
+    ray_scores = [s for i in range(3) for s in got[i]]
+    local_scores = run_batch(runs)
+    assert [_comparable(s) for s in ray_scores] == [_comparable(s) for s in local_scores]
+    assert len({s.rms_xy_m for s in local_scores}) == len(runs)        # the runs do differ
+    assert local_ray.is_initialized(), "the backend shut down a Ray session it did not start"
