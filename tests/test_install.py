@@ -37,7 +37,8 @@ def test_the_wheel_carries_the_configs_and_flies_from_an_empty_folder(tmp_path: 
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
     for shipped in ("ground.yaml", "vehicles/paper-table1.yaml", "controllers/paper-section5.yaml",
-                    "scenarios/paper-case1-realistic.yaml", "trajectories/paper_case1.yaml"):
+                    "scenarios/paper-case1-realistic.yaml", "trajectories/paper_case1.yaml",
+                    "sweeps/paper-robustness.yaml"):
         assert f"quadii/configs/{shipped}" in names, f"the wheel lacks configs/{shipped}"
 
     venv = tmp_path / "venv"
