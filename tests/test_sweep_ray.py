@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -28,14 +29,14 @@ SCENARIO = ROOT / "configs" / "scenarios" / "paper-case2-realistic.yaml"
 
 
 def _runs() -> list[Scenario]:
-    """2 laws x 2 mass scales x 2 seeds of 3 s: a small sweep, built as the spec's nesting does."""
+    """2 mass scales x 2 laws x 2 seeds of 3 s, scored from 1 s: a small sweep, in the spec's nesting."""
     out = []
     for mass_scale in (1.0, 1.5):
         for law in ("ii", "nominal"):
             for seed in (0, 1):
                 sc = load_scenario(SCENARIO, seed=seed, duration_s=3.0).with_laws(*CONTROLLER_PAIRS[law])
                 true = dataclasses.replace(sc.true, mass_kg=sc.nominal.mass_kg * mass_scale)
-                out.append(dataclasses.replace(sc, true=true))
+                out.append(dataclasses.replace(sc, true=true, score_after_s=1.0))
     return out
 
 
@@ -98,5 +99,7 @@ def test_ray_scores_equal_run_batch_in_process(local_ray: Any) -> None:
     ray_scores = [s for i in range(3) for s in got[i]]
     local_scores = run_batch(runs)
     assert [_comparable(s) for s in ray_scores] == [_comparable(s) for s in local_scores]
-    assert len({s.rms_xy_m for s in local_scores}) == len(runs)        # the runs do differ
+    rms = [s.rms_xy_m for s in local_scores]
+    assert all(math.isfinite(r) and r > 0.0 for r in rms), rms          # scored, not NaN
+    assert len(set(rms)) == len(runs)                                   # the runs do differ
     assert local_ray.is_initialized(), "the backend shut down a Ray session it did not start"
