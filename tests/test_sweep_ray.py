@@ -11,6 +11,7 @@ import dataclasses
 import logging
 import math
 import os
+import socket
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -62,6 +63,24 @@ def test_a_worker_with_other_code_fails_in_one_line() -> None:
 def test_the_fingerprint_is_stable_and_covers_the_source() -> None:
     fp = ray_backend.code_fingerprint()
     assert len(fp) == 16 and fp == ray_backend.code_fingerprint.__wrapped__()
+
+
+def test_cluster_addresses_are_parsed_for_the_reachability_check() -> None:
+    assert ray_backend._host_port("head.example:6379") == ("head.example", 6379)
+    assert ray_backend._host_port("ray://10.1.2.3:10001") == ("10.1.2.3", 10001)
+    assert ray_backend._host_port("[::1]:6379") == ("::1", 6379)
+    assert ray_backend._host_port("auto") is None and ray_backend._host_port("head:") is None
+
+
+@pytest.mark.integration
+def test_an_address_nothing_listens_at_is_one_line_at_once() -> None:
+    with socket.socket() as s:            # a loopback port that was free a moment ago
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(ConfigError) as err:
+        ray_backend.run_batches([_runs()[:1]], f"127.0.0.1:{port}", lambda i, s: None)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith(f"--ray-address 127.0.0.1:{port}: cannot reach"), text
 
 
 @pytest.fixture(scope="module")

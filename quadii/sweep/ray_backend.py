@@ -99,11 +99,38 @@ def _task_runtime_env() -> dict[str, Any]:
     return {"env_vars": {"PYTHONPATH": path}}
 
 
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of ``host:port`` or ``ray://host:port``; None for ``auto`` and other forms."""
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return None
+    return host.strip("[]"), int(port)
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse, in one line, a cluster address nothing listens at (Ray itself retries for minutes).
+
+    Raises:
+        ConfigError: a TCP connection to ``host:port`` failed within ``timeout_s`` (s).
+    """
+    target = _host_port(address)
+    if target is None:
+        return
+    try:
+        socket.create_connection(target, timeout=timeout_s).close()
+    except OSError as err:
+        raise ConfigError(f"--ray-address {address}: cannot reach a Ray cluster there ({err}): expected the "
+                          f"address of a running head node (ray start --head)") from err
+
+
 def _connect(ray: Any, address: str | None, num_cpus: int | None) -> bool:
     """Join the cluster at ``address`` or start a local Ray; True when this call started it.
 
     A Ray session the caller already opened (``ray.init`` before) is used as it is.
     """
+    if address is not None:
+        check_reachable(address)
     if ray.is_initialized():
         return False
     kw: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
