@@ -1,6 +1,6 @@
 """The Ray backend: the same scores as run_batch in-process, and one line without Ray.
 
-The integration test starts one local Ray (2 CPUs) for the module: Ray's start-up is most of
+The integration test has the backend start one local Ray (2 CPUs): Ray's start-up is most of
 its time. Its workers must import this checkout's quadii (not another install): the backend's
 runtime_env and code fingerprint see to that, and the equality of the scores checks it.
 """
@@ -8,12 +8,9 @@ runtime_env and code fingerprint see to that, and the equality of the scores che
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
-import os
 import socket
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +62,21 @@ def test_the_fingerprint_is_stable_and_covers_the_source() -> None:
     assert len(fp) == 16 and fp == ray_backend.code_fingerprint.__wrapped__()
 
 
+def test_a_worker_that_cannot_import_the_task_is_one_line() -> None:
+    class _Exceptions:
+        class RayTaskError(Exception):
+            pass
+
+    class _Ray:
+        exceptions = _Exceptions
+
+    ray_said = RuntimeError("The remote function failed to import on the worker. This may be because ...\n...")
+    err = ray_backend._unwrap(_Ray, ray_said)
+    assert isinstance(err, ConfigError) and "\n" not in str(err) and "same quadii" in str(err)
+    other = RuntimeError("something else")
+    assert ray_backend._unwrap(_Ray, other) is other
+
+
 def test_cluster_addresses_are_parsed_for_the_reachability_check() -> None:
     assert ray_backend._host_port("head.example:6379") == ("head.example", 6379)
     assert ray_backend._host_port("ray://10.1.2.3:10001") == ("10.1.2.3", 10001)
@@ -83,28 +95,17 @@ def test_an_address_nothing_listens_at_is_one_line_at_once() -> None:
     assert "\n" not in text and text.startswith(f"--ray-address 127.0.0.1:{port}: cannot reach"), text
 
 
-@pytest.fixture(scope="module")
-def local_ray(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
-    """One local Ray for the module, started away from the checkout.
+@pytest.mark.integration
+def test_ray_scores_equal_run_batch_in_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The module's one Ray session: started by the backend (2 CPUs), shut down by it.
 
-    Ray's workers start in the driver's folder of ``ray.init``: from the checkout they would
-    import its quadii whatever the backend does, so the fixture starts Ray in an empty folder
-    (where a worker left alone imports whichever quadii is installed).
+    It starts in an empty folder: Ray's workers put the folder of ``ray.init`` on their
+    ``sys.path``, and from the checkout they would import its quadii whatever the backend does;
+    from elsewhere a worker left alone imports whichever quadii is installed.
     """
     import ray  # a test dependency (the test extra): missing, the test fails rather than skips
 
-    here = Path.cwd()
-    os.chdir(tmp_path_factory.mktemp("ray_cwd"))
-    try:
-        ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
-        yield ray
-    finally:
-        ray.shutdown()
-        os.chdir(here)
-
-
-@pytest.mark.integration
-def test_ray_scores_equal_run_batch_in_process(local_ray: Any) -> None:
+    monkeypatch.chdir(tmp_path)
     runs = _runs()
     batches = [runs[0:3], runs[3:4], runs[4:8]]            # uneven batches: the grouping must not matter
     got: dict[int, list[RunScore]] = {}
@@ -113,7 +114,8 @@ def test_ray_scores_equal_run_batch_in_process(local_ray: Any) -> None:
         assert i not in got, f"batch {i} reported twice"
         got[i] = scores
 
-    ray_backend.run_batches(batches, None, on_done)
+    ray_backend.run_batches(batches, None, on_done, num_cpus=2)
+    assert not ray.is_initialized(), "the backend left its Ray running"
     assert sorted(got) == [0, 1, 2]
     ray_scores = [s for i in range(3) for s in got[i]]
     local_scores = run_batch(runs)
@@ -121,4 +123,3 @@ def test_ray_scores_equal_run_batch_in_process(local_ray: Any) -> None:
     rms = [s.rms_xy_m for s in local_scores]
     assert all(math.isfinite(r) and r > 0.0 for r in rms), rms          # scored, not NaN
     assert len(set(rms)) == len(runs)                                   # the runs do differ
-    assert local_ray.is_initialized(), "the backend shut down a Ray session it did not start"

@@ -140,17 +140,27 @@ def _connect(ray: Any, address: str | None, num_cpus: int | None) -> bool:
     elif num_cpus is not None:
         raise ConfigError(f"--ray-address {address}: a cluster's CPUs are its own (num_cpus is for a local Ray)")
     try:
-        ray.init(address=address, **kw)
+        # "local": a new Ray of our own; ray.init() without an address would join whatever cluster
+        # was last started on this machine (RAY_ADDRESS, /tmp/ray/ray_current_cluster), someone else's
+        ray.init(address=address or "local", **kw)
     except ConnectionError as err:
         raise ConfigError(f"--ray-address {address}: cannot reach a Ray cluster there: {err}") from err
     return True
 
 
+#: what Ray's RuntimeError says when a worker cannot import the task's function
+_IMPORT_FAILED = "failed to import on the worker"
+
+
 def _unwrap(ray: Any, err: Exception) -> BaseException:
-    """A failed task's own exception (a ConfigError stays one line), else the Ray error."""
+    """A failed task's own exception (a ConfigError stays one line); a worker that cannot
+    import the task (no quadii, or one without this module) as one line; else the Ray error."""
     cause = getattr(err, "cause", None)
     if isinstance(err, ray.exceptions.RayTaskError) and isinstance(cause, BaseException):
         return cause
+    if isinstance(err, RuntimeError) and _IMPORT_FAILED in str(err):
+        return ConfigError("--backend ray: a worker cannot import quadii.sweep.ray_backend (its quadii is "
+                           "missing or another version): expected the same quadii installed on every node")
     return err
 
 
@@ -161,7 +171,8 @@ def run_batches(batches: Sequence[Sequence[Scenario]], address: str | None, on_d
     Args:
         batches: the runs, grouped; a batch's scores come back in its order.
         address: a Ray cluster (``"auto"``, ``"ray://head:10001"``, ``"head:6379"``); None
-            starts a local Ray with ``num_cpus`` CPUs (None: all of the machine's).
+            starts a new local Ray with ``num_cpus`` CPUs (None: all of the machine's), never
+            joining a cluster already running here.
         on_done: called in this process, once per batch, in completion order.
         num_cpus: for a local Ray only.
 
