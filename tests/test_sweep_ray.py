@@ -38,9 +38,13 @@ def _runs() -> list[Scenario]:
     return out
 
 
+#: RunScore's fields that tell the machine's time, not the run
+MACHINE_FIELDS = {"wall_seconds", "started_s", "ended_s"}
+
+
 def _comparable(s: RunScore) -> tuple[Any, ...]:
-    """Every field but the wall time, as exact values (NaN compared by its repr)."""
-    return tuple(repr(getattr(s, f.name)) for f in dataclasses.fields(s) if f.name != "wall_seconds")
+    """Every field but the machine's times, as exact values (NaN compared by its repr)."""
+    return tuple(repr(getattr(s, f.name)) for f in dataclasses.fields(s) if f.name not in MACHINE_FIELDS)
 
 
 def test_without_ray_the_backend_is_one_line_saying_how_to_install_it(monkeypatch: pytest.MonkeyPatch) -> None:

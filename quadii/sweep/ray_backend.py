@@ -31,6 +31,7 @@ from typing import Any
 
 from quadii.errors import ConfigError
 from quadii.sim.scenario import Scenario
+from quadii.sweep import engine
 from quadii.sweep.engine import RunScore, run_batch
 
 #: the one line ``--backend ray`` prints when Ray cannot be imported
@@ -67,8 +68,18 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=1)
+def _warm_up() -> None:
+    """The engine's ``warm_up`` (load or compile its compiled loop), once per worker process, so
+    that no batch's wall time includes it; nothing for an engine without one."""
+    warm = getattr(engine, "warm_up", None)
+    if callable(warm):
+        warm()
+
+
 def run_checked(batch: Sequence[Scenario], expected_fingerprint: str) -> list[RunScore]:
-    """:func:`run_batch` after checking that this process runs the driver's quadii code.
+    """:func:`run_batch` after checking that this process runs the driver's quadii code (and,
+    the first time in the process, warming the engine up).
 
     This is the body of every Ray task (a plain function, so it runs in-process too).
 
@@ -81,6 +92,7 @@ def run_checked(batch: Sequence[Scenario], expected_fingerprint: str) -> list[Ru
             f"--backend ray: the worker on {socket.gethostname()} runs other quadii code than the driver "
             f"(source fingerprint {mine}, expected {expected_fingerprint}; quadii at {_PACKAGE}): "
             f"install the same quadii on every node")
+    _warm_up()
     return run_batch(batch)
 
 
