@@ -156,6 +156,8 @@ def _connect(ray: Any, address: str | None, num_cpus: int | None) -> bool:
         # was last started on this machine (RAY_ADDRESS, /tmp/ray/ray_current_cluster), someone else's
         ray.init(address=address or "local", **kw)
     except ConnectionError as err:
+        if address is None:
+            raise ConfigError(f"--backend ray: cannot start a local Ray: {err}") from err
         raise ConfigError(f"--ray-address {address}: cannot reach a Ray cluster there: {err}") from err
     return True
 
