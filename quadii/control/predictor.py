@@ -381,6 +381,23 @@ def _predict_entry(k: PredictorConstants, a: PredictorArrays, t_s: float, p: tup
     return predict_state(k, a, t_s, p, v, t_f, inv_mb, airborne)
 
 
+_WARM = False
+
+
+def _warm_up() -> None:
+    """Compile (the first run after an install) or load the predictor's compiled functions now,
+    once per process: a flight builds its predictor before it connects, so its first control
+    step in the air does not wait seconds for the compiler."""
+    global _WARM
+    if _WARM:
+        return
+    _WARM = True
+    k = constants_of(9.81, PredictorConfig())
+    a = new_arrays(capacity_for(PredictorConfig(), 100.0))
+    _record_entry(k, a, 0.0, 0.0, 0.0, 1.0)
+    _predict_entry(k, a, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.01, 1.0, True)
+
+
 class StatePredictor:
     """Rolls a telemetry sample forward with the setpoints in effect since it was taken.
 
@@ -398,6 +415,7 @@ class StatePredictor:
         self.config = config
         self.constants = constants_of(gravity_mps2, config)
         self.arrays = new_arrays(capacity_for(config, setpoints_per_s))
+        _warm_up()
 
     @property
     def bias(self) -> list[float]:

@@ -71,10 +71,8 @@ def code_fingerprint() -> str:
 @functools.lru_cache(maxsize=1)
 def _warm_up() -> None:
     """The engine's ``warm_up`` (load or compile its compiled loop), once per worker process, so
-    that no batch's wall time includes it; nothing for an engine without one."""
-    warm = getattr(engine, "warm_up", None)
-    if callable(warm):
-        warm()
+    that no batch's wall time includes it."""
+    engine.warm_up()
 
 
 def run_checked(batch: Sequence[Scenario], expected_fingerprint: str) -> list[RunScore]:
