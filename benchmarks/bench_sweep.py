@@ -134,6 +134,9 @@ def main() -> int:
 
     print(f"# bench_sweep on {os.cpu_count()} cores, {args.scenario}, {args.duration:g} s runs, "
           f"{time.strftime('%Y-%m-%d %H:%M')}")
+    # compiled code built or loaded once, untimed (the first run after an edit compiles)
+    simulate_rate(args.scenario, 1.0, 1)
+    sweep_rate(args.scenario, 11.0, [1.0], 1, args.workers, 1)      # (score_after_s is 10 s)
     sim_loop, sim_whole = simulate_rate(args.scenario, args.duration, args.repeat)
     rows = [("quadii simulate (1 run)", 1, sim_loop, sim_whole)]
     runs, rate, whole, js = sweep_rate(args.scenario, args.duration, [1.0, 1.3, 1.6], 4, args.workers,
