@@ -122,6 +122,16 @@ def test_one_worker_gives_the_same_table(swept: tuple[Path, Path, dict[str, Any]
     assert len({r["rms_xy_m"] for r in one}) == 8          # the runs differ from each other
 
 
+def test_the_ray_backend_gives_the_same_table(swept: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:
+    """``--backend ray`` (a local Ray the command starts and stops) writes the workers' table."""
+    pytest.importorskip("ray")
+    spec, out2, _ = swept
+    out_ray = tmp_path / "out_ray"
+    done = _sweep(str(spec), "--backend", "ray", "--out", str(out_ray), "--json")
+    assert json.loads(done.stdout)["completed"] == 8
+    assert _without_wall(_rows(out_ray / "runs.csv")) == _without_wall(_rows(out2 / "runs.csv"))
+
+
 def test_resume_runs_only_the_missing_runs(swept: tuple[Path, Path, dict[str, Any]], tmp_path: Path) -> None:
     spec, full, _ = swept
     out = tmp_path / "resumed"
