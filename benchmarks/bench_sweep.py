@@ -118,7 +118,9 @@ def memory_per_world(scenario: str, duration: float, worlds: int = 64) -> float:
 
 
 def crazyflow_rate(python: str, worlds: int) -> float:
-    out = subprocess.run([python, "-c", CRAZYFLOW, str(worlds)], capture_output=True, text=True, check=True)
+    with tempfile.TemporaryDirectory() as tmp:      # (MuJoCo writes a log file where it runs)
+        out = subprocess.run([python, "-c", CRAZYFLOW, str(worlds)], capture_output=True, text=True, check=True,
+                             cwd=tmp)
     return float(out.stdout.strip().splitlines()[-1])
 
 

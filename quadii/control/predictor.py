@@ -298,8 +298,9 @@ def _learn_bias(k: PredictorConstants, a: PredictorArrays, t_s: float, v_s: tupl
     if span < 0.5 * k.bias_window:
         return                      # too short a baseline
     ix = iy = iz = 0.0
-    for m in range(1, length):
-        r = (head + m) % cap
+    r = head
+    for _ in range(1, length):                      # the samples after the first, oldest first
+        r = r + 1 if r + 1 < cap else 0
         ix += a.si[r, 0]
         iy += a.si[r, 1]
         iz += a.si[r, 2]

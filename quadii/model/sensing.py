@@ -190,10 +190,12 @@ class TelemetrySensor:
 def newest_row(ring: F64, count: int, target: float) -> int:
     """The ring row of the newest recorded state at or before ``target`` (s), or -1."""
     cap = ring.shape[0]
-    lowest = count - cap if count > cap else 0
-    for j in range(count - 1, lowest - 1, -1):      # the wanted one is near the newest
-        if ring[j % cap, 0] <= target:
-            return int(j % cap)
+    n = count if count < cap else cap               # rows held, the newest at (count - 1) % cap
+    row = (count - 1) % cap if count > 0 else 0
+    for _ in range(n):                              # the wanted one is near the newest
+        if ring[row, 0] <= target:
+            return int(row)
+        row = row - 1 if row > 0 else cap - 1
     return -1
 
 
