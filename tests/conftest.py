@@ -9,6 +9,11 @@ third-party client or runs for more than about 2 s is marked ``@pytest.mark.inte
 ``python -m pytest -q -m "not integration"`` is the fast tier; ``python -m pytest -q`` (CI) runs
 both. A test without the marker that opens a socket, a process or a pty fails with a message
 saying so, so the fast tier stays free of them (``QUADII_TEST_GUARD=0`` switches the guard off).
+
+Parallel runs (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject's addopts): the tests of a
+module that has a module-, class- or session-scoped fixture of its own (a flight several tests
+read) are one xdist group, so one worker sets the fixture up once; every other test goes to
+whichever worker is free. ``-n 0`` (or ``-p no:xdist``) runs everything in one process.
 """
 
 from __future__ import annotations
@@ -93,6 +98,26 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         report.outcome = "failed"
         report.longrepr = violations[0]
     return report
+
+
+def _shares_a_fixture(item: pytest.Item) -> bool:
+    """``item`` uses a fixture wider than one test that its own module defines."""
+    info = getattr(item, "_fixtureinfo", None)
+    module = item.nodeid.split("::", 1)[0]
+    for defs in (info.name2fixturedefs.values() if info is not None else ()):
+        for fixture in defs:
+            if fixture.scope != "function" and fixture.baseid == module:
+                return True
+    return False
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One xdist group per module whose tests share a fixture (see the module docstring)."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        if _shares_a_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
 
 
 @pytest.fixture(scope="session", autouse=True)
