@@ -81,12 +81,12 @@ def _spoofer(port: int, mode: str, start_s: float, offset_s: float,
     return proc
 
 
-def _spoofed_flight(mode: str) -> tuple[Outcome, FlightDirector, list[str], list[tuple[float, float, float]],
-                                        object]:
-    """A real-time case-1 flight; the spoofer starts 1 s into its trajectory phase."""
+def _spoofed_flight(mode: str, trajectory_s: float = 10.0) -> tuple[
+        Outcome, FlightDirector, list[str], list[tuple[float, float, float]], object]:
+    """A real-time case-1 flight of ``trajectory_s`` s; the spoofer starts 1 s into its trajectory phase."""
     vehicle, ground_t = _udp_pair()
     port = ground_t.local_address[1]  # type: ignore[attr-defined]
-    config = replace(FAST, trajectory_duration_s=10.0)
+    config = replace(FAST, trajectory_duration_s=trajectory_s)
     nominal, controller = default_parts()
     director = FlightDirector(config, nominal, controller, named_trajectory("paper-case1"))
     events: list[str] = []
@@ -111,8 +111,11 @@ def _spoofed_flight(mode: str) -> tuple[Outcome, FlightDirector, list[str], list
 
 
 def test_one_sample_stamped_in_the_future_does_not_blind_the_ground() -> None:
-    """#12.2: time_boot_ms = 4e9 from the vehicle's system id is rejected; the flight goes on."""
-    outcome, director, events, path, armed = _spoofed_flight("future")
+    """#12.2: time_boot_ms = 4e9 from the vehicle's system id is rejected; the flight goes on.
+
+    A trajectory phase of 5 s leaves 3-4 s after the sample (an accepted one would make every
+    later sample look old: the stale-telemetry failsafe 0.3 s on)."""
+    outcome, director, events, path, armed = _spoofed_flight("future", trajectory_s=5.0)
     assert director.rejections["vehicle clock"] >= 1, (director.rejections, events[-10:])
     assert outcome is Outcome.COMPLETED, events[-10:]
     assert not armed
