@@ -13,7 +13,9 @@ saying so, so the fast tier stays free of them (``QUADII_TEST_GUARD=0`` switches
 Parallel runs (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject's addopts): the tests of a
 module that has a module-, class- or session-scoped fixture of its own (a flight several tests
 read) are one xdist group, so one worker sets the fixture up once; every other test goes to
-whichever worker is free. ``-n 0`` (or ``-p no:xdist``) runs everything in one process.
+whichever worker is free. A test marked ``@pytest.mark.alone`` (or a fixture inside
+``machine_share.alone()``) runs with no other worker's test beside it (:mod:`tests.machine_share`).
+``-n 0`` (or ``-p no:xdist``) runs everything in one process.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from typing import Any
 import pytest
 
 from quadii.model.params import VehicleParams, load_vehicle
+
+from . import machine_share
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -82,10 +86,12 @@ def _guarded(item: pytest.Item) -> bool:
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator[None, object, object]:
-    if not _guarded(item):
-        return (yield)
-    with _resources_refused(item):
-        return (yield)
+    share = machine_share.alone() if item.get_closest_marker("alone") else machine_share.held_shared()
+    with share:
+        if not _guarded(item):
+            return (yield)
+        with _resources_refused(item):
+            return (yield)
 
 
 @pytest.hookimpl(wrapper=True)

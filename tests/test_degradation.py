@@ -34,7 +34,8 @@ Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silen
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
 
-The flights run 6 at a time (starts 0.7 s apart); the whole file takes about 60-75 s wall.
+The flights run 6 at a time (starts 0.7 s apart), with no other test running beside them when the
+suite runs on several xdist workers (:func:`tests.machine_share.alone`).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from pathlib import Path
 import pytest
 
 from .degradation_harness import FaultCase, FlightResult, fly_all
+from .machine_share import alone
 
 CUT_AT_S = 2.0                 # s after the fault onset
 STALE_S = (0.3, 0.45)          # ground telemetry_stale_s = 0.3 s wall, + poll and scheduling slack
@@ -99,7 +101,9 @@ LATENCY_FAILSAFE_S = 1.5
 
 @pytest.fixture(scope="module")
 def matrix(tmp_path_factory: pytest.TempPathFactory) -> dict[str, FlightResult]:
-    return fly_all(CASES, tmp_path_factory.mktemp("degradation"), max_parallel=6, stagger_s=0.7)
+    # six real-time flights take the two cores: no other test's processes beside them (xdist)
+    with alone():
+        return fly_all(CASES, tmp_path_factory.mktemp("degradation"), max_parallel=6, stagger_s=0.7)
 
 
 def _baseline(matrix: dict[str, FlightResult], case: FaultCase) -> FlightResult:

@@ -73,6 +73,7 @@ def test_lockstep_flight_over_udp(in_process_rms: np.ndarray) -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
+@pytest.mark.alone          # its tracking is compared with the in-process loop's within 20 % per axis
 def test_lockstep_flight_over_a_pseudo_terminal(in_process_rms: np.ndarray) -> None:
     master, slave = os.openpty()
     path = os.ttyname(slave)

@@ -155,6 +155,7 @@ def _rms(director: FlightDirector, handle: SimHandle) -> np.ndarray:
 
 
 @pytest.mark.integration
+@pytest.mark.alone          # two flights compared within 30 %: the same machine for both
 def test_nobody_else_flies_the_vehicle(tmp_path: Path) -> None:
     t0 = time.monotonic()
     base_outcome, base_director, base, _, base_events, _ = _flight(tmp_path, "alone", attacked=False)

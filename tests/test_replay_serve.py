@@ -226,6 +226,7 @@ def _timing_errors(got: list[tuple[float, bytes]], recs: list[tuple[float, bytes
 
 
 @pytest.mark.integration
+@pytest.mark.alone          # inter-arrival times within 1 ms median, 5 ms p95 of the recorded ones
 @pytest.mark.parametrize("speed", [1.0, 4.0])
 def test_serve_to_a_pymavlink_listener_keeps_order_and_timing(
         speed: float, slice_log: tuple[Path, list[tuple[float, bytes]]], mavutil_module: Any) -> None:
