@@ -198,8 +198,10 @@ def test_bad_inputs_are_one_line_log_errors(tmp_path: Path) -> None:
 def test_recover_a_sigkilled_flight_opens_in_the_plain_mcap_reader(tmp_path: Path,
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     log = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--json", "--duration", "60",
-                             "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # lockstep: the recovery is about the file, not the pace (the trajectory phase within ~1 s)
+    proc = subprocess.Popen([sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--json",
+                             "--duration", "60", "--log", str(log)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stderr is not None
         deadline = time.monotonic() + 90
