@@ -29,17 +29,24 @@ def _quadii(*args: str, timeout: float = 180.0) -> subprocess.CompletedProcess[s
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """A short flight (the sample's ground settings) recorded as full and as minimal."""
+    """A short flight (the sample's ground settings) recorded as full and as minimal (flown at once:
+    each is mostly waiting for the vehicle's HEARTBEAT and the preflight window)."""
     out_dir = tmp_path_factory.mktemp("content")
-    paths = {}
-    for content in ("full", "minimal"):
-        path = out_dir / f"{content}.mcap"
-        out = _quadii("fly", "--sim", "--lockstep", "--duration", "1", "--config", str(SAMPLE_GROUND),
-                      "--log-content", content, "--log", str(path), "--quiet")
-        assert out.returncode == 0, out.stdout + out.stderr
-        paths[content] = path
-    paths["compact"] = SAMPLE
-    return paths
+    paths = {content: out_dir / f"{content}.mcap" for content in ("full", "minimal")}
+    procs = {content: subprocess.Popen(
+        [sys.executable, "-m", "quadii.cli", "fly", "--sim", "--lockstep", "--duration", "1", "--config",
+         str(SAMPLE_GROUND), "--log-content", content, "--log", str(path), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for content, path in paths.items()}
+    try:
+        for proc in procs.values():
+            out, _ = proc.communicate(timeout=180)
+            assert proc.returncode == 0, out
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return {**paths, "compact": SAMPLE}
 
 
 def _message_index_bytes(path: Path) -> int:
