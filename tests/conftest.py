@@ -15,7 +15,7 @@ module that has a module-, class- or session-scoped fixture of its own (a flight
 read) are one xdist group, so one worker sets the fixture up once; every other test goes to
 whichever worker is free. A test marked ``@pytest.mark.alone`` (or a fixture inside
 ``machine_share.alone()``) runs with no other worker's test beside it (:mod:`tests.machine_share`).
-``-n 0`` (or ``-p no:xdist``) runs everything in one process.
+``-n 0`` runs everything in one process (``-p no:xdist`` does not: addopts holds ``-n``).
 """
 
 from __future__ import annotations

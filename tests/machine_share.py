@@ -10,7 +10,7 @@ machine as it would in a one-process run, with no other test's processes beside 
 A second lock is a turnstile: a test waiting to be alone is not starved by the other workers'
 next tests (``flock`` gives a waiting exclusive lock no priority over new shared ones).
 
-Without xdist (no ``PYTEST_XDIST_TESTRUNUID`` in the environment: ``-n 0``, ``-p no:xdist``)
+Without xdist workers (no ``PYTEST_XDIST_TESTRUNUID`` in the environment: ``-n 0``)
 nothing is locked. The locks are ``fcntl.flock`` locks: the kernel drops them if a worker dies.
 """
 

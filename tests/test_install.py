@@ -41,9 +41,11 @@ def test_the_wheel_carries_the_configs_and_flies_from_an_empty_folder(tmp_path: 
         assert f"quadii/configs/{shipped}" in names, f"the wheel lacks configs/{shipped}"
 
     venv = tmp_path / "venv"
-    _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], tmp_path, 300)
+    # no pip of its own (ensurepip is most of a venv's creation time): this pip installs into it
+    _run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", str(venv)], tmp_path, 300)
     python = venv / "bin" / "python"
-    _run([str(python), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], tmp_path, 300)
+    _run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "-q", str(wheel)],
+         tmp_path, 300)
     empty = tmp_path / "empty"
     empty.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}   # nothing may point at the checkout
