@@ -106,6 +106,13 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
     return report
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """On an xdist worker: the run's directory (its basetemp's parent) holds the machine_share locks."""
+    basetemp = getattr(config.option, "basetemp", None)
+    if hasattr(config, "workerinput") and basetemp:
+        machine_share.use_directory(Path(basetemp).parent)
+
+
 def _shares_a_fixture(item: pytest.Item) -> bool:
     """``item`` uses a fixture wider than one test that its own module defines."""
     info = getattr(item, "_fixtureinfo", None)

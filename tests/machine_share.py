@@ -10,28 +10,33 @@ machine as it would in a one-process run, with no other test's processes beside 
 A second lock is a turnstile: a test waiting to be alone is not starved by the other workers'
 next tests (``flock`` gives a waiting exclusive lock no priority over new shared ones).
 
-Without xdist workers (no ``PYTEST_XDIST_TESTRUNUID`` in the environment: ``-n 0``)
-nothing is locked. The locks are ``fcntl.flock`` locks: the kernel drops them if a worker dies.
+The lock files live in the run's temporary directory, the parent of every worker's basetemp
+(the conftest's ``pytest_configure`` calls :func:`use_directory` on each worker); outside an xdist
+worker (``-n 0``) nothing is locked. The locks are ``fcntl.flock`` locks: the kernel drops them if
+a worker dies.
 """
 
 from __future__ import annotations
 
 import fcntl
-import os
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
 
+_DIRECTORY: list[Path] = []         # the run's directory, once this process is an xdist worker
+
+
+def use_directory(path: Path) -> None:
+    """Lock with files in ``path``, a directory every worker of the run shares."""
+    _DIRECTORY[:] = [path]
+
 
 def _lock_paths() -> tuple[Path, Path] | None:
-    """(turnstile, lock) files of this xdist run, or None outside xdist."""
-    run = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-    if not run:
+    """(turnstile, lock) files of this xdist run, or None outside an xdist worker."""
+    if not _DIRECTORY:
         return None
-    base = Path(tempfile.gettempdir()) / f"quadii-tests-{run}"
-    return base.with_suffix(".turnstile"), base.with_suffix(".lock")
+    return _DIRECTORY[0] / "machine_share.turnstile", _DIRECTORY[0] / "machine_share.lock"
 
 
 class _SharedHold:
