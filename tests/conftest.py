@@ -9,6 +9,13 @@ third-party client or runs for more than about 2 s is marked ``@pytest.mark.inte
 ``python -m pytest -q -m "not integration"`` is the fast tier; ``python -m pytest -q`` (CI) runs
 both. A test without the marker that opens a socket, a process or a pty fails with a message
 saying so, so the fast tier stays free of them (``QUADII_TEST_GUARD=0`` switches the guard off).
+
+Parallel runs (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject's addopts): the tests of a
+module that has a module-, class- or session-scoped fixture of its own (a flight several tests
+read) are one xdist group, so one worker sets the fixture up once; every other test goes to
+whichever worker is free. A test marked ``@pytest.mark.alone`` (or a fixture inside
+``machine_share.alone()``) runs with no other worker's test beside it (:mod:`tests.machine_share`).
+``-n 0`` runs everything in one process (``-p no:xdist`` does not: addopts holds ``-n``).
 """
 
 from __future__ import annotations
@@ -26,6 +33,8 @@ from typing import Any
 import pytest
 
 from quadii.model.params import VehicleParams, load_vehicle
+
+from . import machine_share
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -77,10 +86,12 @@ def _guarded(item: pytest.Item) -> bool:
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator[None, object, object]:
-    if not _guarded(item):
-        return (yield)
-    with _resources_refused(item):
-        return (yield)
+    share = machine_share.alone() if item.get_closest_marker("alone") else machine_share.held_shared()
+    with share:
+        if not _guarded(item):
+            return (yield)
+        with _resources_refused(item):
+            return (yield)
 
 
 @pytest.hookimpl(wrapper=True)
@@ -93,6 +104,33 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         report.outcome = "failed"
         report.longrepr = violations[0]
     return report
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """On an xdist worker: the run's directory (its basetemp's parent) holds the machine_share locks."""
+    basetemp = getattr(config.option, "basetemp", None)
+    if hasattr(config, "workerinput") and basetemp:
+        machine_share.use_directory(Path(basetemp).parent)
+
+
+def _shares_a_fixture(item: pytest.Item) -> bool:
+    """``item`` uses a fixture wider than one test that its own module defines."""
+    info = getattr(item, "_fixtureinfo", None)
+    module = item.nodeid.split("::", 1)[0]
+    for defs in (info.name2fixturedefs.values() if info is not None else ()):
+        for fixture in defs:
+            if fixture.scope != "function" and fixture.baseid == module:
+                return True
+    return False
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One xdist group per module whose tests share a fixture (see the module docstring)."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        if _shares_a_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
 
 
 @pytest.fixture(scope="session", autouse=True)
