@@ -107,10 +107,28 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """On an xdist worker: the run's directory (its basetemp's parent) holds the machine_share locks."""
+    """On an xdist worker: the run's directory (its basetemp's parent) holds the machine_share locks.
+    Once per run (the xdist controller, or a run without xdist): the compiled code built now."""
     basetemp = getattr(config.option, "basetemp", None)
-    if hasattr(config, "workerinput") and basetemp:
-        machine_share.use_directory(Path(basetemp).parent)
+    if hasattr(config, "workerinput"):
+        if basetemp:
+            machine_share.use_directory(Path(basetemp).parent)
+    else:
+        _build_compiled_code()
+
+
+def _build_compiled_code() -> None:
+    """Compile (on a fresh checkout, or after an edit of the compiled code) or load numba's code
+    before any test: else the first tests compile it in parallel, in every vehicle and ground
+    process they start, and the real-time flights beside them (the degradation matrix's six at
+    once) fly late on a machine busy compiling."""
+    from quadii.configio import find_config
+    from quadii.sim.closed_loop import ClosedLoopSim
+    from quadii.sim.scenario import load_scenario
+    from quadii.sweep.engine import warm_up
+
+    ClosedLoopSim(load_scenario(find_config("paper-case1", "scenarios", "scenario"), duration_s=0.05)).run()
+    warm_up()
 
 
 def _shares_a_fixture(item: pytest.Item) -> bool:
