@@ -321,15 +321,15 @@ def _propagate(k: PredictorConstants, a: PredictorArrays, p0: tuple[float, float
     """(p, v) at t_b from (p0, v0) at t_a under the recorded setpoints, model + bias."""
     lag = k.lag
     o0, o1, o2 = -a.bias[0], -a.bias[1], k.g - a.bias[2]     # the constant part of -a per axis
-    p = [p0[0], p0[1], p0[2]]
-    v = [v0[0], v0[1], v0[2]]
-    uf = [0.0, 0.0, 0.0]
+    px, py, pz = p0
+    vx, vy, vz = v0
+    fx = fy = fz = 0.0              # (scalars, not lists: no allocation in the compiled loop)
     n = a.hn[0]
     times = a.ht
     i = _bisect_right(times, n, t_a) - 1
     ci = i                          # the setpoint in effect (-1: nothing sent yet: a = 0)
     if i >= 0:
-        uf[0], uf[1], uf[2] = _lagged(k, a, i, t_a)
+        fx, fy, fz = _lagged(k, a, i, t_a)
     t = t_a
     j = i + 1
     while True:
@@ -337,17 +337,16 @@ def _propagate(k: PredictorConstants, a: PredictorArrays, p0: tuple[float, float
         dt = t1 - t
         if dt > 0.0:
             if ci < 0:              # a vehicle at rest, zero acceleration
-                for m in range(3):
-                    p[m] += v[m] * dt
+                px, py, pz = px + vx * dt, py + vy * dt, pz + vz * dt
             else:
                 c = a.hu[ci]
                 e = math.exp(-dt / lag) if lag > 0.0 else 0.0
-                p[0], v[0], uf[0] = _segment(p[0], v[0], uf[0], c[0], dt, inv_mb, o0, lag, e)
-                p[1], v[1], uf[1] = _segment(p[1], v[1], uf[1], c[1], dt, inv_mb, o1, lag, e)
-                p[2], v[2], uf[2] = _segment(p[2], v[2], uf[2], c[2], dt, inv_mb, o2, lag, e)
+                px, vx, fx = _segment(px, vx, fx, c[0], dt, inv_mb, o0, lag, e)
+                py, vy, fy = _segment(py, vy, fy, c[1], dt, inv_mb, o1, lag, e)
+                pz, vz, fz = _segment(pz, vz, fz, c[2], dt, inv_mb, o2, lag, e)
             t = t1
         if t1 >= t_b:
-            return p[0], p[1], p[2], v[0], v[1], v[2]
+            return px, py, pz, vx, vy, vz
         ci = j
         j += 1
 

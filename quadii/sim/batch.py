@@ -189,37 +189,49 @@ def _law(k: GroundConstants, g: GroundState, t: float, p: Any, v: Any, ref: F64,
     f[1] = t
     if k.law == NOMINAL:
         mb_n = k.bounds[4]
-        u = [0.0, 0.0, 0.0]
-        for i in range(3):
-            L[i], r = nominal_axis(ax[i, 0], ax[i, 1], ax[i, 2], ax[i, 7], ax[i, 8], dt, L[i],
-                                   p[i] - ref[1 + i], v[i] - ref[4 + i], ref[7 + i])
-            u[i] = mb_n * r
-        return True, u[0], u[1], u[2], mb_n
+        r0 = _nominal(k, L, 0, dt, p, v, ref)
+        r1 = _nominal(k, L, 1, dt, p, v, ref)
+        r2 = _nominal(k, L, 2, dt, p, v, ref)
+        return True, mb_n * r0, mb_n * r1, mb_n * r2, mb_n
     if not math.isfinite(ref[10] + ref[11] + ref[12]):
         return False, 0.0, 0.0, 0.0, 0.0
     held = (not adapt) and f[0] != 0.0
-    mb = [0.0, 0.0, 0.0]
-    r_out = [0.0, 0.0, 0.0]
     for i in range(3):
-        adapt_mb = ax[i, 9] != 0.0
         eP, eD = p[i] - ref[1 + i], v[i] - ref[4 + i]
         if dt > 0.0:
             L[i], L[3 + i], L[6 + i] = integrate_axis(
                 ax[i, 0], ax[i, 1], ax[i, 2], ax[i, 3], ax[i, 4], ax[i, 5], ax[i, 6], ax[i, 7], ax[i, 8],
-                adapt_mb, dt, L[i], eP, eD, ref[4 + i], ref[7 + i], ref[10 + i], L[3 + i], L[6 + i], adapt)
-    for i in range(3):
-        adapt_mb = ax[i, 9] != 0.0
-        eP, eD = p[i] - ref[1 + i], v[i] - ref[4 + i]
-        th1, th2, r, _, _, theta_1, mb_i, _ = output_axis(
-            ax[i, 0], ax[i, 1], ax[i, 2], ax[i, 3], ax[i, 4], ax[i, 7], adapt_mb, k.bounds[0], k.bounds[1],
-            k.bounds[2], k.bounds[3], L[i], eP, eD, ref[4 + i], ref[7 + i], L[3 + i], L[6 + i], held,
-            L[9 + i], L[12 + i])
-        L[3 + i], L[6 + i], r_out[i], mb[i] = th1, th2, r, mb_i
-        L[9 + i], L[12 + i] = theta_1, mb_i
+                ax[i, 9] != 0.0, dt, L[i], eP, eD, ref[4 + i], ref[7 + i], ref[10 + i], L[3 + i], L[6 + i], adapt)
+    r0, mb0 = _ii_output(k, L, 0, p, v, ref, held)
+    r1, mb1 = _ii_output(k, L, 1, p, v, ref, held)
+    r2, mb2 = _ii_output(k, L, 2, p, v, ref, held)
     f[0] = 1.0
     if k.single:
-        mb[0] = mb[1] = mb[2]
-    return True, mb[0] * r_out[0], mb[1] * r_out[1], mb[2] * r_out[2], mb[2]
+        mb0 = mb1 = mb2
+    return True, mb0 * r0, mb1 * r1, mb2 * r2, mb2
+
+
+@jit
+def _nominal(k: GroundConstants, L: F64, i: int, dt: float, p: Any, v: Any, ref: F64) -> float:
+    """Eq. (47) on axis i: e_I updated in place; r."""
+    ax = k.axes
+    L[i], r = nominal_axis(ax[i, 0], ax[i, 1], ax[i, 2], ax[i, 7], ax[i, 8], dt, L[i],
+                           p[i] - ref[1 + i], v[i] - ref[4 + i], ref[7 + i])
+    return r
+
+
+@jit
+def _ii_output(k: GroundConstants, L: F64, i: int, p: Any, v: Any, ref: F64, held: bool) -> tuple[float, float]:
+    """The I&I law's outputs on axis i (eqs. 17, 19): theta_hat and the held totals updated in
+    place; (r, the m/b total)."""
+    ax = k.axes
+    th1, th2, r, _, _, theta_1, mb_i, _ = output_axis(
+        ax[i, 0], ax[i, 1], ax[i, 2], ax[i, 3], ax[i, 4], ax[i, 7], ax[i, 9] != 0.0, k.bounds[0], k.bounds[1],
+        k.bounds[2], k.bounds[3], L[i], p[i] - ref[1 + i], v[i] - ref[4 + i], ref[4 + i], ref[7 + i],
+        L[3 + i], L[6 + i], held, L[9 + i], L[12 + i])
+    L[3 + i], L[6 + i] = th1, th2
+    L[9 + i], L[12 + i] = theta_1, mb_i
+    return r, mb_i
 
 
 @jit
