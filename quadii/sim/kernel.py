@@ -132,13 +132,15 @@ def advance_steps(r: WorldRecords, first: int, n: int, every: int, dt: float, mo
 
 def _warm_up(fn: Callable[..., tuple[int, int]]) -> None:
     """Compile (first run on a machine) or load the cached code now: a zero-step call on
-    records of the types the world passes, so no simulated vehicle stalls at its first step."""
+    records of the types the world passes, so no simulated vehicle stalls at its first step;
+    and the onboard loop's Theta_d propagation that the vehicle's Python side calls (its first
+    setpoint would otherwise wait for the compiler in flight)."""
     from quadii.control.attitude_law import new_law_state
     from quadii.control.gains import AttitudeGains
     from quadii.model.disturbances import DisturbanceModel
     from quadii.model.dynamics import BODY, DRIVE
     from quadii.model.params import VehicleParams
-    from quadii.onboard import ONBOARD
+    from quadii.onboard import ONBOARD, propagate_to
 
     p = VehicleParams("warm-up", 0.03, 0.05, 9.81, (1e-5, 1e-5, 2e-5), 1e-7, 2.5e-7, 5e-9)
     noise = Noise(np.zeros((0, 3)), np.zeros(1, dtype=np.int64), False)
@@ -147,6 +149,7 @@ def _warm_up(fn: Callable[..., tuple[int, int]]) -> None:
                      DisturbanceModel().table(),
                      noise, noise, np.zeros((2, 14)), np.zeros(1))
     fn(r, 0, 0, 1, 0.001, False, False)
+    propagate_to(ONBOARD.new().data, 0.0)
 
 
 _READY = False
