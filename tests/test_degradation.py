@@ -34,7 +34,8 @@ Failsafe timing: the ground's stale telemetry fired after 0.306-0.329 s of silen
 0.3 s) -> [0.3, 0.45] s; the vehicle's offboard loss exactly 0.50 simulated s after the cut began
 (COM_OF_LOSS_T 0.5 s) -> [0.5, 0.6] s.
 
-The flights run 6 at a time (starts 0.7 s apart), with no other test running beside them when the
+The flights run 4 at a time (starts 0.7 s apart; six at once missed the bounds in one clean-clone
+run of two on a quiet machine), with no other test running beside them when the
 suite runs on several xdist workers (:func:`tests.machine_share.alone`).
 """
 
@@ -103,7 +104,7 @@ LATENCY_FAILSAFE_S = 1.5
 def matrix(tmp_path_factory: pytest.TempPathFactory) -> dict[str, FlightResult]:
     # six real-time flights take the two cores: no other test's processes beside them (xdist)
     with alone():
-        return fly_all(CASES, tmp_path_factory.mktemp("degradation"), max_parallel=6, stagger_s=0.7)
+        return fly_all(CASES, tmp_path_factory.mktemp("degradation"), max_parallel=4, stagger_s=0.7)
 
 
 def _baseline(matrix: dict[str, FlightResult], case: FaultCase) -> FlightResult:
