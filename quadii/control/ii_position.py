@@ -192,6 +192,16 @@ class IIAdaptivePositionController:
     def gains(self) -> PositionGains:
         return self._gains
 
+    @property
+    def axes(self) -> tuple[tuple[float | bool, ...], ...]:
+        """Per axis (k_P, k_I, k_D, gamma_1, gamma_2, sigma_1, sigma_2, G, |e_I| limit, adapts m/b)."""
+        return self._axes
+
+    @property
+    def mb_bounds(self) -> tuple[float, float]:
+        """The interval the m/b total theta_hat_2 + beta_2 is projected into, kg rad^2/(N s^2)."""
+        return self._mb_lo, self._mb_hi
+
     def reset(self) -> None:
         """Back to the initial estimates (theta_hat_1(0), theta_hat_2(0)) and zero e_I."""
         self._clock = Clock()

@@ -140,6 +140,26 @@ def capacity_for(config: PredictorConfig, setpoints_per_s: float) -> int:
 
 
 @jitable
+def target_time_after(enabled: bool, fixed: bool, horizon_s: float, hold_s: float, max_horizon_s: float,
+                      t_sample: float, horizon_in: float, t_last: float) -> float:
+    """When the setpoint answering a sample taken at ``t_sample`` acts onboard, vehicle s.
+
+    ``horizon_in``: sample age + expected uplink, s; the onboard hold ``hold_s`` is added, or
+    the fixed ``horizon_s`` replaces both (``fixed``); capped at ``max_horizon_s``; the
+    sample's own time when prediction is off (``enabled`` False). Always after ``t_last``, the
+    previous step's time (a step that would not move forward gets 1 us more), and never before
+    the sample. Shared by :class:`quadii.ground.control_step.ControlStep` and the batched sweep.
+    """
+    if not enabled:
+        return t_sample
+    h = horizon_s if fixed else horizon_in + hold_s
+    if not h > 0.0:             # NaN or nothing known: no prediction
+        h = 0.0
+    t = t_sample + min(h, max_horizon_s)
+    return t if t > t_last else max(t_last + 1e-6, t_sample)
+
+
+@jitable
 def _segment(p: float, v: float, uf: float, c: float, dt: float, inv_mb: float, g: float,
              lag: float, e: float) -> tuple[float, float, float]:
     """One axis over dt under command c (u units), lag state uf: (p, v, uf) at the end.

@@ -90,6 +90,13 @@ class ThrustAttitudeMapper:
         self._uz_min = self._f_min * math.cos(limits.tilt_max_rad)   # the least vertical u kept
         self.reset()
 
+    @property
+    def constants(self) -> tuple[float, float, float, float, float, float]:
+        """(least vertical u kept, tan of the tilt limit, f_min, f_max, the Theta_dot_d filter's
+        tau s, the full collective 4 w_max^2): the numbers :func:`map_u` takes, and the scale."""
+        return (self._uz_min, self._tan_tilt, self._f_min, self._f_max, self.limits.rate_feedforward_filter_s,
+                self._f_full)
+
     def reset(self) -> None:
         self._clock = Clock()
         self._prev_euler: tuple[float, float] | None = None

@@ -49,7 +49,7 @@ from quadii.control.factory import PositionController, make_position_controller
 from quadii.control.gains import ControllerConfig, PositionGains, delay_scaled_gains
 from quadii.control.ii_position import IIAdaptivePositionController
 from quadii.control.nominal_position import NominalPositionController
-from quadii.control.predictor import StatePredictor
+from quadii.control.predictor import StatePredictor, target_time_after
 from quadii.control.setpoint import ThrustAttitudeMapper
 from quadii.errors import ControlError
 from quadii.model.params import VehicleParams
@@ -141,14 +141,19 @@ class ControlStep:
         laws integrate forward only, and a log keys a step's setpoint by it: a step that would
         not move forward gets 1 us more) and never before the sample.
         """
+        return self.target_time_after(t_sample, horizon_s, self._t_last)
+
+    def target_time_after(self, t_sample: float, horizon_s: float, t_last: float) -> float:
+        """:meth:`target_time` as if the previous step had been at ``t_last`` (s)."""
         p = self.config.predictor
-        if not p.enabled:
-            return t_sample
-        h = p.horizon_s if p.horizon_s is not None else horizon_s + p.hold_s
-        if not h > 0.0:             # NaN or nothing known: no prediction
-            h = 0.0
-        t = t_sample + min(h, p.max_horizon_s)
-        return t if t > self._t_last else max(self._t_last + 1e-6, t_sample)
+        return target_time_after(p.enabled, p.horizon_s is not None,
+                                 p.horizon_s if p.horizon_s is not None else 0.0, p.hold_s, p.max_horizon_s,
+                                 t_sample, horizon_s, t_last)
+
+    @property
+    def mb(self) -> float:
+        """The m/b the predictor uses now (the law's latest valid estimate), kg rad^2/(N s^2)."""
+        return self._mb
 
     def switch_to_nominal(self) -> None:
         """Eq. (47) from now on, bumpless: its integral starts from the I&I's e_I (no-op if nominal already)."""

@@ -165,6 +165,11 @@ class TelemetrySensor:
         #: states recorded so far (one float64, so that the compiled loop can advance it)
         self.count = np.zeros(1)
 
+    @property
+    def noise_sources(self) -> tuple[GaussianNoise, GaussianNoise, GaussianNoise, GaussianNoise]:
+        """Position, velocity, attitude and rate noise, in the order :meth:`sample` draws them."""
+        return self._pos_noise, self._vel_noise, self._att_noise, self._rate_noise
+
     def record(self, t: float, state: RigidBodyState) -> None:
         """Store the true state at time t (s); call every physics step."""
         count = int(self.count[0])

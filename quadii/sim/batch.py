@@ -39,7 +39,13 @@ import numpy.typing as npt
 
 from quadii.control.ii_position import integrate_axis, output_axis
 from quadii.control.nominal_position import nominal_axis
-from quadii.control.predictor import PredictorArrays, PredictorConstants, predict_state, record_setpoint
+from quadii.control.predictor import (
+    PredictorArrays,
+    PredictorConstants,
+    predict_state,
+    record_setpoint,
+    target_time_after,
+)
 from quadii.control.setpoint import map_u
 from quadii.jit import jit
 from quadii.model.sensing import newest_row
@@ -160,18 +166,6 @@ def _sample(k: GroundConstants, g: GroundState, t: float) -> tuple[int, float, A
 
 
 @jit
-def _target_time(k: GroundConstants, f: F64, t_s: float, horizon_in: float) -> float:
-    """ControlStep.target_time: when the setpoint answering a sample at t_s acts, s."""
-    if not k.predict:
-        return t_s
-    h = k.horizon_s if k.fixed_horizon else horizon_in + k.hold_s
-    if not h > 0.0:
-        h = 0.0
-    t = t_s + min(h, k.max_horizon_s)
-    return t if t > f[3] else max(f[3] + 1e-6, t_s)
-
-
-@jit
 def _finite3(a: Any) -> bool:
     return math.isfinite(a[0] + a[1] + a[2])
 
@@ -239,7 +233,8 @@ def _control_step(r: WorldRecords, k: GroundConstants, g: GroundState, t_now: fl
                   v: Any, tick: int) -> int:
     """ControlStep.update on one sample and the setpoint into the onboard record; a status."""
     f = g.flags
-    t = _target_time(k, f, t_s, t_now - t_s)
+    t = target_time_after(k.predict, k.fixed_horizon, k.horizon_s, k.hold_s, k.max_horizon_s, t_s, t_now - t_s,
+                          f[3])
     ref = g.ref[tick]
     if ref[0] != t:
         return REF_MISMATCH

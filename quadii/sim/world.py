@@ -110,6 +110,11 @@ class SimulatedWorld:
         a, b, c, d = vector(self.drive, "command")
         return (a, b, c, d)
 
+    @property
+    def onboard_noise(self) -> tuple[GaussianNoise, GaussianNoise]:
+        """The onboard estimate's attitude and gyro noise, in the order the loop draws them."""
+        return self._att_noise, self._rate_noise
+
     def telemetry(self) -> VehicleState | None:
         """What the vehicle's sensors report now (noisy, delayed, stamped with its measurement time)."""
         return self.sensor.sample(self.t)

@@ -157,11 +157,11 @@ class _Laid:
         self.sim = sim = ClosedLoopSim(scenario, ready=False)
         world = sim.world
         # the first noise blocks now, in the order the loops would draw them (same streams)
-        for noise in (world._att_noise, world._rate_noise):
+        for noise in world.onboard_noise:
             if noise.sigma > 0.0:
                 noise.refill_in_place()
         sensor = world.sensor
-        self.sensor_noise = (sensor._pos_noise, sensor._vel_noise, sensor._att_noise, sensor._rate_noise)
+        self.sensor_noise = sensor.noise_sources
         blocks = np.zeros((4, self.sensor_noise[0].BLOCK, 3))
         for s, noise in enumerate(self.sensor_noise):
             if noise.sigma > 0.0:
@@ -191,7 +191,7 @@ class _Laid:
                     g.cursor[s] = 0
         else:
             world = self.sim.world
-            for noise in (world._att_noise, world._rate_noise):   # the order they are drawn in
+            for noise in world.onboard_noise:                      # the order they are drawn in
                 if noise.sigma > 0.0 and noise.index >= len(noise.array):
                     noise.refill_in_place()
         g.prog[3] = bt.RUNNING
@@ -238,8 +238,8 @@ def _constants(sim: ClosedLoopSim) -> bt.GroundConstants:
     gains = step.gains
     g_z = sc.nominal.gravity_mps2
     if isinstance(law, IIAdaptivePositionController):
-        axes = np.array([[float(x) for x in ax] for ax in law._axes])
-        mb_lo, mb_hi = law._mb_lo, law._mb_hi
+        axes = np.array([[float(x) for x in ax] for ax in law.axes])
+        mb_lo, mb_hi = law.mb_bounds
     else:
         G = (0.0, 0.0, g_z)
         axes = np.array([[gains.k_P[i], gains.k_I[i], gains.k_D[i], 0.0, 0.0, 0.0, 0.0, G[i],
@@ -257,8 +257,7 @@ def _constants(sim: ClosedLoopSim) -> bt.GroundConstants:
         delay_s=float(s.delay_s), noise_on=noise_on, law=bt.II if law.name == "ii" else bt.NOMINAL, axes=axes,
         single=gains.mb_estimator == "single",
         bounds=np.array([lo1, hi1, mb_lo, mb_hi, sc.nominal.mass_over_thrust]),
-        mapper=np.array([m._uz_min, m._tan_tilt, m._f_min, m._f_max, m.limits.rate_feedforward_filter_s,
-                         m._f_full]),
+        mapper=np.array(m.constants),
         predict=bool(p.enabled), fixed_horizon=p.horizon_s is not None,
         horizon_s=float(p.horizon_s if p.horizon_s is not None else 0.0), hold_s=float(p.hold_s),
         max_horizon_s=float(p.max_horizon_s), predictor=step.predictor.constants,
@@ -279,7 +278,7 @@ def _law_state(sim: ClosedLoopSim) -> np.ndarray:
 def _flags(sim: ClosedLoopSim) -> np.ndarray:
     f = np.zeros(13)
     f[1] = math.nan                 # the law's clock: not started
-    f[2] = sim.step._mb             # the m/b the predictor uses
+    f[2] = sim.step.mb              # the m/b the predictor uses
     f[3] = -math.inf                # the step's last time
     f[4] = math.nan                 # the score's m/b: none yet
     f[5] = math.nan                 # the mapper's clock
@@ -327,11 +326,9 @@ def _target_times(sim: ClosedLoopSim, n_ticks: int) -> list[float]:
             out.append(math.nan)
             continue
         t_s = j * dt if j > 0 else 0.0
-        step._t_last = t_last
-        t = step.target_time(t_s, t_now - t_s)
+        t = step.target_time_after(t_s, t_now - t_s, t_last)
         out.append(t)
         t_last = t
-    step._t_last = -math.inf
     return out
 
 
