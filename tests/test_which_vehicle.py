@@ -106,8 +106,10 @@ def test_with_its_system_id_the_ground_flies_that_vehicle_and_ignores_the_other(
 
 @pytest.mark.integration
 def test_a_configured_vehicle_that_is_not_there_is_a_clear_error() -> None:
+    # 3 s: both simulated vehicles' 1 Hz HEARTBEATs heard before the wait ends, even when the
+    # in-thread vehicle starts late on a busy machine (1 s once heard only the other one)
     outcome, director, handle, events = _fly_with_second_vehicle(
-        replace(FAST, vehicle_system_id=7, heartbeat_timeout_s=1.0))
+        replace(FAST, vehicle_system_id=7, heartbeat_timeout_s=3.0))
     assert outcome is Outcome.NO_VEHICLE and int(outcome) == 4
     text = "\n".join(events)
     assert "no HEARTBEAT from vehicle system 7" in text and "heard: 1, 2" in text, text
