@@ -1,8 +1,9 @@
 """Shared fixtures (paths to the shipped configs, the nominal vehicle) and the test tiers.
 
-Before the first test, the simulated world's compiled loop (quadii.sim.kernel) is built once
-(numba caches it beside the source), so that no test that starts a vehicle process has the
-compilation inside its own time limits.
+Before the first test, the sources' bytecode is written (:func:`_write_bytecode`) and the
+simulated world's compiled loop (quadii.sim.kernel) is built once (numba caches it beside the
+source), so that no test that starts a vehicle process has the compilation inside its own time
+limits.
 
 Tiers: a test that opens a socket, starts a process, opens a pseudo-terminal, talks to a
 third-party client or runs for more than about 2 s is marked ``@pytest.mark.integration``.
@@ -114,7 +115,22 @@ def pytest_configure(config: pytest.Config) -> None:
         if basetemp:
             machine_share.use_directory(Path(basetemp).parent)
     else:
+        _write_bytecode()
         _build_compiled_code()
+
+
+def _write_bytecode() -> None:
+    """Write the bytecode of quadii's, link's and the tests' sources beside them, once per run.
+
+    Where ``PYTHONDONTWRITEBYTECODE`` is set (CI's machines set it), no process writes it on import,
+    so every vehicle, ground and tool process a test starts would compile all of quadii from source
+    again (about half a CPU second each). ``compileall`` writes it whatever the variable says;
+    imports check each file's timestamp, so an edited module is still compiled afresh.
+    """
+    import compileall
+
+    for package in ("quadii", "link", "tests"):
+        compileall.compile_dir(ROOT / package, quiet=1, workers=1)
 
 
 def _build_compiled_code() -> None:

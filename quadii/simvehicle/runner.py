@@ -57,6 +57,7 @@ from link.messages import Message, StatusText
 from link.modes import PX4_MODES
 from link.transport import Transport
 from quadii.errors import LinkError
+from quadii.simvehicle import REALTIME_CHUNK_STEPS
 from quadii.simvehicle.autopilot import SimAutopilot
 
 log = logging.getLogger(__name__)
@@ -66,8 +67,6 @@ _MODE_NAMES = {mode: name for name, mode in PX4_MODES.items()}
 
 #: Fall this far behind real time (s) and the runner stops trying to catch up.
 MAX_LAG_S = 0.05
-#: In real time, the link is read every this many physics steps (4 at 1 kHz: 250 Hz).
-REALTIME_CHUNK_STEPS = 4
 
 
 @dataclass
