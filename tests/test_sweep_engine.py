@@ -123,6 +123,7 @@ def test_a_target_time_other_than_the_sampled_one_stops_the_world_and_falls_back
         return [t + 1e-6 for t in real(sim, n_ticks)]
 
     monkeypatch.setattr(engine, "_target_times", shifted)
+    monkeypatch.setattr(engine, "_REFERENCES", {})     # an earlier test's grid of this scenario is not used
     assert engine._run_compiled([sc]) == [None]
     got = engine.run_batch([sc])[0]
     assert _same(got, _simulate(sc))
