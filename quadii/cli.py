@@ -108,16 +108,22 @@ def _check_sim_numbers(args: argparse.Namespace) -> None:
 
 
 def _watch_parent(parent: int, stop: threading.Event) -> None:
-    """Set ``stop`` once the process that started us is gone (even by SIGKILL), checked every 0.5 s.
+    """End when the process that started us is gone (even by SIGKILL).
 
     ``parent``: its pid as it gave it (``--stop-with-parent PID``), or 0 for our parent now. With
     the pid given, a parent that died while we were still starting is noticed too (we were
-    re-parented before we could look). ``quadii fly --sim`` also has the kernel end us with it
-    (PR_SET_PDEATHSIG); this is the portable fallback.
+    re-parented before we could look). On Linux the kernel sends us SIGTERM when it dies
+    (PR_SET_PDEATHSIG, :func:`~quadii.simvehicle.stop_signals.die_with_parent`), which stops the loop
+    as Ctrl-C does; elsewhere a thread sets ``stop`` within 0.5 s of it.
     """
+    from quadii.simvehicle.stop_signals import die_with_parent
+
     expected = parent or os.getppid()
+    kernel_watches = die_with_parent(expected)
     if os.getppid() != expected:
         raise QuadiiError(f"the process that started this vehicle ({expected}) is gone: not starting")
+    if kernel_watches:
+        return
 
     def watch() -> None:
         # the ground that started us died: the vehicle's own failsafe has had its chance;
@@ -143,6 +149,7 @@ def _sim(args: argparse.Namespace) -> int:
     from quadii.simvehicle import READY_BANNER
     from quadii.simvehicle.autopilot import SimAutopilot, SimVehicleConfig
     from quadii.simvehicle.runner import SimVehicleRunner
+    from quadii.simvehicle.stop_signals import stop_on_signals
 
     _check_sim_numbers(args)
     stop = threading.Event()
@@ -180,25 +187,27 @@ def _sim(args: argparse.Namespace) -> int:
         autopilot.link_rejections = lambda: rejection_counts(runner.codec.counters)
     live = _sim_live(world, args.live_port) if args.live else None
     mode = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
-    print(f"{READY_BANNER}{config.system_id} ({scenario.name}, autopilot {config.autopilot}, attitude law "
-          f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
-          f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
-          "Ctrl-C to stop", flush=True)
     gc.collect()
     gc.freeze()      # long-lived objects out of the collector's way (shorter pauses in the loop)
     code = exitcodes.OK
-    try:
-        runner.run(duration_s=args.duration, stop=stop)
-    except KeyboardInterrupt:
-        pass
-    except LinkError as err:    # the ground's end went away (a pty closed, an adapter unplugged)
-        print(f"quadii sim: link error: {err}", file=sys.stderr)
-        code = exitcodes.LINK_ERROR
-    finally:
-        with contextlib.suppress(LinkError, OSError):
-            transport.close()
-        if live is not None:
-            live.stop()
+    # from the banner on (the READY line tools wait for), Ctrl-C or SIGTERM ends the loop cleanly
+    with stop_on_signals(stop):
+        print(f"{READY_BANNER}{config.system_id} ({scenario.name}, autopilot {config.autopilot}, attitude law "
+              f"{world.onboard.controller.name}) on {args.connect}, {mode}, link faults {faults.describe()}, "
+              f"signing {'on (' + signing.source + ')' if signing else 'off'}; "
+              "Ctrl-C to stop", flush=True)
+        try:
+            runner.run(duration_s=args.duration, stop=stop)
+        except KeyboardInterrupt:   # a second Ctrl-C while the loop was ending
+            pass
+        except LinkError as err:    # the ground's end went away (a pty closed, an adapter unplugged)
+            print(f"quadii sim: link error: {err}", file=sys.stderr)
+            code = exitcodes.LINK_ERROR
+        finally:
+            with contextlib.suppress(LinkError, OSError):
+                transport.close()
+            if live is not None:
+                live.stop()
     _print_sim_stats(world.t, autopilot, runner, transport, signed=signing is not None)
     return code
 
@@ -249,7 +258,7 @@ def _print_table(s: dict[str, object]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quadii.simvehicle.runner import REALTIME_CHUNK_STEPS
+    from quadii.simvehicle import REALTIME_CHUNK_STEPS
 
     parser = argparse.ArgumentParser(
         prog="quadii",

@@ -50,6 +50,8 @@ def test_a_child_that_exits_is_reported_with_its_stderr(tmp_path: Path) -> None:
 
 def test_a_child_that_never_listens_is_killed_after_the_timeout(tmp_path: Path) -> None:
     proc, out, err = child(tmp_path, "import time; time.sleep(60)")
-    with pytest.raises(LinkError, match="did not open its endpoint within 1 s"):
+    with pytest.raises(LinkError, match="did not open its endpoint within 1 s") as raised:
         wait_until_listening(proc, out, err, timeout_s=1.0)
+    if sys.platform.startswith("linux"):    # where it was stuck, from /proc: the next such report says
+        assert "it runs not yet quadii sim: " in str(raised.value) and ", state S, waiting in " in str(raised.value)
     assert proc.poll() is not None            # not left running

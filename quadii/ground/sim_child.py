@@ -16,7 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
@@ -71,9 +71,10 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
         cmd.append("--lockstep")
     err = tempfile.TemporaryFile()  # noqa: SIM115 (closed in the finally below)
     out = tempfile.TemporaryFile()  # noqa: SIM115 (its banner says it listens; closed below)
-    # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle
-    child = subprocess.Popen(cmd, stdout=out, stderr=err, start_new_session=True,
-                             preexec_fn=_die_with_parent(os.getpid()))   # before any thread of ours starts
+    # its own session: the operator's Ctrl-C must reach the ground (which lands), not the vehicle.
+    # No preexec_fn (Python between fork and exec can deadlock beside other threads): the child
+    # itself asks the kernel to end it with us (--stop-with-parent)
+    child = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL, start_new_session=True)
     try:
         wait_until_listening(child, out, err)
         yield f"udpout:127.0.0.1:{port}"
@@ -98,25 +99,6 @@ def simulated_vehicle(scenario: str, lockstep: bool, attitude_law: str | None = 
             key_dir.cleanup()
 
 
-def _die_with_parent(parent: int) -> Callable[[], None] | None:
-    """Linux: a ``preexec_fn`` that has the kernel send the child SIGTERM when we die, SIGKILL
-    included (PR_SET_PDEATHSIG), and ends it at once if we are already gone. Elsewhere None: the
-    child's own ``--stop-with-parent`` watch is the fallback (within 0.5 s)."""
-    if not sys.platform.startswith("linux"):
-        return None
-    import ctypes
-
-    prctl = ctypes.CDLL(None, use_errno=True).prctl      # looked up before the fork
-    pr_set_pdeathsig = 1
-
-    def preexec() -> None:
-        prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
-        if os.getppid() != parent:        # we died between the fork and the prctl
-            os._exit(1)
-
-    return preexec
-
-
 def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO[bytes],
                          timeout_s: float = SIM_START_TIMEOUT_S,
                          notice_s: float = SIM_START_NOTICE_S) -> None:
@@ -138,11 +120,30 @@ def wait_until_listening(child: subprocess.Popen[bytes], out: IO[bytes], err: IO
             raise LinkError(f"the simulated vehicle did not start: {err.read().decode(errors='replace').strip()}")
         waited = time.monotonic() - t0
         if waited > timeout_s:
+            where = _process_state(child.pid)
             child.kill()
             child.wait()
-            raise LinkError(f"the simulated vehicle did not open its endpoint within {timeout_s:g} s")
+            err.seek(0)
+            said = printable(err.read()[-1000:].decode(errors="replace").strip())
+            raise LinkError(f"the simulated vehicle did not open its endpoint within {timeout_s:g} s"
+                            + (f" ({where})" if where else "") + (f"; its stderr: {said}" if said else ""))
         if not told and waited > notice_s:
             told = True
             print("quadii fly: starting the simulated vehicle (the first run after an install builds its "
                   "compiled loop: 10-20 s)", file=sys.stderr, flush=True)
         time.sleep(0.05)
+
+
+def _process_state(pid: int) -> str:
+    """Where a child that does not start is, from Linux's /proc: what it runs, its state and the
+    kernel function it waits in ("" elsewhere). A child still running the parent's program never
+    reached its exec."""
+    proc = Path("/proc") / str(pid)
+    try:
+        argv = (proc / "cmdline").read_bytes().split(b"\0")
+        state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        wchan = (proc / "wchan").read_text().strip() or "-"
+    except (OSError, IndexError):
+        return ""
+    running = "quadii sim" if b"sim" in argv else "not yet quadii sim: " + b" ".join(argv[:4]).decode(errors="replace")
+    return f"it runs {running}, state {state}, waiting in {wchan}"
