@@ -176,6 +176,30 @@ def test_a_vehicle_clock_not_in_real_time_turns_prediction_off() -> None:
     assert est.realtime and est.last.horizon_s > 0.0
 
 
+def _lockstep_near_real_time(est: DelayEstimator) -> list[float]:
+    """A lockstep vehicle on a busy machine: about the ground's rate (1 s of samples in 1.1 s),
+    but its clock stalls 0.5 s at every TIMESYNC exchange it answers; the horizons returned."""
+    horizons, t_v, now = [], 0.0, 0.0
+    for k in range(300):
+        if k % 25 == 0:
+            est.on_timesync(0.002, t_v - now)
+            now += 0.5                                 # the vehicle waits; the ground's clock runs on
+        t_v += 0.01
+        now += 0.011
+        horizons.append(est.on_sample(t_v, now).horizon_s)
+    return horizons
+
+
+def test_a_lockstep_clock_near_real_time_fools_the_rate_check_but_not_the_lockstep_flag() -> None:
+    """The rate check alone predicts over ages that are the stalls' sum (seen in a suite run: 2 s,
+    the state predicted 0.35 s ahead at take-off); told the clock waits, the estimator never predicts."""
+    fooled = _lockstep_near_real_time(DelayEstimator())
+    assert max(fooled) > 0.3
+    told = DelayEstimator()
+    told.vehicle_clock_waits()
+    assert set(_lockstep_near_real_time(told)) == {0.0} and not told.realtime
+
+
 def test_a_small_clock_slip_is_followed_within_two_exchanges() -> None:
     """A simulated vehicle that fell 80 ms behind real time (its clock slips, its link does not
     change): the ages look 80 ms longer until two TIMESYNC exchanges show the new offset; without

@@ -36,6 +36,16 @@ def test_replay_of_a_fresh_log_is_bit_identical(flight_log: Path) -> None:
     assert r.frames > 1000 and r.compared > 1000 and r.mismatches == 0 and r.max_abs_diff == 0.0
 
 
+def test_a_lockstep_flight_never_predicts_the_state(flight_log: Path) -> None:
+    """``fly --sim --lockstep``: the vehicle's clock waits for the ground, so no step predicts
+    (horizon 0, no sample age), however near real time the lockstep runs on a busy machine."""
+    from quadii.flightlog import read_log
+
+    steps = read_log(flight_log, topics=["/ground/reference"]).payloads("/ground/reference")
+    assert len(steps) > 1000
+    assert {s["horizon_s"] for s in steps} == {0.0} and {s["sample_age_s"] for s in steps} == {None}
+
+
 def test_replay_detects_a_changed_controller(flight_log: Path) -> None:
     """The check can fail: a different gain set must not pass as identical."""
     r = replay(flight_log, overrides=["position.k_d=[4, 4, 21]"])

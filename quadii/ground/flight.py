@@ -88,11 +88,13 @@ class FlightDirector(FlightView):
         profile: "px4", "ardupilot", "quadii" or None to detect it from the HEARTBEAT.
         baud: the serial baud rate, for the link budget (None on UDP/TCP).
         signed: frames carry signatures (for the link budget).
+        lockstep: the vehicle is a lockstep simulation (its clock waits for the ground's
+            answers): the state predictor never runs (no delay to predict over).
     """
 
     def __init__(self, config: GroundConfig, nominal: VehicleParams, controller: ControllerConfig,
                  trajectory: Trajectory, *, profile: str | None = None, baud: int | None = None,
-                 signed: bool = False) -> None:
+                 signed: bool = False, lockstep: bool = False) -> None:
         self.config = config
         self.nominal = nominal
         self.controller_config = controller
@@ -108,6 +110,8 @@ class FlightDirector(FlightView):
         self.stats = FlightStats()
         self.state = FlightState()
         self.link = VehicleLink(config, profile_by_name(profile) if profile else None)
+        if lockstep:        # a simulated vehicle whose clock waits for our answers: no state prediction
+            self.link.delays.vehicle_clock_waits()
         self._gate = PositionGate(GateLimits.of(config), self.link.clock)
         self.step = ControlStep(nominal, controller)
         self.last_state: VehicleState | None = None

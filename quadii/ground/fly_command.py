@@ -227,7 +227,8 @@ def run_fly(args: argparse.Namespace) -> int:
         # the runner may have replaced the transport by a reopened one: close whichever is current
         stack.callback(lambda: (runner_box[0].transport if runner_box else transport).close())
         director = FlightDirector(config, nominal, controller, trajectory, profile=args.profile,
-                                  baud=budget_baud(conn, args.baud, transport), signed=signing is not None)
+                                  baud=budget_baud(conn, args.baud, transport), signed=signing is not None,
+                                  lockstep=bool(args.sim and args.lockstep))
         director.flight_duration_s = args.duration
         director.check_only = args.check
         report = CheckReport()

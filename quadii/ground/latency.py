@@ -137,6 +137,13 @@ class DelayEstimator:
         self._prev: tuple[float, float] | None = None
         self.last: LatencyEstimate = NOTHING_KNOWN
 
+    def vehicle_clock_waits(self) -> None:
+        """The vehicle's clock is known to wait for the ground (``quadii fly --sim --lockstep``):
+        delays measured on the ground's clock say nothing about it, so no prediction from the
+        start (``realtime`` False, latched), instead of relying on the rate check, which a
+        lockstep simulation slowed to near real time by a busy machine can pass."""
+        self.realtime = False
+
     # ------------------------------------------------------------------ TIMESYNC
     def on_timesync(self, rtt_s: float, offset_s: float) -> None:
         """One completed exchange: its round trip (s, >= 0) and offset (vehicle - ground, s)."""
