@@ -119,8 +119,8 @@ def _watch_parent(parent: int, stop: threading.Event) -> None:
     from quadii.simvehicle.stop_signals import die_with_parent
 
     expected = parent or os.getppid()
-    kernel_watches = die_with_parent(expected)
-    if os.getppid() != expected:
+    kernel_watches = die_with_parent()
+    if os.getppid() != expected:        # after the kernel's watch is set: no window left between the two
         raise QuadiiError(f"the process that started this vehicle ({expected}) is gone: not starting")
     if kernel_watches:
         return

@@ -1,9 +1,9 @@
 """``quadii sim`` stops cleanly on SIGINT and SIGTERM, whenever after its READY line they arrive.
 
-Two suite runs saw a ``quadii sim`` fly on for 10 s after its SIGINT, with no summary. The suite
-had been started as a background job of a non-interactive shell, which starts with SIGINT
-ignored; Python leaves an inherited SIG_IGN alone, and every process the tests started inherited
-it. The sim now installs its own handlers, which only set the runner's stop flag: that also
+In one suite run, two tests saw a ``quadii sim`` fly on for 10 s after their SIGINT, with no
+summary. The suite had been started as a background job of a non-interactive shell, which starts
+with SIGINT ignored; Python leaves an inherited SIG_IGN alone, and every process the tests
+started inherited it. The sim now installs its own handlers, which only set the runner's stop flag: that also
 cannot be dropped the way a KeyboardInterrupt raised inside a finalizer is (shown below).
 """
 

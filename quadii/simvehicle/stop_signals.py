@@ -1,21 +1,17 @@
 """How ``quadii sim`` is told to stop: SIGINT (Ctrl-C) and SIGTERM set a flag its loop checks.
 
-Python's default SIGINT handler raises KeyboardInterrupt at whatever bytecode the main thread is at,
-and an exception raised inside a finalizer or a callback is printed and dropped: the vehicle would
-keep flying with nobody able to stop it short of SIGKILL. A handler that only sets the runner's
-``stop`` event cannot be lost that way: the loop sees it within one pass (a few ms of wall time),
-closes the link and prints its summary. SIGTERM (a supervisor, ``kill``, or the kernel when the
-``quadii fly`` that started the vehicle dies: :func:`die_with_parent`) gets the same clean stop. A
-second signal raises KeyboardInterrupt, as Ctrl-C twice does anywhere.
-
 The handlers are installed whatever the process inherited: a background job of a non-interactive
-shell starts with SIGINT ignored, and Python then leaves it ignored, so ``kill -INT`` (and every
-test's SIGINT) would not stop a vehicle started that way.
+shell starts with SIGINT ignored, and Python then leaves it ignored, so ``kill -INT`` (and a test's
+SIGINT) would not stop a vehicle started that way. They only set the runner's ``stop`` event,
+which the loop sees within one pass (a few ms of wall time); it then closes the link and prints
+its summary. A flag is also safer than Python's KeyboardInterrupt, which is dropped when it is
+raised inside a finalizer. SIGTERM (a supervisor, ``kill``, or the kernel when the ``quadii fly``
+that started the vehicle dies: :func:`die_with_parent`) gets the same clean stop. A second signal
+raises KeyboardInterrupt, as Ctrl-C twice does anywhere.
 """
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
 import threading
@@ -52,20 +48,17 @@ def stop_on_signals(stop: threading.Event) -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def die_with_parent(parent: int) -> bool:
-    """Linux: have the kernel send us SIGTERM when ``parent`` (our parent now) dies, SIGKILL included.
+def die_with_parent() -> bool:
+    """Linux: have the kernel send us SIGTERM when our parent dies, SIGKILL included; True if set.
 
     Set here, in the child itself, not in a ``preexec_fn`` of the parent: Python code between fork
-    and exec can deadlock when the parent has other threads. A parent that died before this call
-    (we were re-parented) is noticed too. Returns False where it cannot be set (not Linux), or if
-    ``parent`` is no longer our parent: then the caller watches ``os.getppid()`` instead.
+    and exec can deadlock when the parent has other threads. It applies to the parent we have now:
+    the caller checks ``os.getppid()`` after it (a parent that died before was replaced). False
+    where it cannot be set (not Linux): the caller watches ``os.getppid()`` instead.
     """
     if not sys.platform.startswith("linux"):
         return False
     import ctypes
 
     pr_set_pdeathsig = 1
-    libc = ctypes.CDLL(None, use_errno=True)
-    if libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0) != 0:
-        return False
-    return os.getppid() == parent
+    return int(ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)) == 0
