@@ -3,7 +3,8 @@
 Before the first test, the sources' bytecode is written (:func:`_write_bytecode`) and the
 simulated world's compiled loop (quadii.sim.kernel) is built once (numba caches it beside the
 source), so that no test that starts a vehicle process has the compilation inside its own time
-limits.
+limits; the sweep's compiled loop is built by the first sweep test (the ``sweep_compiled``
+fixture).
 
 Tiers: a test that opens a socket, starts a process, opens a pseudo-terminal, talks to a
 third-party client or runs for more than about 2 s is marked ``@pytest.mark.integration``.
@@ -11,7 +12,9 @@ third-party client or runs for more than about 2 s is marked ``@pytest.mark.inte
 both. A test without the marker that opens a socket, a process or a pty fails with a message
 saying so, so the fast tier stays free of them (``QUADII_TEST_GUARD=0`` switches the guard off).
 
-Parallel runs (pytest-xdist, ``-n 2 --dist loadgroup`` in pyproject's addopts): the tests of a
+Parallel runs (pytest-xdist, ``-n 3 --dist loadgroup`` in pyproject's addopts; three workers on
+two cores because most of the integration tier waits on real-time flights, whose processes use a
+fraction of a core: with two workers the run used about 1.4 of the 2 cores): the tests of a
 module that has a module-, class- or session-scoped fixture of its own (a flight several tests
 read) are one xdist group, so one worker sets the fixture up once; every other test goes to
 whichever worker is free. A test marked ``@pytest.mark.alone`` (or a fixture inside
@@ -134,17 +137,27 @@ def _write_bytecode() -> None:
 
 
 def _build_compiled_code() -> None:
-    """Compile (on a fresh checkout, or after an edit of the compiled code) or load numba's code
-    before any test: else the first tests compile it in parallel, in every vehicle and ground
-    process they start, and the real-time flights beside them (the degradation matrix's six at
-    once) fly late on a machine busy compiling."""
+    """Compile (on a fresh checkout, or after an edit of the compiled code) or load the simulated
+    world's numba loop before any test: else the first tests compile it in parallel, in every
+    vehicle and ground process they start, and the real-time flights beside them fly late on a
+    machine busy compiling. The sweep's batch loop is built later, by the first test that needs
+    it (:func:`sweep_compiled`), while the other workers go on."""
     from quadii.configio import find_config
     from quadii.sim.closed_loop import ClosedLoopSim
     from quadii.sim.scenario import load_scenario
-    from quadii.sweep.engine import warm_up
 
     ClosedLoopSim(load_scenario(find_config("paper-case1", "scenarios", "scenario"), duration_s=0.05)).run()
-    warm_up()
+
+
+@pytest.fixture(scope="session")
+def sweep_compiled() -> None:
+    """The sweep's compiled batch loop is built (numba caches it beside the source) before the
+    test runs: one worker compiles it, a second one waiting at the lock then loads it from the
+    cache, so no sweep test's processes compile it in parallel inside the test's own time."""
+    from quadii.sweep.engine import warm_up
+
+    with machine_share.one_worker_at_a_time("sweep_compiled"):
+        warm_up()
 
 
 def _shares_a_fixture(item: pytest.Item) -> bool:

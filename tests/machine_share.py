@@ -97,3 +97,19 @@ def alone() -> Iterator[None]:
             fcntl.flock(turnstile, fcntl.LOCK_UN)
     if had:
         _HOLD.acquire()
+
+
+@contextmanager
+def one_worker_at_a_time(name: str) -> Iterator[None]:
+    """A lock of this run named ``name``: one worker inside at a time, the others wait at the door
+    (their shared hold kept: other workers' tests go on). For work that the first worker does and
+    the later ones find done (a compiler's cache). Outside an xdist worker nothing is locked."""
+    if not _DIRECTORY:
+        yield
+        return
+    with (_DIRECTORY[0] / f"once.{name}.lock").open("a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

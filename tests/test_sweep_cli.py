@@ -21,7 +21,8 @@ import yaml
 
 from .conftest import ROOT, SCENARIOS
 
-pytestmark = pytest.mark.integration
+#: the sweep's compiled loop is built before these tests (conftest's sweep_compiled)
+pytestmark = [pytest.mark.integration, pytest.mark.usefixtures("sweep_compiled")]
 
 JSON_KEYS = {"runs", "completed", "diverged", "vehicle_steps_per_s", "wall_s", "compute_s", "median_rms_xy_m", "table",
              "summary"}

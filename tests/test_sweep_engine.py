@@ -18,6 +18,9 @@ from quadii.sim.closed_loop import ClosedLoopSim
 from quadii.sim.scenario import Scenario, load_scenario
 from quadii.sweep import engine
 
+#: the sweep's compiled loop is built before these tests (conftest's sweep_compiled)
+pytestmark = pytest.mark.usefixtures("sweep_compiled")
+
 # past 10.24 s: the sensor's noise blocks (1024 ground samples) are refilled once in the run
 DURATION_S = 11.0
 

@@ -22,6 +22,9 @@ from quadii.sim.scenario import Scenario, load_scenario
 from quadii.sweep import ray_backend
 from quadii.sweep.engine import RunScore, run_batch
 
+#: the sweep's compiled loop is built before these tests (conftest's sweep_compiled)
+pytestmark = pytest.mark.usefixtures("sweep_compiled")
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "configs" / "scenarios" / "paper-case2-realistic.yaml"
 

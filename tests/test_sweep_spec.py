@@ -30,6 +30,9 @@ from quadii.sweep.table import RunTable, columns, identity_cells, prepare_out, r
 
 from .conftest import SCENARIOS
 
+#: the sweep's compiled loop is built before these tests (conftest's sweep_compiled)
+pytestmark = pytest.mark.usefixtures("sweep_compiled")
+
 BASE: dict[str, Any] = {"scenario": "paper-case2-realistic", "controllers": ["ii", "nominal"], "seeds": 2}
 
 
