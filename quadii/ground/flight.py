@@ -24,12 +24,7 @@ from __future__ import annotations
 import logging
 import math
 
-from link.messages import (
-    LocalPosition,
-    Message,
-    Received,
-    SetAttitudeTarget,
-)
+from link.messages import LocalPosition, Message, Received, SetAttitudeTarget
 from link.modes import profile_by_name
 from quadii.control.base import PositionCommand
 from quadii.control.gains import ControllerConfig
@@ -75,6 +70,8 @@ log = logging.getLogger(__name__)
 
 #: the level, slowly descending setpoints of a blind descent go out this often, wall s
 BLIND_SEND_PERIOD_S = 0.02
+#: the Python log level of an event's kind (every other kind: INFO)
+_LOG_LEVELS = {"error": logging.ERROR, "failsafe": logging.WARNING, "warning": logging.WARNING}
 
 
 class FlightDirector(FlightView):
@@ -139,9 +136,7 @@ class FlightDirector(FlightView):
     def _event(self, now: float, kind: str, text: str) -> None:
         ev = FlightEvent(now, self.vehicle_time, kind, text)
         self.events.append(ev)
-        level = {"error": logging.ERROR, "failsafe": logging.WARNING, "warning": logging.WARNING}.get(
-            kind, logging.INFO)
-        log.log(level, "%s: %s", kind, text)
+        log.log(_LOG_LEVELS.get(kind, logging.INFO), "%s: %s", kind, text)
 
     def _go(self, trigger: Trigger, now: float, why: str = "") -> None:
         """Change phase through the table (an illegal change raises ProtocolError: a bug here)."""
@@ -505,13 +500,11 @@ class FlightDirector(FlightView):
             thrust = check.detail or "the vehicle did not answer about GUID_OPTIONS (how it reads thrust)"
         elif check is not None and check.detail:
             self._event(now, "info", check.detail)
-        return preflight.problems(
-            preflight.PreflightFacts(
-                now=now, arrivals=self._rate_window, vehicle=self.vehicle, other_vehicles=sorted(self.other_vehicles),
-                has_position=self.last_state is not None, untrusted=untrusted, thrust=thrust,
-                battery_v=self.link.battery_v,
-                recent_rtt_s=self.recent_rtt_s, baud=self.baud, signed=self.signed),
-            self.trajectory, self.flight_duration_s, cfg)
+        facts = preflight.PreflightFacts(
+            now=now, arrivals=self._rate_window, vehicle=self.vehicle, other_vehicles=sorted(self.other_vehicles),
+            has_position=self.last_state is not None, untrusted=untrusted, thrust=thrust,
+            battery_v=self.link.battery_v, recent_rtt_s=self.recent_rtt_s, baud=self.baud, signed=self.signed)
+        return preflight.problems(facts, self.trajectory, self.flight_duration_s, cfg)
 
     def _change_results(self, now: float) -> None:
         assert self.link.modes is not None
