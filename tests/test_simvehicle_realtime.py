@@ -165,3 +165,49 @@ def test_sim_read_every_zero_is_a_one_line_error() -> None:
                          text=True, timeout=120)
     assert res.returncode == 2, res
     assert "--read-every 0" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+class _PausingLink(_SimulatedLink):
+    """The simulated link, with the vehicle's process paused once (a busy machine's scheduler):
+    at ``pause_at`` (wall s from the start) the clock jumps ``pause_s`` while nothing runs."""
+
+    def __init__(self, autopilot: SimAutopilot, pause_at: float, pause_s: float) -> None:
+        super().__init__(autopilot)
+        self.pause_at, self.pause_s = WALL0 + pause_at, pause_s
+
+    def _recv(self, timeout: float) -> bytes:
+        if self.pause_s and self.now >= self.pause_at:
+            self.now += self.pause_s
+            self.pause_s = 0.0
+        return super()._recv(timeout)
+
+
+def _lags_after_a_pause(pause_s: float) -> tuple[SimVehicleRunner, list[float]]:
+    """Each LOCAL_POSITION_NED datagram's lag behind its step's wall time (s), after a pause at 0.5 s."""
+    ap = _flying_autopilot()
+    link = _PausingLink(ap, 0.5, pause_s)
+    runner = SimVehicleRunner(link, ap, clock=link.clock)
+    runner.run(duration_s=1.5)
+    dt = ap.world.dt
+    return runner, [wall - (WALL0 + step * dt) for wall, step, names in link.sent
+                    if wall > link.pause_at and any(n.startswith("LocalPosition") for n in names)]
+
+
+@pytest.mark.parametrize("pause_s", [0.08, 0.2])
+def test_a_pause_of_the_process_is_caught_up_and_the_vehicle_clock_keeps_real_time(pause_s: float) -> None:
+    """The steps due during the pause run at once and their telemetry leaves late (what a real
+    vehicle's link would show after a pause of the ground), then the clock is on time again: it
+    never slipped, so the ground's TIMESYNC offset stays right."""
+    runner, lags = _lags_after_a_pause(pause_s)
+    assert runner.stats.behind_s == 0.0
+    due_in_pause = round(pause_s * 100)                      # 100 Hz samples due while paused
+    assert max(lags) == pytest.approx(pause_s, abs=0.011)     # the first one waited the whole pause
+    assert all(abs(lag) < 1e-6 for lag in lags[due_in_pause + 1:])   # then on time again
+    assert runner.autopilot.world.steps == 1500
+
+
+def test_a_pause_longer_than_the_catch_up_limit_slips_the_clock_and_says_so() -> None:
+    runner, lags = _lags_after_a_pause(0.4)
+    assert runner.stats.behind_s == pytest.approx(0.4, abs=0.011)
+    assert all(abs(lag - lags[-1]) < 1e-6 for lag in lags[2:])   # from then on behind by the same
+    assert lags[-1] == pytest.approx(0.4, abs=0.011)

@@ -65,8 +65,13 @@ log = logging.getLogger(__name__)
 #: PX4 (main, sub) mode -> its name, for the console
 _MODE_NAMES = {mode: name for name, mode in PX4_MODES.items()}
 
-#: Fall this far behind real time (s) and the runner stops trying to catch up.
-MAX_LAG_S = 0.05
+#: Fall this far behind real time (s) and the runner stops trying to catch up: its clock slips
+#: (the lost time is counted in ``RunnerStats.behind_s``). Below it, the steps due meanwhile run at
+#: once, as a real vehicle's physics would have gone on: a pause of the process (a busy machine's
+#: scheduler) shows the ground late telemetry, not a vehicle clock that moved, which TIMESYNC
+#: shows only two exchanges later and the sample ages look longer by until then (docs/latency.md).
+#: A limit keeps a machine that cannot run the vehicle in real time at all from spiralling.
+MAX_LAG_S = 0.25
 
 
 @dataclass
