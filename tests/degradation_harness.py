@@ -111,6 +111,8 @@ class FlightResult:
     log_path: Path | None = None
     #: flown a second time because the first one's clean-link preflight failed (machine load)
     retried: bool = False
+    #: the largest delay-estimator horizon of the trajectory phase, s (nan: none logged)
+    max_horizon_s: float = math.nan
 
     @property
     def ground_traceback(self) -> bool:
@@ -269,14 +271,19 @@ def _score_log(result: FlightResult, log: Path, score_after_s: float) -> None:
     positions = {p["t_s"]: p["position_m"] for p in data.payloads("/vehicle/local_position")}
     times = sorted(positions)
     errs: list[tuple[float, float, float]] = []
+    horizons: list[float] = []
     if t_traj is not None:
         for ref in data.payloads("/ground/reference"):
             t = ref["t_s"]       # the step's time: the sample's, or later with the state predictor
+            if t_traj <= t < t_end and isinstance(ref.get("horizon_s"), float):
+                horizons.append(ref["horizon_s"])
             if t_traj + score_after_s <= t < t_end:
                 p = _position_at(positions, times, t)
                 if p is not None:
                     r = ref["position_m"]
                     errs.append((p[0] - r[0], p[1] - r[1], p[2] - r[2]))
+    if horizons:
+        result.max_horizon_s = max(horizons)
     if errs:
         n = len(errs)
         axes = tuple(100.0 * math.sqrt(sum(e[i] ** 2 for e in errs) / n) for i in range(3))

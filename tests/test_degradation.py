@@ -114,7 +114,9 @@ def _baseline(matrix: dict[str, FlightResult], case: FaultCase) -> FlightResult:
 def _describe(r: FlightResult) -> str:
     return (f"{r.case.name}: ground exit {r.ground_code}, outcome {r.outcome}, RMS {r.rms_cm:.2f} cm, "
             f"ground failsafes {r.ground_failsafes}, vehicle failsafes {r.vehicle_failsafes}, "
-            f"phases {r.phases}\nground stderr: {r.ground_stderr[-1500:]}\nvehicle stderr: "
+            f"phases {r.phases}, largest horizon {r.max_horizon_s:.3f} s, vehicle clock slipped "
+            f"{r.vehicle.get('runner', {}).get('behind_s')} s"
+            f"\nground stderr: {r.ground_stderr[-1500:]}\nvehicle stderr: "
             f"{r.vehicle_stderr[-1500:]}")
 
 
