@@ -8,7 +8,7 @@ Flies the rows of ``tests/test_degradation.py`` (the short flights of the suite,
 ``tests.degradation_harness.fly_all``, as its fixture does) ``--parallel`` at a time, starts
 ``--stagger`` wall s apart, then judges each row with the test's own checks. Prints one line per
 row (wall s, RMS cm, extra RMS over its baseline, the verdict) and the matrix's wall time: the
-figure the suite's time depends on (the fixture holds both xdist workers while it flies).
+figure the suite's time depends on (the fixture holds every xdist worker while it flies).
 """
 
 from __future__ import annotations

@@ -102,7 +102,7 @@ LATENCY_FAILSAFE_S = 1.5
 
 @pytest.fixture(scope="module")
 def matrix(tmp_path_factory: pytest.TempPathFactory) -> dict[str, FlightResult]:
-    # six real-time flights take the two cores: no other test's processes beside them (xdist)
+    # four real-time flights at a time take the two cores: no other test's processes beside them (xdist)
     with alone():
         return fly_all(CASES, tmp_path_factory.mktemp("degradation"), max_parallel=4, stagger_s=0.7)
 
