@@ -18,6 +18,7 @@ from quadii.ground.failsafes import (
     Action,
     FailsafeKind,
     FlightContext,
+    NoLiftOff,
     blind_descent_bound_s,
     first_fired,
 )
@@ -114,6 +115,43 @@ def test_a_completed_hover_lands_and_disarms() -> None:
     assert phases[:6] == ["connect", "preflight", "stream", "arm", "offboard", "takeoff"], phases
     assert phases[-2:] == ["disarm", "done"], phases
     assert not vehicle.armed
+
+
+def test_a_vehicle_that_never_lifts_off_is_landed_and_disarmed_not_reported_completed() -> None:
+    """Too heavy or too weak for the thrust limit, the vehicle sat on the ground through the take-off:
+    the no-lift-off failsafe lands it (exit 7) one second after the take-off's end, instead of
+    flying the trajectory with the motors at the limit and reporting a completed flight."""
+    director, vehicle = _director(), ScriptedPx4()           # it never moves: z = 0, the climb is 1 m
+    fly_scripted(director, vehicle, max_s=90.0)
+    texts = _texts(director)
+    assert director.outcome is Outcome.FAILSAFE_LANDED and int(director.outcome) == 7, texts
+    phases = [p for p, _, _ in director.record.phases]
+    assert phases[5:] == ["takeoff", "trajectory", "land", "disarm", "done"], phases   # 1 s into it
+    assert [k for k, _, _ in director.record.failsafes] == ["no_liftoff"], texts
+    said = "no_liftoff: climbed 0.00 m of 1.00 m in the 3.0 s since the take-off began: the vehicle is too heavy"
+    assert any(said in t for t in texts), texts
+    fired_at = next(t for k, _, t in director.record.failsafes)
+    takeoff_at = next(t for p, _, t in director.record.phases if p == "takeoff")
+    assert fired_at is not None and takeoff_at is not None
+    assert 2.0 + 1.0 <= fired_at - takeoff_at <= 2.0 + 1.0 + 0.05     # the 2 s climb, the 1 s grace
+    assert not vehicle.armed and director.summary()["armed_at_end"] is False
+
+
+def test_the_no_liftoff_check_waits_for_the_take_off_and_its_grace() -> None:
+    state = FlightState(plan_t0=10.0, takeoff_s=2.0)
+    state.begin_climb(0.0, 1.0)
+    low = (0.0, 0.0, 0.3)
+    check = NoLiftOff()
+    assert check.check(_ctx(phase=Phase.TAKEOFF, state=state, position=low, vehicle_t=12.9)) is None
+    fired = check.check(_ctx(phase=Phase.TRAJECTORY, state=state, position=low, vehicle_t=13.0))
+    assert fired is not None and fired.kind is FailsafeKind.NO_LIFTOFF and fired.action is Action.LAND_HERE
+    state.note_height(0.5)                                   # half the climb: lifted off, latched
+    state.note_height(0.0)
+    assert check.check(_ctx(phase=Phase.TRAJECTORY, state=state, position=low, vehicle_t=20.0)) is None
+    level = FlightState(plan_t0=10.0, takeoff_s=2.0)
+    level.begin_climb(1.0, 1.0)                              # already at the start's height: nothing to climb
+    level.note_height(1.0)
+    assert check.check(_ctx(phase=Phase.TRAJECTORY, state=level, position=(0.0, 0.0, 1.0), vehicle_t=20.0)) is None
 
 
 # ---------------------------------------------------------------------------- the vehicle's clock

@@ -20,9 +20,11 @@ from quadii.ground.config import GroundConfig
 from quadii.ground.flight import FlightDirector, Outcome
 from quadii.ground.interrupts import InterruptPolicy
 from quadii.ground.runner import GroundRunner
+from quadii.sim.scenario import load_scenario_mapping, scenario_from_mapping
 from quadii.simvehicle.autopilot import SimVehicleConfig
 from quadii.trajectory import Hover, named_trajectory
 
+from .conftest import CONFIGS
 from .mavlink_harness import FdTransport, default_parts, fly, scenario, sim_thread
 
 FAST = GroundConfig(trajectory_duration_s=8.0, heartbeat_timeout_s=5.0, mode_timeout_s=2.0,
@@ -207,6 +209,25 @@ def test_geofence_breach_lands() -> None:
                                                                              check_plan_in_fence=False))
     assert any("geofence" in e for e in events), events
     assert outcome is Outcome.FAILSAFE_LANDED
+    assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
+
+
+@pytest.mark.integration
+def test_a_vehicle_too_heavy_to_lift_off_is_landed_and_disarmed() -> None:
+    """Twice the nominal mass with 15 % weaker thrust (m/b 2.35x nominal): the thrust limit cannot
+    lift it. It sits on the ground through the take-off; the no-lift-off failsafe ends the flight
+    (exit 7) instead of a trajectory flown on the ground and reported completed."""
+    path = CONFIGS / "scenarios" / "paper-case1-realistic.yaml"
+    data = load_scenario_mapping(path)
+    data["true_vehicle"] = {**data["true_vehicle"], "mass_kg": {"scale": 2.0}}
+    vehicle, ground_t = _udp_pair()
+    with sim_thread(vehicle, scenario_from_mapping(data, path)) as handle:
+        outcome, director, events = fly(ground_t, config=FAST)
+    texts = [f"{e.kind}: {e.text}" for e in events]
+    assert not handle.error, handle.error
+    assert outcome is Outcome.FAILSAFE_LANDED, texts
+    assert [k for k, _, _ in director.record.failsafes] == ["no_liftoff"], texts
+    assert handle.world.state.position[2] < 0.05                       # it never left the ground
     assert not handle.autopilot.armed                                  # type: ignore[attr-defined]
 
 

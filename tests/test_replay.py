@@ -89,6 +89,23 @@ def test_replay_with_a_failsafe_switch_to_nominal_is_bit_identical(tmp_path: Pat
     assert r.mismatches == 0 and r.frames > 500, (r.mismatches, r.first_mismatch_t)
 
 
+def test_replay_of_a_flight_that_never_lifted_off_is_bit_identical(tmp_path: Path) -> None:
+    """Twice the nominal mass (docs/safety.md, ``no_liftoff``): the failsafe lands it and the
+    replay of the steps on the ground, and of the landing after the failsafe, matches bit for bit."""
+    text = (CONFIGS / "scenarios" / "paper-case1-realistic.yaml").read_text()
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text(text.replace("mass_kg: {scale: 1.3}", "mass_kg: {scale: 2.0}")
+                     .replace("../", f"{CONFIGS}/"))
+    log = tmp_path / "heavy.mcap"
+    out = _quadii("fly", "--sim", "--lockstep", "--duration", "5", "--sim-scenario", str(heavy), "--log", str(log),
+                  "--quiet")
+    assert out.returncode == 7, out.stderr
+    from quadii.flightlog import read_log
+    assert [f["kind"] for f in read_log(log).payloads("/ground/failsafe")] == ["no_liftoff"]
+    r = replay(log, check_internals=True)
+    assert r.mismatches == 0 and r.compared > 200, (r.mismatches, r.first_mismatch_t)
+
+
 def test_replay_of_a_delayed_real_time_flight_with_the_predictor_is_bit_identical(tmp_path: Path) -> None:
     """30 +- 5 ms each way in real time: every step ran at its predicted time on a predicted state
     (the horizon from the wall clock's TIMESYNC, logged); the replay feeds the logged times and

@@ -4,7 +4,8 @@ A failsafe is ``check(context) -> FailsafeAction | None``. The director runs the
 (:data:`PERIODIC`) on every poll while flying and the per-sample list (:data:`PER_SAMPLE`) on
 every accepted position sample; the first one that fires wins that round, so the order of the
 lists **is** the priority: losing the vehicle beats everything, untrusted or missing telemetry
-beats anything that needs a position, latency and geofence come last. The controller fault
+beats anything that needs a position, latency, geofence and a take-off that never lifted off
+come last. The controller fault
 (the I&I estimate leaving its bounds) comes from :mod:`quadii.ground.control_step`, the
 operator's abort and kill and the link's loss from outside; they use the same kinds and actions.
 
@@ -35,6 +36,7 @@ class FailsafeKind(str, enum.Enum):
     LATENCY = "latency"
     MODE = "mode"
     GEOFENCE = "geofence"
+    NO_LIFTOFF = "no_liftoff"
     CONTROLLER = "controller"
     ABORT = "abort"
     KILL = "kill"
@@ -82,6 +84,7 @@ class FlightContext:
         rtt_problem: what is wrong with the link's round trip ('' when nothing).
         left_offboard: the vehicle's HEARTBEAT shows a mode other than offboard.
         mode_name: the vehicle's mode (for the message).
+        vehicle_t: the latest accepted sample's vehicle time, s, or None.
     """
 
     now: float
@@ -97,6 +100,7 @@ class FlightContext:
     rtt_problem: str
     left_offboard: bool
     mode_name: str | None
+    vehicle_t: float | None = None
 
 
 class Failsafe(Protocol):
@@ -208,11 +212,43 @@ class Geofence:
         return None
 
 
+#: the take-off has failed when, this long (vehicle s) after its planned end, the vehicle has not
+#: lifted off (climbed flight_state.LIFTED_OFF_FRACTION of its climb)
+NO_LIFTOFF_GRACE_S = 1.0
+
+
+class NoLiftOff:
+    """The take-off is over (plus a grace) and the vehicle never climbed half of its climb: it is
+    too heavy, or its thrust too weak, for the controller's thrust limit (or it is held down).
+    Land (it is at most a few cm up) rather than fly the trajectory with the motors at the limit
+    and report a completed flight of a vehicle that never left the ground."""
+
+    kind = FailsafeKind.NO_LIFTOFF
+
+    def check(self, ctx: FlightContext) -> FailsafeAction | None:
+        st = ctx.state
+        if st.lifted_off or ctx.phase not in (Phase.TAKEOFF, Phase.TRAJECTORY) or ctx.vehicle_t is None \
+                or ctx.position is None or st.failsafe_landing:
+            return None
+        flown = ctx.vehicle_t - st.plan_t0
+        if flown < st.takeoff_s + NO_LIFTOFF_GRACE_S:
+            return None
+        climbed = ctx.position[2] - st.takeoff_z0
+        why = (f"climbed {climbed:.2f} m of {st.climb_m:.2f} m in the {flown:.1f} s since the take-off began: "
+               "the vehicle is too heavy or its thrust too weak for the thrust limit")
+        return FailsafeAction(self.kind, why, Action.LAND_HERE)
+
+
 #: checked on every poll while flying, in priority order
 PERIODIC: tuple[Failsafe, ...] = (VehicleLost(), TelemetryUntrusted(), TelemetryStale(), BlindDescentBound(),
                                   Latency())
 #: checked on every accepted position sample while flying, in priority order
-PER_SAMPLE: tuple[Failsafe, ...] = (LeftOffboard(), Geofence())
+PER_SAMPLE: tuple[Failsafe, ...] = (LeftOffboard(), Geofence(), NoLiftOff())
+
+
+#: why a LAND_HERE landing began, as the landing phase says it (every other kind: its value)
+LANDING_WHY = {FailsafeKind.GEOFENCE: "geofence", FailsafeKind.LATENCY: "link latency",
+               FailsafeKind.NO_LIFTOFF: "no lift-off"}
 
 
 def first_fired(checks: tuple[Failsafe, ...], ctx: FlightContext) -> FailsafeAction | None:

@@ -34,6 +34,7 @@ from quadii.ground.config import GroundConfig
 from quadii.ground.control_step import ControlStep
 from quadii.ground.disarm import DisarmNews, DisarmSequence, DisarmState
 from quadii.ground.failsafes import (
+    LANDING_WHY,
     PER_SAMPLE,
     PERIODIC,
     Action,
@@ -262,7 +263,7 @@ class FlightDirector(FlightView):
             position=s.position if s is not None else None, height_at_blind=self._height_at_blind,
             landed=self.link.on_ground(now), untrusted=self._gate.untrusted,
             rtt_problem=preflight.rtt_problem(self.recent_rtt_s, self.config),
-            left_offboard=self.link.left_offboard(), mode_name=self.mode_name)
+            left_offboard=self.link.left_offboard(), mode_name=self.mode_name, vehicle_t=s.t if s is not None else None)
 
     def _control(self, state: VehicleState, now: float, delays: LatencyEstimate) -> None:
         """One control step on an accepted sample in flight: failsafes, the law, touchdown, the setpoint.
@@ -274,6 +275,7 @@ class FlightDirector(FlightView):
         assert self._plan is not None
         st = self.state
         st.outside_count = st.outside_count + 1 if preflight.outside_fence(state.position, self.config) else 0
+        st.note_height(state.position[2])
         fired = first_fired(PER_SAMPLE, self._context(now))
         if fired is not None:
             self._apply(fired, now)
@@ -323,8 +325,7 @@ class FlightDirector(FlightView):
         elif action is Action.LAND_HERE:
             self._failsafe(now, kind, reason, "land")
             st.failsafe_landing = True
-            self._begin_land(now, why={FailsafeKind.GEOFENCE: "geofence", FailsafeKind.LATENCY: "link latency"}.get(
-                kind, kind.value))
+            self._begin_land(now, why=LANDING_WHY.get(kind, kind.value))
         elif action is Action.LAND_VEHICLE_IN_CHARGE:
             # its own failsafe (offboard loss) or the pilot flies it now and our setpoints are
             # ignored: never go on with the trajectory (we do not ask for offboard again). The law
@@ -379,6 +380,7 @@ class FlightDirector(FlightView):
         self._plan = plan.plan
         st.plan_t0 = s.t
         st.takeoff_s, st.trajectory_s = plan.takeoff_s, plan.trajectory_s
+        st.begin_climb(s.position[2], self.trajectory.sample(0.0).position[2])
         self.step.reset(self.link.delays.rtt_s or 0.0)     # the gains for the round trip now
         self._go(Trigger.OFFBOARD, now, f"climbing {plan.climb_m:.2f} m in {plan.takeoff_s:.1f} s")
 

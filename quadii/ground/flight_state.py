@@ -12,6 +12,9 @@ from dataclasses import dataclass, field
 
 from quadii.types import Vec3
 
+#: the vehicle has lifted off once it climbed this fraction of its take-off climb
+LIFTED_OFF_FRACTION = 0.5
+
 
 @dataclass
 class FlightState:
@@ -61,6 +64,16 @@ class FlightState:
         self.blind_since = now
         return True
 
+    def begin_climb(self, z0_m: float, start_z_m: float) -> None:
+        """The take-off begins at height ``z0_m`` towards a trajectory starting at ``start_z_m``
+        (world ENU z, m): the climb that lifting off is judged on is the height gain alone."""
+        self.takeoff_z0, self.climb_m, self.lifted_off = z0_m, start_z_m - z0_m, False
+
+    def note_height(self, z_m: float) -> None:
+        """An accepted sample's height (world ENU z, m): ``lifted_off`` latches once the vehicle
+        has climbed LIFTED_OFF_FRACTION of the take-off's climb (failsafes.NoLiftOff reads it)."""
+        self.lifted_off = self.lifted_off or z_m - self.takeoff_z0 >= LIFTED_OFF_FRACTION * self.climb_m
+
     def hold_point(self, position: Vec3, resets: int) -> tuple[tuple[float, float] | None, bool]:
         """The point a fault landing holds (world ENU, m) and whether it just moved.
 
@@ -77,6 +90,12 @@ class FlightState:
     #: the plan's start (vehicle s), the take-off's length and the trajectory's (s)
     plan_t0: float = 0.0
     takeoff_s: float = 0.0
+    #: the take-off: its start height (world ENU z, m), its height gain to the trajectory's start
+    #: (m; the climb's vertical part), and whether the vehicle has
+    #: climbed LIFTED_OFF_FRACTION of it (latched: :meth:`note_height`)
+    takeoff_z0: float = 0.0
+    climb_m: float = 0.0
+    lifted_off: bool = False
     trajectory_s: float = 0.0
 
 
