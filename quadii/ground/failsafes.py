@@ -220,8 +220,9 @@ NO_LIFTOFF_GRACE_S = 1.0
 class NoLiftOff:
     """The take-off is over (plus a grace) and the vehicle never climbed half of its climb: it is
     too heavy, or its thrust too weak, for the controller's thrust limit (or it is held down).
-    Land (it is at most a few cm up) rather than fly the trajectory with the motors at the limit
-    and report a completed flight of a vehicle that never left the ground."""
+    Land from where it is (below half its climb, usually still on the ground) rather than fly the
+    trajectory with the motors at the limit and report a completed flight of a vehicle that never
+    left the ground."""
 
     kind = FailsafeKind.NO_LIFTOFF
 
