@@ -228,8 +228,9 @@ class NoLiftOff:
 
     def check(self, ctx: FlightContext) -> FailsafeAction | None:
         st = ctx.state
+        # a failsafe landing is the LAND phase: not checked there
         if st.lifted_off or ctx.phase not in (Phase.TAKEOFF, Phase.TRAJECTORY) or ctx.vehicle_t is None \
-                or ctx.position is None or st.failsafe_landing:
+                or ctx.position is None:
             return None
         flown = ctx.vehicle_t - st.plan_t0
         if flown < st.takeoff_s + NO_LIFTOFF_GRACE_S:
